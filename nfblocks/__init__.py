@@ -1,0 +1,22 @@
+"""nfblocks: adaptive neuro-fuzzy trajectory-tracking control of robot
+manipulators, built as python-control blocks.
+
+Reference: D. C. Theodoridis, Y. S. Boutalis, M. A. Christodoulou, "A new
+adaptive neuro-fuzzy controller for trajectory tracking of robot
+manipulators", Int. J. Robotics and Automation 26(1), 2011.
+"""
+
+from .arm import (Manipulator, Friction, TwoLinkArm, PlanarArm,
+                  ThreeLinkArm, numerical_jacobians)
+from .plant import arm_plant
+from .reference import (sinusoid_reference, quintic_reference,
+                        function_reference)
+from .error import filtered_error
+from .disturbance import (Constant, Sinusoid, Window, SignalSum,
+                          FunctionSignal, disturbance, constant_disturbance)
+from .robust import robust_term
+from .ctpd import ctpd_controller
+from .loops import torque_sum, closed_loop
+
+__version__ = '0.1.0'
+from .simulate import simulate

@@ -1,0 +1,260 @@
+"""Disturbance torque sources: output ``tau_d[i]`` (eq. 11).
+
+A disturbance is described by an immutable *signal* (a function of time
+that knows where it is not smooth and how fast it oscillates), and made a
+block by :func:`disturbance`.  Signals add with ``+``::
+
+    # scenario 4 of the paper: tau_d = 10 + 5 sin(18 pi t) for 10 <= t <= 20
+    sig = Window(Constant(10.0) + Sinusoid(5.0, 18 * np.pi), 10.0, 20.0)
+    block = disturbance(sig, n=2)
+
+The block exposes ``sys.breakpoints`` (switching times) and
+``sys.max_step`` (a step bound for oscillating signals: a tenth of the
+shortest period) that :func:`nfblocks.simulate` uses as solver defaults.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._blocks import make_block, names, signals
+
+__all__ = ['Constant', 'Sinusoid', 'Window', 'SignalSum', 'FunctionSignal',
+           'disturbance', 'constant_disturbance']
+
+
+class Signal:
+    """Base class of disturbance signals: ``sig(t, n) -> (n,)``."""
+
+    breakpoints = ()
+    max_step = math.inf
+
+    def __add__(self, other):
+        if not isinstance(other, Signal):
+            return NotImplemented
+        return SignalSum(self, other)
+
+    def __call__(self, t, n):       # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+def _value(name, value):
+    v = np.asarray(value, dtype=float)
+    if v.ndim > 1 or not np.all(np.isfinite(v)):
+        raise ValueError(
+            f"{name} must be a finite scalar or vector, got {value!r}")
+    v = v.copy()
+    v.setflags(write=False)
+    return v
+
+
+class Constant(Signal):
+    """Constant torque (N m), one value for all joints or one per joint.
+
+    Examples
+    --------
+    >>> Constant(20.0)(3.0, 2).tolist()
+    [20.0, 20.0]
+    """
+
+    def __init__(self, value):
+        self.value = _value('value', value)
+
+    def __call__(self, t, n):
+        return np.broadcast_to(self.value, (n,)).astype(float)
+
+    def __repr__(self):
+        return f'Constant({self.value.tolist()})'
+
+
+class Sinusoid(Signal):
+    """``amplitude * sin(omega t + phase) + offset`` (omega in rad/s).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> s = Sinusoid(5.0, 18 * np.pi)      # the paper's 5 sin(18 pi t)
+    >>> round(s.max_step, 6)               # a tenth of the 1/9 s period
+    0.011111
+    """
+
+    def __init__(self, amplitude, omega, phase=0.0, offset=0.0):
+        self.amplitude = _value('amplitude', amplitude)
+        self.omega = _value('omega', omega)
+        self.phase = _value('phase', phase)
+        self.offset = _value('offset', offset)
+        w = np.abs(self.omega).max() if self.omega.size else 0.0
+        self.max_step = 0.1 * 2 * math.pi / w if w > 0 else math.inf
+
+    def __call__(self, t, n):
+        return np.broadcast_to(
+            self.amplitude * np.sin(self.omega * t + self.phase)
+            + self.offset, (n,)).astype(float)
+
+    def __repr__(self):
+        return (f'Sinusoid({self.amplitude.tolist()}, {self.omega.tolist()},'
+                f' {self.phase.tolist()}, {self.offset.tolist()})')
+
+
+class Window(Signal):
+    """``inner(t)`` for ``t_on <= t < t_off``, zero elsewhere.
+
+    Examples
+    --------
+    >>> w = Window(Constant(1.0), 10.0, 20.0)
+    >>> [w(t, 1)[0] for t in (9.9, 10.0, 19.9, 20.0)]
+    [0.0, 1.0, 1.0, 0.0]
+    """
+
+    def __init__(self, inner, t_on, t_off=math.inf):
+        if not isinstance(inner, Signal):
+            raise TypeError(f"inner must be a Signal, got {inner!r}")
+        t_on, t_off = float(t_on), float(t_off)
+        if not (math.isfinite(t_on) and t_off > t_on):
+            raise ValueError(
+                f"Window needs a finite t_on < t_off, got t_on={t_on}, "
+                f"t_off={t_off}")
+        self.inner, self.t_on, self.t_off = inner, t_on, t_off
+        self.breakpoints = tuple(sorted(
+            {t_on, *([t_off] if math.isfinite(t_off) else []),
+             *(b for b in inner.breakpoints if t_on < b < t_off)}))
+        self.max_step = inner.max_step
+
+    def __call__(self, t, n):
+        if self.t_on <= t < self.t_off:
+            return self.inner(t, n)
+        return np.zeros(n)
+
+    def __repr__(self):
+        return f'Window({self.inner!r}, {self.t_on}, {self.t_off})'
+
+
+class SignalSum(Signal):
+    """Sum of signals (what ``a + b`` makes)."""
+
+    def __init__(self, *terms):
+        for t in terms:
+            if not isinstance(t, Signal):
+                raise TypeError(f"terms must be Signals, got {t!r}")
+        flat = []
+        for t in terms:
+            flat.extend(t.terms if isinstance(t, SignalSum) else [t])
+        self.terms = tuple(flat)
+        self.breakpoints = tuple(sorted({b for t in flat
+                                         for b in t.breakpoints}))
+        self.max_step = min([t.max_step for t in flat] or [math.inf])
+
+    def __call__(self, t, n):
+        out = np.zeros(n)
+        for term in self.terms:
+            out = out + term(t, n)
+        return out
+
+    def __repr__(self):
+        return ' + '.join(repr(t) for t in self.terms)
+
+
+class FunctionSignal(Signal):
+    """A user function ``fun(t) -> (n,)`` (N m).
+
+    Parameters
+    ----------
+    fun : callable
+    breakpoints : sequence of float, optional
+        Times where ``fun`` jumps or kinks.
+    max_step : float, optional
+        Largest solver step that resolves ``fun`` (s).
+
+    Examples
+    --------
+    >>> FunctionSignal(lambda t: [t, -t])(2.0, 2).tolist()
+    [2.0, -2.0]
+    """
+
+    def __init__(self, fun, breakpoints=(), max_step=math.inf):
+        if not callable(fun):
+            raise TypeError(f"fun must be callable, got {fun!r}")
+        self.fun = fun
+        self.breakpoints = tuple(sorted(float(b) for b in breakpoints))
+        if not max_step > 0:
+            raise ValueError(f"max_step must be > 0, got {max_step!r}")
+        self.max_step = float(max_step)
+
+    def __call__(self, t, n):
+        v = np.asarray(self.fun(t), dtype=float)
+        return np.broadcast_to(v, (n,)).astype(float)
+
+
+def disturbance(signal, n=2, *, name='disturbance', outputs=None):
+    """Disturbance torque block with output ``tau_d[i]`` (N m).
+
+    Parameters
+    ----------
+    signal : Signal or callable
+        A :class:`Constant`, :class:`Sinusoid`, :class:`Window`, a sum of
+        these, or a plain function of time (wrapped in
+        :class:`FunctionSignal`).
+    n : int, optional
+        Number of joints (default 2).
+    name : str, optional
+        System name (default ``'disturbance'``).
+    outputs : list of str, optional
+        Override the output names.
+
+    Returns
+    -------
+    sys : control.NonlinearIOSystem
+        A static block with no inputs; ``sys.breakpoints`` and
+        ``sys.max_step`` carry the signal's solver hints.
+
+    Examples
+    --------
+    >>> import numpy as np, nfblocks as nfb
+    >>> d = nfb.disturbance(nfb.Window(nfb.Constant(10.0)
+    ...                     + nfb.Sinusoid(5.0, 18 * np.pi), 10.0, 20.0))
+    >>> d.breakpoints
+    (10.0, 20.0)
+    >>> d.output(5.0, [], []).tolist()
+    [0.0, 0.0]
+    """
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    if not isinstance(signal, Signal):
+        if callable(signal):
+            signal = FunctionSignal(signal)
+        else:
+            raise TypeError(
+                f"signal must be a Signal or a callable, got {signal!r}")
+    try:
+        signal(0.0, n)
+    except ValueError as exc:
+        raise ValueError(
+            f"signal does not give {n} values: {exc}") from None
+
+    def outfcn(t, x, u, params=None):
+        return signal(t, n)
+
+    def jacobian(t, x, u):
+        return (np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((n, 0)),
+                np.zeros((n, 0)))
+
+    return make_block(
+        None, outfcn, inputs=0,
+        outputs=names(outputs, signals('tau_d', n), 'output', 'outputs'),
+        states=0, name=name, jacobian=jacobian,
+        feedthrough=np.zeros((n, 0), bool), signal=signal,
+        breakpoints=signal.breakpoints, max_step=signal.max_step)
+
+
+def constant_disturbance(value, n=2, **kwargs):
+    """Shorthand for ``disturbance(Constant(value), n)``.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> nfb.constant_disturbance(20.0).output(0.0, [], []).tolist()
+    [20.0, 20.0]
+    """
+    return disturbance(Constant(value), n, **kwargs)

@@ -1,0 +1,236 @@
+"""Closed loops: the torque sum and :func:`closed_loop` (DESIGN.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+import control as ct
+
+from ._blocks import gain_matrix, make_block, names, signals
+from .error import filtered_error
+from .reference import sinusoid_reference
+
+__all__ = ['torque_sum', 'closed_loop']
+
+
+def torque_sum(Kv=20.0, n=2, *, robust=True, name='torque', inputs=None,
+               outputs=None):
+    """Control-law sum ``tau = fhat + Kv r - v`` (eq. 18).
+
+    Parameters
+    ----------
+    Kv : float, array_like or (n, n) array, optional
+        Outer PD gain, positive definite (default 20, section 6).
+    n : int, optional
+        Number of joints (default 2).
+    robust : bool, optional
+        Whether the block has the ``v[i]`` inputs (default True); without
+        them ``tau = fhat + Kv r``.
+    name : str, optional
+        System name (default ``'torque'``).
+    inputs, outputs : list of str, optional
+        Override the signal names.
+
+    Returns
+    -------
+    sys : control.NonlinearIOSystem
+        A static block.
+
+    Notes
+    -----
+    =======  =========================================  ==========
+    kind     names                                      equation
+    =======  =========================================  ==========
+    inputs   ``fhat[i]``, ``r[i]``, (``v[i]``)          (19), (14)
+    outputs  ``tau[i] = fhat + Kv r - v``               (18)
+    =======  =========================================  ==========
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> s = nfb.torque_sum(Kv=20.0)
+    >>> s.output(0, [], [1.0, 2.0, 0.1, 0.0, -3.0, 0.0]).tolist()
+    [6.0, 2.0]
+    """
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    K = gain_matrix(Kv, n, 'Kv', positive_definite=True)
+    diag = np.allclose(K, np.diag(np.diag(K)))
+    kd = np.diag(K).copy()
+    nin = 3 * n if robust else 2 * n
+
+    def outfcn(t, x, u, params=None):
+        r = u[n:2 * n]
+        out = u[:n] + (kd * r if diag else K @ r)
+        if robust:
+            out = out - u[2 * n:]
+        return out
+
+    D = np.hstack([np.eye(n), K] + ([-np.eye(n)] if robust else []))
+
+    def jacobian(t, x, u):
+        return (np.zeros((0, 0)), np.zeros((0, nin)), np.zeros((n, 0)),
+                D.copy())
+
+    default_in = signals('fhat', n) + signals('r', n) + (
+        signals('v', n) if robust else [])
+    return make_block(
+        None, outfcn, inputs=names(inputs, default_in, 'input', 'inputs'),
+        outputs=names(outputs, signals('tau', n), 'output', 'outputs'),
+        states=0, name=name, jacobian=jacobian, feedthrough=D != 0, Kv=K)
+
+
+def _joints(plant):
+    n = sum(1 for s in plant.output_labels if s.startswith('q['))
+    if n == 0:
+        raise ValueError(
+            f"plant must have outputs named q[i] and dq[i], got "
+            f"{plant.output_labels}")
+    for base in ('q', 'dq'):
+        if any(s not in plant.output_labels for s in signals(base, n)):
+            raise ValueError(
+                f"plant must have outputs {signals(base, n)}, got "
+                f"{plant.output_labels}")
+    for base in ('tau', 'tau_d'):
+        if any(s not in plant.input_labels for s in signals(base, n)):
+            raise ValueError(
+                f"plant must have inputs {signals(base, n)}, got "
+                f"{plant.input_labels}")
+    return n
+
+
+def _check_block(sys, argname):
+    if not isinstance(sys, ct.InputOutputSystem):
+        raise TypeError(
+            f"{argname} must be a control.InputOutputSystem, got {sys!r}")
+    return sys
+
+
+def closed_loop(plant, controller, reference=None, *, disturbance=None,
+                robust=None, Kv=20.0, Lambda=5.0, error=None,
+                name='closed_loop', outputs=None):
+    """Wire the paper's loop with :func:`control.interconnect`.
+
+    Two kinds of controller are accepted, told apart by their outputs:
+
+    * an **estimator** with outputs ``fhat[i]`` (the NFN or NN of the
+      paper, or a user block with inputs among ``x[k]``, ``r[i]``, ...):
+      the loop gets a :func:`~nfblocks.filtered_error` block and the torque
+      sum ``tau = fhat + Kv r - v`` (eq. 18);
+    * a **controller** with outputs ``tau[i]`` (e.g. the CT-PD baseline):
+      it drives the plant directly; the filtered-error block is still added
+      so the loop exposes ``e`` and ``r``.
+
+    Parameters
+    ----------
+    plant : control.InputOutputSystem
+        Inputs ``tau[i]``, ``tau_d[i]``; outputs ``q[i]``, ``dq[i]`` (e.g.
+        :func:`~nfblocks.arm_plant` or an FMU plant).
+    controller : control.InputOutputSystem
+        The estimator or controller, see above.
+    reference : control.InputOutputSystem, optional
+        Outputs ``qd[i]``, ``dqd[i]``, ``ddqd[i]``; default the paper's
+        ``[sin t, cos t]`` (for n != 2: ``sin t`` on even, ``cos t`` on odd
+        joints).
+    disturbance : control.InputOutputSystem, optional
+        Outputs ``tau_d[i]``.  Without one, ``tau_d[i]`` become the loop's
+        external inputs (zero unless driven).
+    robust : control.InputOutputSystem, optional
+        Robustifying term with outputs ``v[i]`` (estimator loops only);
+        none by default (``v = 0``).
+    Kv : float, array_like or (n, n) array, optional
+        Outer PD gain of the torque sum (default 20; estimator loops only).
+    Lambda : float, array_like or (n, n) array, optional
+        Filter gain of eq. 14 (default 5), unless ``error`` is given.
+    error : control.InputOutputSystem, optional
+        A custom filtered-error block.
+    name : str, optional
+        Name of the loop (default ``'closed_loop'``).
+    outputs : list of str, optional
+        Signal names to expose (default: ``q``, ``dq``, ``qd``, ``e``, ``r``,
+        ``tau``, ``tau_d`` when a disturbance block is given, ``fhat`` and
+        ``v`` when present, each for all joints).
+
+    Returns
+    -------
+    sys : control.InterconnectedSystem
+        With ``sys.x0``, the initial state gathered from the blocks'
+        ``x0`` attributes (zero where a block has none).
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> arm = nfb.TwoLinkArm()
+    >>> loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    >>> loop.nstates, loop.input_labels
+    (4, ['tau_d[0]', 'tau_d[1]'])
+    """
+    _check_block(plant, 'plant')
+    _check_block(controller, 'controller')
+    n = _joints(plant)
+    outs = controller.output_labels
+    if all(s in outs for s in signals('fhat', n)):
+        estimator = True
+    elif all(s in outs for s in signals('tau', n)):
+        estimator = False
+    else:
+        raise ValueError(
+            f"controller must output fhat[0..{n - 1}] (an estimator) or "
+            f"tau[0..{n - 1}] (a controller), got outputs {outs}")
+    if reference is None:
+        reference = sinusoid_reference(
+            phase=np.pi / 2 * (np.arange(n) % 2), n=n)
+    _check_block(reference, 'reference')
+    if error is None:
+        error = filtered_error(Lambda, n)
+    _check_block(error, 'error')
+    if robust is not None and not estimator:
+        raise ValueError(
+            "robust is only used with an estimator (a controller with "
+            "outputs tau drives the plant directly)")
+    syslist = [plant, reference, error, controller]
+    if estimator:
+        syslist.append(torque_sum(Kv, n, robust=robust is not None))
+    if robust is not None:
+        syslist.append(_check_block(robust, 'robust'))
+    if disturbance is not None:
+        syslist.append(_check_block(disturbance, 'disturbance'))
+    sysnames = [s.name for s in syslist]
+    dup = {s for s in sysnames if sysnames.count(s) > 1}
+    if dup:
+        raise ValueError(
+            f"the blocks must have distinct names; {sorted(dup)} appear more "
+            f"than once (pass name=... to the factories)")
+
+    if outputs is None:
+        bases = ['q', 'dq', 'qd', 'e', 'r', 'tau']
+        if disturbance is not None:
+            bases.append('tau_d')
+        if estimator:
+            bases.append('fhat')
+        if robust is not None:
+            bases.append('v')
+        outputs = [s for b in bases for s in signals(b, n)]
+    outputs = list(outputs)
+    available = {s for sys in syslist for s in sys.output_labels}
+    missing = [s for s in outputs if s not in available]
+    if missing:
+        raise ValueError(
+            f"outputs {missing} are not outputs of any block; available: "
+            f"{sorted(available)}")
+
+    inplist = [] if disturbance is not None else \
+        [f'{plant.name}.{s}' for s in signals('tau_d', n)]
+    loop = ct.interconnect(
+        syslist, inplist=inplist, outlist=outputs,
+        inputs=signals('tau_d', n) if inplist else None, outputs=outputs,
+        name=name, check_unused=False)
+    unused_in, _ = loop.unused_signals()
+    if unused_in:
+        raise ValueError(
+            "some block inputs are not connected to any signal: "
+            + ', '.join(f'{syslist[i].name}.{syslist[i].input_labels[j]}'
+                        for i, j in sorted(unused_in)))
+    loop.x0 = np.concatenate([
+        np.asarray(getattr(s, 'x0', np.zeros(s.nstates)), dtype=float)
+        .reshape(-1) for s in syslist]) if loop.nstates else np.zeros(0)
+    return loop

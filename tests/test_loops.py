@@ -1,0 +1,167 @@
+"""closed_loop() and simulate(): tracking, equivalence with a hand-wired
+interconnect, solver hints and argument checks."""
+
+import numpy as np
+import pytest
+import control as ct
+
+import nfblocks as nfb
+
+
+def sig(resp, name):
+    return resp.outputs[resp.output_labels.index(name)]
+
+
+def test_ctpd_exact_model_tracks_papers_reference():
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    resp = nfb.simulate(loop, 10.0, rtol=1e-10, atol=1e-12)
+    late = resp.time >= 5.0
+    for i in range(2):
+        assert np.max(np.abs(sig(resp, f'e[{i}]')[late])) < 1e-6
+    # and with the documented defaults
+    resp = nfb.simulate(loop, 10.0)
+    assert np.max(np.abs(resp.outputs[6:8, resp.time >= 5.0])) < 1e-6
+
+
+def test_ctpd_error_follows_its_linear_dynamics():
+    """e(t) of CT-PD with the exact model solves dde + Kv de + Kp e = 0:
+    double pole at -10 for Kp = 100, Kv = 20, so with e(0) = [0, 1],
+    de(0) = [1, 0]: e1 = t exp(-10 t), e2 = (1 + 10 t) exp(-10 t)."""
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    resp = nfb.simulate(loop, 2.0, rtol=1e-10, atol=1e-12)
+    t = resp.time
+    assert np.allclose(sig(resp, 'e[0]'), t * np.exp(-10 * t), atol=1e-8)
+    assert np.allclose(sig(resp, 'e[1]'), (1 + 10 * t) * np.exp(-10 * t),
+                       atol=1e-8)
+
+
+def hand_wired_pd_loop(arm, Kv, Lambda, dist):
+    """The estimator-style loop wired by hand, with a zero 'estimator'
+    (fhat = 0) built from ct.nlsys, so it relies on nothing of loops.py."""
+    zero = ct.nlsys(None, lambda t, x, u, p: np.zeros(2),
+                    inputs=[f'x[{k}]' for k in range(10)],
+                    outputs=['fhat[0]', 'fhat[1]'], name='est')
+    blocks = [nfb.arm_plant(arm), nfb.sinusoid_reference(),
+              nfb.filtered_error(Lambda), zero,
+              ct.summing_junction(['fhat', 'kvr'], 'tau', dimension=2,
+                                  name='sum'),
+              ct.ss([], [], [], Kv * np.eye(2), inputs=['r[0]', 'r[1]'],
+                    outputs=['kvr[0]', 'kvr[1]'], name='kv'),
+              nfb.robust_term('linear', 300.0), dist]
+    # the summing junction adds -v via a third input
+    blocks[4] = ct.summing_junction(['fhat', 'kvr', '-v'], 'tau',
+                                    dimension=2, name='sum')
+    outs = [f'{b}[{i}]' for b in ('q', 'e', 'r', 'tau') for i in range(2)]
+    return ct.interconnect(blocks, outlist=outs, outputs=outs,
+                           check_unused=False)
+
+
+def test_hand_wired_loop_equals_closed_loop():
+    arm = nfb.TwoLinkArm()
+    dist = nfb.disturbance(nfb.Constant(20.0))
+    zero = ct.nlsys(None, lambda t, x, u, p: np.zeros(2),
+                    inputs=[f'x[{k}]' for k in range(10)],
+                    outputs=['fhat[0]', 'fhat[1]'], name='est')
+    ours = nfb.closed_loop(nfb.arm_plant(arm), zero,
+                           disturbance=nfb.disturbance(nfb.Constant(20.0)),
+                           robust=nfb.robust_term('linear', 300.0),
+                           Kv=20.0, Lambda=5.0)
+    hand = hand_wired_pd_loop(arm, 20.0, 5.0, dist)
+    T = np.linspace(0, 5, 501)
+    kw = dict(method='RK45', rtol=1e-9, atol=1e-11)
+    a = ct.input_output_response(ours, T, 0, np.zeros(4),
+                                 solve_ivp_kwargs=kw)
+    b = ct.input_output_response(hand, T, 0, np.zeros(4),
+                                 solve_ivp_kwargs=kw)
+    for name in hand.output_labels:
+        assert np.allclose(sig(a, name), sig(b, name), rtol=1e-9, atol=1e-9)
+    # nfblocks.simulate agrees with python-control's own integration
+    c = nfb.simulate(ours, T, **kw)
+    for name in hand.output_labels:
+        assert np.allclose(sig(c, name), sig(b, name), rtol=1e-8, atol=1e-8)
+
+
+def test_loop_without_disturbance_takes_tau_d_as_input():
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    assert loop.input_labels == ['tau_d[0]', 'tau_d[1]']
+    # a constant tau_d through U equals a constant disturbance block
+    with_block = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm),
+                                 disturbance=nfb.constant_disturbance(20.0))
+    a = nfb.simulate(loop, 3.0, U=20.0)
+    b = nfb.simulate(with_block, 3.0)
+    assert np.allclose(sig(a, 'e[1]'), sig(b, 'e[1]'), atol=1e-9)
+    # CT-PD under tau_d = 20 converges to e = M^-1 tau_d / Kp (not zero)
+    assert np.max(np.abs(sig(b, 'e[1]')[b.time > 2])) > 1e-2
+
+
+def test_breakpoints_and_step_bound_are_used():
+    arm = nfb.TwoLinkArm()
+    sigl = nfb.Window(nfb.Constant(10.0) + nfb.Sinusoid(5.0, 18 * np.pi),
+                      1.0, 2.0)
+    loop = nfb.closed_loop(nfb.arm_plant(arm, schedule=[
+        (0.5, arm.replace(m2=0.8))]), nfb.ctpd_controller(arm),
+        disturbance=nfb.disturbance(sigl))
+    resp = nfb.simulate(loop, 3.0)
+    assert resp.segments == [(0.0, 0.5), (0.5, 1.0), (1.0, 2.0), (2.0, 3.0)]
+    assert resp.solver['max_step'] == pytest.approx(0.1 / 9)
+    # restarting at the discontinuities keeps accuracy: compare with a much
+    # tighter run
+    tight = nfb.simulate(loop, 3.0, rtol=1e-11, atol=1e-13)
+    assert np.allclose(resp.states, tight.states, atol=1e-6)
+
+
+def test_closed_loop_exposes_signals_and_x0():
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm, q0=[0.1, 0.2]),
+                           nfb.ctpd_controller(arm),
+                           disturbance=nfb.constant_disturbance(1.0))
+    for name in ('q[0]', 'qd[1]', 'e[0]', 'r[1]', 'tau[0]', 'tau_d[1]'):
+        assert name in loop.output_labels
+    assert loop.x0.tolist() == [0.1, 0.2, 0.0, 0.0]
+
+
+def test_three_link_loop():
+    arm = nfb.ThreeLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    resp = nfb.simulate(loop, 5.0)
+    assert np.max(np.abs(resp.outputs[[resp.output_labels.index(f'e[{i}]')
+                                       for i in range(3)]][:, -50:])) < 1e-5
+
+
+def test_closed_loop_errors():
+    arm = nfb.TwoLinkArm()
+    plant = nfb.arm_plant(arm)
+    with pytest.raises(ValueError, match='fhat'):
+        nfb.closed_loop(plant, nfb.sinusoid_reference())
+    with pytest.raises(ValueError, match='robust'):
+        nfb.closed_loop(plant, nfb.ctpd_controller(arm),
+                        robust=nfb.robust_term())
+    with pytest.raises(ValueError, match='distinct names'):
+        nfb.closed_loop(plant, nfb.ctpd_controller(arm, name='plant'))
+    with pytest.raises(TypeError, match='plant'):
+        nfb.closed_loop('plant', nfb.ctpd_controller(arm))
+    with pytest.raises(ValueError, match='outputs'):
+        nfb.closed_loop(plant, nfb.ctpd_controller(arm), outputs=['nope'])
+    with pytest.raises(ValueError, match='Lambda'):
+        nfb.closed_loop(plant, nfb.ctpd_controller(arm), Lambda=-1.0)
+    # an estimator whose inputs are not in the loop
+    odd = ct.nlsys(None, lambda t, x, u, p: np.zeros(2), inputs=['w'],
+                   outputs=['fhat[0]', 'fhat[1]'], name='odd')
+    with pytest.raises(ValueError, match='odd.w'):
+        nfb.closed_loop(plant, odd)
+
+
+def test_simulate_errors():
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    with pytest.raises(ValueError, match='T'):
+        nfb.simulate(loop, -1.0)
+    with pytest.raises(ValueError, match='X0'):
+        nfb.simulate(loop, 1.0, X0=[0, 0, 0])
+    with pytest.raises(ValueError, match='U'):
+        nfb.simulate(loop, 1.0, U=[1, 2, 3])
+    with pytest.raises(TypeError, match='sys'):
+        nfb.simulate('loop', 1.0)
