@@ -12,11 +12,11 @@ from .plant import arm_plant
 from .reference import (sinusoid_reference, quintic_reference,
                         function_reference)
 from .error import filtered_error
-from .disturbance import (Constant, Sinusoid, Window, SignalSum,
+from .disturbances import (Constant, Sinusoid, Window, SignalSum,
                           FunctionSignal, disturbance, constant_disturbance)
 from .robust import robust_term
 from .ctpd import ctpd_controller
 from .loops import torque_sum, closed_loop
 
 __version__ = '0.1.0'
-from .simulate import simulate
+from .simulation import simulate

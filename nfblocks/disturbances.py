@@ -76,7 +76,7 @@ class Sinusoid(Signal):
     --------
     >>> import numpy as np
     >>> s = Sinusoid(5.0, 18 * np.pi)      # the paper's 5 sin(18 pi t)
-    >>> round(s.max_step, 6)               # a tenth of the 1/9 s period
+    >>> round(float(s.max_step), 6)        # a tenth of the 1/9 s period
     0.011111
     """
 
@@ -104,7 +104,7 @@ class Window(Signal):
     Examples
     --------
     >>> w = Window(Constant(1.0), 10.0, 20.0)
-    >>> [w(t, 1)[0] for t in (9.9, 10.0, 19.9, 20.0)]
+    >>> [float(w(t, 1)[0]) for t in (9.9, 10.0, 19.9, 20.0)]
     [0.0, 1.0, 1.0, 0.0]
     """
 
