@@ -17,6 +17,12 @@ from .disturbances import (Constant, Sinusoid, Window, SignalSum,
 from .robust import robust_term
 from .ctpd import ctpd_controller
 from .loops import torque_sum, closed_loop
+from .simulation import simulate
+from .regressors import sigmoid, SigmoidTerms
+from .nfn import NFN, nfn_estimator
+from .nn import OneLayerNN, nn_estimator
+from . import scenarios
+from .fmu import fmu_plant, cosimulate
 
 __version__ = '0.1.0'
-from .simulation import simulate
+

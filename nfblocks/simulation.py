@@ -83,7 +83,7 @@ def _evaluator(sys, params, fast):
         if compile_interconnect is not None:
             fs = compile_interconnect(sys, params=params)
             if fs is not None:
-                return fs.rhs, fs.out, 'scheduled'
+                return fs.fast_rhs, fs.fast_out, 'scheduled'
     return sys._rhs, sys._out, 'python-control'
 
 

@@ -1,0 +1,57 @@
+"""The ``nfblocks`` command.
+
+``nfblocks paper [--out DIR]``
+    Run the paper's four scenarios and write results.json, report.md and
+    fig3.png ... fig9.png into DIR (default ./nfblocks-paper).
+``nfblocks fmu build [--out PATH]``
+    Build the bundled two-link-arm FMU (needs fmpy and a C compiler).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ['main']
+
+
+def main(argv=None):
+    """Entry point; returns the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(
+        prog='nfblocks',
+        description='Adaptive neuro-fuzzy robot control (Theodoridis et al., '
+                    'IJRA 2011) as python-control blocks.')
+    parser.add_argument('--version', action='store_true',
+                        help='print the version and exit')
+    sub = parser.add_subparsers(dest='command')
+    p = sub.add_parser('paper', help="reproduce the paper's section 6")
+    p.add_argument('--out', metavar='DIR', default='nfblocks-paper',
+                   help='output directory (default: ./nfblocks-paper)')
+    p.add_argument('--quiet', action='store_true',
+                   help='no progress output')
+    sub.add_parser('fmu', help='the bundled FMU (nfblocks fmu build --help)',
+                   add_help=False)
+    if argv[:1] == ['fmu']:
+        try:
+            from .fmu._cli import main as fmu_main
+        except ImportError as exc:     # pragma: no cover - fmpy missing
+            print(f'nfblocks fmu: {exc}; install nfblocks[fmu]',
+                  file=sys.stderr)
+            return 1
+        return fmu_main(argv[1:])
+    args = parser.parse_args(argv)
+    if args.version:
+        from . import __version__
+        print(__version__)
+        return 0
+    if args.command == 'paper':
+        from .paper import main as paper_main
+        paper_main(args.out, progress=not args.quiet)
+        return 0
+    parser.print_help()
+    return 2
+
+
+if __name__ == '__main__':       # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,345 @@
+"""Reproduce the paper's section 6: every run of SPEC §8, its figures 3–9,
+the MSE tables and a verdict on each claim (``nfblocks paper``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import sys as _sys
+import time as _time
+
+import numpy as np
+
+from . import scenarios as sc
+from .plotting import plot_errors, plot_tracking
+
+__all__ = ['run_all', 'evaluate_claims', 'write_outputs', 'main']
+
+
+def _window_mse(resp, window):
+    return sc.metrics(resp, window)['mse_window']
+
+
+def run_all(progress=True, stream=None, alternatives=True):
+    """Run every controller of every scenario (and the alternative reading
+    of scenario 3).
+
+    Returns
+    -------
+    dict
+        ``{scenario: {controller: run}}`` as :func:`nfblocks.scenarios.run`
+        returns, plus key ``'3-alt'`` for scenario 3 with tau_d = 20 kept.
+    """
+    stream = stream or _sys.stderr
+    out = {}
+    for k in sc.CONTROLLERS:
+        if progress:
+            print(f'scenario {k}: {sc._DESCRIPTIONS[k]}', file=stream)
+        out[k] = sc.run(k, progress=progress)
+    if alternatives:
+        if progress:
+            print('scenario 3, alternative reading: tau_d = 20 kept',
+                  file=stream)
+        out['3-alt'] = sc.run(3, progress=progress, tau_d=20.0)
+    return out
+
+
+def _fmt(values):
+    return '[' + ', '.join(f'{v:.3g}' for v in values) + ']'
+
+
+def _delta(runs, ref_runs, ctrl, ref_ctrl, window):
+    """Window-MSE increase of a run over its event-free reference."""
+    with_ = runs[ctrl]['metrics']['mse_window'] if window is None else \
+        _window_mse(runs[ctrl]['response'], window)
+    without = _window_mse(ref_runs[ref_ctrl]['response'], window)
+    return [a - b for a, b in zip(with_, without)], with_, without
+
+
+def _affected_claim(scenario, runs, ref, window, claim, joint2=True,
+                    ref_keys=('nfn_no_disturbance', 'ctpd_no_disturbance'),
+                    ref_text="scenario 2's undisturbed runs"):
+    d_nfn, nfn_w, nfn_ref = _delta(runs, ref, 'nfn', ref_keys[0], window)
+    d_ct, ct_w, ct_ref = _delta(runs, ref, 'ctpd', ref_keys[1], window)
+    seriously = all(c >= 5 * max(f, 0.0) and c > 0
+                    for c, f in zip(d_ct, d_nfn))
+    mostly2 = d_ct[1] > d_ct[0]
+    holds = seriously and (mostly2 if joint2 else True)
+    below = [a < b for a, b in zip(nfn_w, ct_w)]
+    evidence = (
+        f"window {window[0]:g}-{window[1]:g} s MSE, event vs no event "
+        f"({ref_text}): CT-PD {_fmt(ct_w)} vs "
+        f"{_fmt(ct_ref)} (increase {_fmt(d_ct)}); NFN {_fmt(nfn_w)} vs "
+        f"{_fmt(nfn_ref)} (increase {_fmt(d_nfn)}). Criterion: CT-PD's "
+        f"increase >= 5x the NFN's on both joints"
+        + (" and larger on joint 2 than on joint 1" if joint2 else '')
+        + f": {'met' if seriously else 'not met'}"
+        + (f"; joint 2 vs joint 1: {'met' if mostly2 else 'not met'}"
+           if joint2 else '') + '. In absolute terms the NFN\'s window '
+        f"MSE is below CT-PD's on joint 1: {'yes' if below[0] else 'no'}, "
+        f"joint 2: {'yes' if below[1] else 'no'}.")
+    return {'scenario': scenario, 'claim': claim, 'holds': bool(holds),
+            'evidence': evidence}
+
+
+def evaluate_claims(results):
+    """Each claim of SPEC §8 with a verdict and the numbers behind it.
+
+    Parameters
+    ----------
+    results : dict
+        As returned by :func:`run_all`.
+
+    Returns
+    -------
+    list of dict
+        ``{'scenario', 'claim', 'holds', 'evidence'}``.
+    """
+    claims = []
+    s1 = results[1]
+    nfn, nn = s1['nfn']['metrics']['mse'], s1['nn']['metrics']['mse']
+    claims.append({
+        'scenario': 1,
+        'claim': 'The NFN tracks better than the one-layer NN '
+                 '(lower MSE on both joints).',
+        'holds': bool(all(a < b for a, b in zip(nfn, nn))),
+        'evidence': f"whole-run MSE NFN {_fmt(nfn)} vs NN {_fmt(nn)} "
+                    f"(paper: NFN [0.0843, 0.0274], NN [0.1526, 0.0443])."})
+
+    s2 = results[2]
+    w2 = sc._WINDOWS[2]
+    ct0 = s2['ctpd_no_disturbance']['metrics']
+    nf0 = s2['nfn_no_disturbance']['metrics']
+    claims.append({
+        'scenario': 2,
+        'claim': 'Without the disturbance, CT-PD (exact model) performs '
+                 'better than the NFN.',
+        'holds': bool(all(a < b for a, b in zip(ct0['mse_window'],
+                                                nf0['mse_window']))),
+        'evidence': f"MSE over t >= {w2[0]:g} s (after the start-up "
+                    f"transient): CT-PD {_fmt(ct0['mse_window'])} vs NFN "
+                    f"{_fmt(nf0['mse_window'])}; whole run (start-up "
+                    f"included): CT-PD {_fmt(ct0['mse'])} vs NFN "
+                    f"{_fmt(nf0['mse'])}."})
+    claims.append(_affected_claim(
+        2, s2, s2, w2, 'With tau_d = 20, CT-PD is seriously affected while '
+        'the NFN is only slightly affected.', joint2=False))
+    c100 = s2['ctpd']['metrics']['mse_window']
+    c400 = s2['ctpd_kp400']['metrics']['mse_window']
+    nfw = s2['nfn']['metrics']['mse_window']
+    claims.append({
+        'scenario': 2,
+        'claim': 'With tau_d = 20, Kp = 400 improves CT-PD, but the NFN '
+                 'stays better.',
+        'holds': bool(all(a < b for a, b in zip(c400, c100))
+                      and all(a < b for a, b in zip(nfw, c400))),
+        'evidence': f"MSE over t >= {w2[0]:g} s: CT-PD Kp=100 {_fmt(c100)}, "
+                    f"Kp=400 {_fmt(c400)}, NFN {_fmt(nfw)}."})
+    for k, what in ((3, 'Dropping the load (m2: 1 -> 0.8 kg at 5 s)'),
+                    (4, 'The disturbance 10 + 5 sin(18 pi t) on 10-20 s')):
+        claims.append(_affected_claim(
+            k, results[k], s2, sc._WINDOWS[k],
+            f'{what} seriously affects CT-PD, especially joint 2, and only '
+            f'slightly the NFN.'))
+    if '3-alt' in results:
+        alt = _affected_claim(
+            3, results['3-alt'], s2, sc._WINDOWS[3],
+            'Alternative reading (tau_d = 20 of scenario 2 kept in scenario '
+            '3): the load drop seriously affects CT-PD, especially joint 2, '
+            'and only slightly the NFN.', ref_keys=('nfn', 'ctpd'),
+            ref_text="reference: scenario 2's runs with tau_d = 20 and no "
+                     "load drop")
+        alt['reading'] = 'alternative'
+        claims.append(alt)
+    hop = []
+    for k, runs in results.items():
+        for c, r in runs.items():
+            p = r['metrics'].get('max_abs_projection')
+            if p is not None:
+                hop.append(p)
+    bound = sc.SETTINGS['nfn']['bound']
+    claims.append({
+        'scenario': None,
+        'claim': f'Weight hopping keeps |Xf_i . W_il| below M_fi = {bound:g}.',
+        'holds': bool(max(hop) <= bound * (1 + 1e-6)),
+        'evidence': f"largest |Xf_i . W_il| over all NFN runs: "
+                    f"{max(hop):.4g} (the bound is "
+                    f"{'not reached: hopping never acted' if max(hop) < bound else 'reached: hopping acted'})."})
+    return claims
+
+
+def _results_json(results, claims, seconds):
+    scen, alts = {}, {}
+    for k, runs in results.items():
+        key = str(k)
+        target = scen if isinstance(k, int) else alts
+        target[key] = {}
+        for c, r in runs.items():
+            m = dict(r['metrics'])
+            m['seconds'] = round(r['seconds'], 3)
+            m['nfev'] = r['nfev']
+            if isinstance(k, int) and k in sc.PAPER_MSE and \
+                    c in sc.PAPER_MSE[k]:
+                m['paper_mse'] = sc.PAPER_MSE[k][c]
+            target[key][c] = m
+    settings = dict(sc.SETTINGS)
+    settings['mse_grid'] = (f"uniform, dt = {sc.SETTINGS['dt']} s, "
+                            f"0..{sc.SETTINGS['T']} s")
+    settings['versions'] = _versions()
+    return {'settings': settings, 'scenarios': scen,
+            'alternatives': {'3-alt': 'scenario 3 with the tau_d = 20 of '
+                             'scenario 2 kept', **alts},
+            'claims': claims, 'total_seconds': round(seconds, 2)}
+
+
+def _versions():
+    import control
+    import scipy
+    from . import __version__
+    return {'nfblocks': __version__, 'python': platform.python_version(),
+            'control': control.__version__, 'numpy': np.__version__,
+            'scipy': scipy.__version__}
+
+
+_FIGS = {
+    'fig3': (1, ('nfn', 'nn'), 'tracking', 'Scenario 1: NFN vs one-layer NN '
+             '(no disturbance, v = 0)'),
+    'fig4': (2, ('nfn_no_disturbance', 'ctpd_no_disturbance'), 'tracking',
+             'Scenario 2: NFN vs CT-PD without disturbance'),
+    'fig5': (2, ('nfn', 'ctpd'), 'tracking',
+             'Scenario 2: NFN vs CT-PD with tau_d = 20 N m'),
+    'fig6': (2, ('nfn', 'ctpd'), 'errors',
+             'Scenario 2: tracking errors with tau_d = 20 N m'),
+    'fig7': (2, ('nfn', 'ctpd_kp400'), 'errors',
+             'Scenario 2: tracking errors with tau_d = 20 N m, CT-PD Kp = 400'),
+    'fig8': (3, ('nfn', 'ctpd'), 'errors',
+             'Scenario 3: tracking errors, m2 from 1 to 0.8 kg at t = 5 s'),
+    'fig9': (4, ('nfn', 'ctpd'), 'errors',
+             'Scenario 4: tracking errors, tau_d = 10 + 5 sin(18 pi t) on '
+             '10-20 s'),
+}
+
+_LABELS = {'nfn': 'NFN', 'nn': 'one-layer NN', 'ctpd': 'CT-PD (Kp = 100)',
+           'ctpd_kp400': 'CT-PD (Kp = 400)',
+           'nfn_no_disturbance': 'NFN', 'ctpd_no_disturbance': 'CT-PD'}
+
+
+def write_figures(results, out):
+    """Write fig3.png ... fig9.png (the paper's figures 3-9) into ``out``."""
+    import matplotlib
+    matplotlib.use('Agg', force=False)
+    import matplotlib.pyplot as plt
+    paths = []
+    for fname, (k, ctrls, kind, title) in _FIGS.items():
+        resps = {_LABELS[c]: results[k][c]['response'] for c in ctrls}
+        window = sc._WINDOWS[k] if k in (3, 4) else None
+        if kind == 'tracking':
+            fig = plot_tracking(resps, title, window=window)
+        else:
+            fig = plot_errors(resps, title, window=window)
+        path = os.path.join(out, f'{fname}.png')
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def _report(results, claims, seconds):
+    L = ['# nfblocks: the paper\'s section 6, reproduced', '',
+         'Theodoridis, Boutalis & Christodoulou, "A new adaptive neuro-fuzzy '
+         'controller for trajectory tracking of robot manipulators", IJRA '
+         '26(1), 2011. Generated by `nfblocks paper`.', '',
+         f'Total time: {seconds:.1f} s.', '',
+         '## MSE (rad^2), per joint', '',
+         'Whole run: mean of e_i(t)^2 over the uniform grid 0, 0.01, ..., '
+         '30 s. Window: the same over the event window (scenario 2 and 3: '
+         't >= 5 s; scenario 4: 10 <= t <= 20 s). The paper prints MSE '
+         'values for scenario 1 only.', '',
+         '| scenario | controller | MSE joint 1 | MSE joint 2 | paper joint 1 '
+         '| paper joint 2 | window MSE joint 1 | window MSE joint 2 '
+         '| max abs e (after 5 s) |',
+         '|---|---|---|---|---|---|---|---|---|']
+    for k, runs in results.items():
+        for c, r in runs.items():
+            m = r['metrics']
+            paper = sc.PAPER_MSE.get(k, {}).get(c) if isinstance(k, int) \
+                else None
+            win = m['mse_window'] or ['-', '-']
+            resp = r['response']
+            late = resp.time >= 5.0
+            e = np.vstack([resp.outputs[resp.output_labels.index(f'e[{i}]')]
+                           for i in range(2)])
+            L.append(
+                f"| {k} | {c} | {m['mse'][0]:.4g} | {m['mse'][1]:.4g} | "
+                f"{paper[0] if paper else '-'} | "
+                f"{paper[1] if paper else '-'} | "
+                + ' | '.join(f'{v:.3g}' if not isinstance(v, str) else v
+                             for v in win)
+                + f" | {_fmt(np.abs(e[:, late]).max(axis=1))} |")
+    L += ['', '## Claims', '']
+    for c in claims:
+        verdict = 'holds' if c['holds'] else 'does not hold'
+        where = f"Scenario {c['scenario']}" if c['scenario'] else 'All runs'
+        tag = ' (alternative reading)' if c.get('reading') else ''
+        L.append(f"- **{where}{tag}: {c['claim']}** — *{verdict}*. "
+                 f"{c['evidence']}")
+    L += ['', '## Readings used', '',
+          'Beyond what the paper states (see `nfblocks.scenarios` and '
+          'SPEC.md for each):', '']
+    doc = sc.__doc__.split('Readings (beyond the paper; SPEC §7 unless '
+                           'marked *ours*):')[1]
+    L += [doc.strip(), '']
+    L += ['Also: the plant is `ddq = M^-1 (tau - N - tau_d)` (the sign '
+          'printed in the paper is a typo); the robustifying term adds '
+          '`300 e` to tau (restoring sign); the NFN output-partition centres '
+          'are Xf_1 = [-35, -15, 30, 75, 100], Xf_2 = [10, 20, 75, 110, 170] '
+          '(the only increasing ordering of the garbled rows).', '',
+          '## Why our MSE values are lower than the paper\'s', '',
+          'The paper\'s scenario-1 MSE values (0.0843 / 0.0274 for the NFN) '
+          'are one to three orders of magnitude above ours. Its initial '
+          'state, solver and MSE grid are not stated; with q(0) = 0 the '
+          'whole-run MSE is dominated by the start-up transient of joint 2 '
+          '(e2(0) = 1 rad). The ordering of the controllers, which is what '
+          'the claims are about, does not depend on these details.', '',
+          '## Figures', '']
+    for fname, (_, _, _, title) in _FIGS.items():
+        L.append(f'- `{fname}.png`: {title}')
+    L.append('')
+    return '\n'.join(L)
+
+
+def write_outputs(results, out, seconds, figures=True):
+    """Write results.json, report.md and the figures into ``out``."""
+    os.makedirs(out, exist_ok=True)
+    claims = evaluate_claims(results)
+    data = _results_json(results, claims, seconds)
+    with open(os.path.join(out, 'results.json'), 'w') as f:
+        json.dump(data, f, indent=2, allow_nan=False,
+                  default=lambda o: o.tolist() if hasattr(o, 'tolist')
+                  else str(o))
+    with open(os.path.join(out, 'report.md'), 'w') as f:
+        f.write(_report(results, claims, seconds))
+    paths = write_figures(results, out) if figures else []
+    return data, paths
+
+
+def main(out='nfblocks-paper', progress=True, stream=None):
+    """Run the paper's scenarios and write the outputs (the CLI's job)."""
+    stream = stream or _sys.stderr
+    t0 = _time.perf_counter()
+    results = run_all(progress=progress, stream=stream)
+    seconds = _time.perf_counter() - t0
+    data, paths = write_outputs(results, out, seconds)
+    total = _time.perf_counter() - t0
+    print(f'wrote {os.path.join(out, "results.json")}, '
+          f'{os.path.join(out, "report.md")} and {len(paths)} figures',
+          file=stream)
+    for c in data['claims']:
+        mark = 'holds' if c['holds'] else 'DOES NOT HOLD'
+        print(f"  scenario {c['scenario']}: {mark}: {c['claim']}",
+              file=stream)
+    print(f'total time {total:.1f} s', file=stream)
+    return data

@@ -1,0 +1,331 @@
+"""The paper's four simulation scenarios (section 6; SPEC §7–8) as data.
+
+>>> import nfblocks.scenarios as sc
+>>> s = sc.build(1, 'nfn')
+>>> s.system.nstates, s.T, s.timepts[:3].tolist()
+(104, 30.0, [0.0, 0.01, 0.02])
+>>> sorted(sc.CONTROLLERS[2])
+['ctpd', 'ctpd_kp400', 'ctpd_no_disturbance', 'nfn', 'nfn_no_disturbance']
+
+Settings fixed by the paper (section 6): a1 = a2 = 1 m, m1 = m2 = 1 kg,
+no friction, q_d = [sin t, cos t], Kv = diag{20, 20}, Lambda = diag{5, 5},
+NFN with m = 5 output partitions (centres of SPEC §4), first-order sigmoid
+terms (a, beta, gamma) = (0.5, 0.4, 0.3), Df = diag{1.8, 1.5}; one-layer NN
+with (0.6, 0.5, 0.4) and F = 50; CT-PD Kp = 100 (also 400), Kv = 20;
+v(t) = 300 e in scenarios 2–4 (restoring sign, SPEC §3).
+
+Readings (beyond the paper; SPEC §7 unless marked *ours*):
+
+* initial state q(0) = dq(0) = 0, all weights zero, horizon 30 s, MSE the
+  mean of e_i(t)^2 over the uniform output grid ``0, 0.01, ..., 30`` s;
+* *ours*: the robustifying term ``v = 300 e`` of section 6.2 is kept for the
+  NFN in scenarios 3 and 4 (the paper says the NFN "was the same as in the
+  previous experiments" and adds v in 6.2; nothing says it was removed);
+* *ours*: weight hopping is on, with ``M_fi = 2000`` N m and ``kappa = 10``
+  on both joints (the paper gives no values; kappa is above the
+  ``kappa_min`` that makes the bound forward invariant, 2.7 and 7.1).
+  Under the ideal law the runs reach ``max |Xf_i W_il|`` of about 1140, so
+  the bound is not reached and the runs are those of the ideal law (24);
+  the report prints the largest value of each run.  A bound below that
+  (e.g. 1000) makes hopping act and changes the MSE by a few per cent;
+* *ours*: scenario 4's disturbance ``10 + 5 sin(18 pi t)`` acts on both
+  joints, as scenario 2's constant 20 does ("in both cases" read as both
+  joints);
+* the event windows for the window MSE are scenario 2: t >= 5 s, scenario
+  3: t >= 5 s, scenario 4: 10 <= t <= 20 s (SPEC §8); scenario 1 has none.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .arm import TwoLinkArm
+from .ctpd import ctpd_controller
+from .disturbances import Constant, Sinusoid, Window, disturbance
+from .loops import closed_loop
+from .nfn import nfn_estimator
+from .nn import nn_estimator
+from .plant import arm_plant
+from .robust import robust_term
+from .simulation import simulate
+
+__all__ = ['CONTROLLERS', 'PAPER_MSE', 'SETTINGS', 'Scenario', 'build',
+           'run', 'metrics']
+
+#: The controller runs of each scenario (SPEC §8), in report order.
+CONTROLLERS = {
+    1: ('nfn', 'nn'),
+    2: ('nfn', 'ctpd', 'ctpd_kp400', 'nfn_no_disturbance',
+        'ctpd_no_disturbance'),
+    3: ('nfn', 'ctpd'),
+    4: ('nfn', 'ctpd'),
+}
+
+#: MSE values printed in the paper (section 6.1); the other scenarios give
+#: figures only.
+PAPER_MSE = {1: {'nfn': [0.0843, 0.0274], 'nn': [0.1526, 0.0443]}}
+
+#: The settings of section 6 and our readings, as used by :func:`build`.
+SETTINGS = {
+    'arm': {'m1': 1.0, 'm2': 1.0, 'a1': 1.0, 'a2': 1.0, 'g': 9.8},
+    'reference': 'q_d = [sin t, cos t]',
+    'Kv': 20.0,
+    'Lambda': 5.0,
+    'nfn': {'centres': [[-35.0, -15.0, 30.0, 75.0, 100.0],
+                        [10.0, 20.0, 75.0, 110.0, 170.0]],
+            'Df': [1.8, 1.5], 'sigmoid': [0.5, 0.4, 0.3],
+            'terms': 'first order (Lf = 10)',
+            'modification': 'hopping', 'bound': 2000.0, 'kappa': 10.0},
+    'nn': {'F': 50.0, 'sigmoid': [0.6, 0.5, 0.4]},
+    'ctpd': {'Kp': 100.0, 'Kp_high': 400.0, 'Kv': 20.0},
+    'robust_gain': 300.0,
+    'disturbance': {'2': 'tau_d = 20 on both joints',
+                    '3': 'none; m2: 1 -> 0.8 kg at t = 5 s',
+                    '4': 'tau_d = 10 + 5 sin(18 pi t), 10 <= t < 20 s, '
+                         'both joints'},
+    'initial_state': 'q = dq = 0, weights zero',
+    'T': 30.0,
+    'dt': 0.01,
+    'windows': {'1': None, '2': [5.0, 30.0], '3': [5.0, 30.0],
+                '4': [10.0, 20.0]},
+    'solver': 'RK45, rtol 1e-7, atol 1e-9, restarts at breakpoints, '
+              'max_step = 1/90 s in scenario 4',
+}
+
+_WINDOWS = {1: None, 2: (5.0, 30.0), 3: (5.0, 30.0), 4: (10.0, 20.0)}
+
+_DESCRIPTIONS = {
+    1: 'no disturbance, v = 0: NFN vs one-layer NN',
+    2: 'tau_d = 20 on both joints; NFN with v = 300 e vs CT-PD',
+    3: 'load dropped: m2 from 1 to 0.8 kg at t = 5 s; NFN vs CT-PD',
+    4: 'tau_d = 10 + 5 sin(18 pi t) for 10 <= t <= 20 s; NFN vs CT-PD',
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One controller run of one scenario, ready to simulate.
+
+    Attributes
+    ----------
+    scenario : int
+    controller : str
+    system : control.InterconnectedSystem
+        The closed loop.
+    T : float
+        Horizon (s).
+    X0 : ndarray
+        Initial state.
+    timepts : ndarray
+        Output grid (s), the grid the MSE is taken over.
+    U : float
+        External input (the loops without a disturbance block take tau_d as
+        input; it is zero).
+    window : (float, float) or None
+        The event window of the window MSE.
+    description : str
+    """
+
+    scenario: int
+    controller: str
+    system: object
+    T: float
+    X0: np.ndarray
+    timepts: np.ndarray
+    U: float = 0.0
+    window: tuple | None = None
+    description: str = ''
+    extra: dict = field(default_factory=dict)
+
+    def simulate(self, **kwargs):
+        """Run :func:`nfblocks.simulate` on this scenario."""
+        return simulate(self.system, self.timepts, self.X0, self.U, **kwargs)
+
+
+def _nfn(name='nfn'):
+    p = SETTINGS['nfn']
+    return nfn_estimator(p['centres'], p['Df'], sigmoid=tuple(p['sigmoid']),
+                         modification=p['modification'], bound=p['bound'],
+                         kappa=p['kappa'], name=name)
+
+
+def _nn(name='nn'):
+    p = SETTINGS['nn']
+    return nn_estimator(2, p['F'], sigmoid=tuple(p['sigmoid']), name=name)
+
+
+def build(scenario, controller, *, T=None, dt=None, tau_d=None,
+          arm=None):
+    """Build one controller run of one of the paper's scenarios.
+
+    Parameters
+    ----------
+    scenario : int
+        1, 2, 3 or 4 (section 6.1–6.4).
+    controller : str
+        One of ``CONTROLLERS[scenario]``.
+    T, dt : float, optional
+        Horizon and output grid spacing (default 30 s and 0.01 s).
+    tau_d : float, optional
+        Scenario 3 only: a constant disturbance kept on both joints, for
+        the alternative reading of SPEC §8 (default none).
+    arm : TwoLinkArm, optional
+        The true arm (default the paper's).
+
+    Returns
+    -------
+    Scenario
+
+    Examples
+    --------
+    >>> s = build(2, 'ctpd_kp400')
+    >>> s.system.nstates, s.window
+    (4, (5.0, 30.0))
+    """
+    if scenario not in CONTROLLERS:
+        raise ValueError(
+            f"scenario must be one of {sorted(CONTROLLERS)}, got "
+            f"{scenario!r}")
+    if controller not in CONTROLLERS[scenario]:
+        raise ValueError(
+            f"controller for scenario {scenario} must be one of "
+            f"{list(CONTROLLERS[scenario])}, got {controller!r}")
+    if tau_d is not None and scenario != 3:
+        raise ValueError("tau_d applies to scenario 3 only")
+    T = float(SETTINGS['T'] if T is None else T)
+    dt = float(SETTINGS['dt'] if dt is None else dt)
+    if not (T > 0 and dt > 0):
+        raise ValueError(f"T and dt must be > 0, got T={T}, dt={dt}")
+    arm = TwoLinkArm(**SETTINGS['arm']) if arm is None else arm
+    nominal = TwoLinkArm(**SETTINGS['arm'])
+    schedule = [(5.0, arm.replace(m2=0.8))] if scenario == 3 else None
+    plant = arm_plant(arm, schedule=schedule)
+
+    dist = None
+    if scenario == 2 and not controller.endswith('no_disturbance'):
+        dist = disturbance(Constant(20.0))
+    elif scenario == 3 and tau_d is not None:
+        dist = disturbance(Constant(float(tau_d)))
+    elif scenario == 4:
+        dist = disturbance(Window(Constant(10.0) + Sinusoid(5.0, 18 * math.pi),
+                                  10.0, 20.0))
+    kind = controller.split('_')[0]
+    Kv, Lam = SETTINGS['Kv'], SETTINGS['Lambda']
+    if kind == 'nfn':
+        robust = None if scenario == 1 else robust_term(
+            'linear', SETTINGS['robust_gain'])
+        system = closed_loop(plant, _nfn(), disturbance=dist, robust=robust,
+                             Kv=Kv, Lambda=Lam,
+                             name=f'scenario{scenario}_{controller}')
+    elif kind == 'nn':
+        system = closed_loop(plant, _nn(), disturbance=dist, Kv=Kv,
+                             Lambda=Lam,
+                             name=f'scenario{scenario}_{controller}')
+    else:
+        p = SETTINGS['ctpd']
+        Kp = p['Kp_high'] if controller == 'ctpd_kp400' else p['Kp']
+        system = closed_loop(plant, ctpd_controller(nominal, Kp, p['Kv']),
+                             disturbance=dist, Lambda=Lam,
+                             name=f'scenario{scenario}_{controller}')
+    n = int(round(T / dt))
+    timepts = np.linspace(0.0, n * dt, n + 1)
+    window = _WINDOWS[scenario]
+    if window is not None:
+        window = (window[0], min(window[1], T))
+    return Scenario(scenario, controller, system, T, system.x0.copy(),
+                    timepts, 0.0, window, _DESCRIPTIONS[scenario],
+                    {'tau_d': tau_d})
+
+
+def _signal(resp, base):
+    labels = resp.output_labels
+    idx = [i for i, s in enumerate(labels) if s.startswith(base + '[')]
+    return resp.outputs[idx]
+
+
+def metrics(resp, window=None):
+    """MSE and other figures of a run.
+
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+        With outputs ``e[i]`` and ``tau[i]`` (and optionally states
+        ``W[...]`` of an NFN, for the largest ``|Xf_i W_il|``).
+    window : (float, float), optional
+        Event window for ``mse_window``.
+
+    Returns
+    -------
+    dict
+        ``mse`` (per joint, over the whole grid), ``mse_window`` (or None),
+        ``max_abs_e``, ``rms_tau``.
+
+    Examples
+    --------
+    >>> import numpy as np, control as ct
+    >>> t = np.linspace(0, 1, 5)
+    >>> resp = ct.TimeResponseData(t, np.vstack([t, 2 * t, 0 * t, t]),
+    ...     output_labels=['e[0]', 'e[1]', 'tau[0]', 'tau[1]'], issiso=False)
+    >>> m = metrics(resp, (0.5, 1.0))    # e[0] = t at t = 0.5, 0.75, 1
+    >>> m['mse_window'] == [(0.25 + 0.5625 + 1) / 3, 4 * (0.25 + 0.5625 + 1) / 3]
+    True
+    """
+    e = _signal(resp, 'e')
+    tau = _signal(resp, 'tau')
+    t = resp.time
+    out = {
+        'mse': np.mean(e ** 2, axis=1).tolist(),
+        'mse_window': None,
+        'max_abs_e': np.max(np.abs(e), axis=1).tolist(),
+        'rms_tau': np.sqrt(np.mean(tau ** 2, axis=1)).tolist(),
+    }
+    if window is not None:
+        sel = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
+        out['mse_window'] = np.mean(e[:, sel] ** 2, axis=1).tolist()
+    return out
+
+
+def run(scenario, controllers=None, *, progress=True, **build_kwargs):
+    """Run the controllers of one scenario.
+
+    Parameters
+    ----------
+    scenario : int
+    controllers : sequence of str, optional
+        Default all of ``CONTROLLERS[scenario]``.
+    progress : bool, optional
+        Print progress to stderr.
+    **build_kwargs
+        Passed to :func:`build` (``T``, ``dt``, ``tau_d``, ``arm``).
+
+    Returns
+    -------
+    dict
+        ``{controller: {'scenario': Scenario, 'response': TimeResponseData,
+        'metrics': dict, 'seconds': float}}``.
+    """
+    controllers = CONTROLLERS.get(scenario, ()) if controllers is None \
+        else controllers
+    results = {}
+    for c in controllers:
+        sc = build(scenario, c, **build_kwargs)
+        t0 = _time.perf_counter()
+        resp = sc.simulate(
+            progress=f'scenario {scenario} {c:<20}' if progress else False)
+        seconds = _time.perf_counter() - t0
+        m = metrics(resp, sc.window)
+        est = [s for s in sc.system.syslist if hasattr(s, 'model')
+               and hasattr(s.model, 'projections')]
+        if est:
+            start = sc.system.state_offset[sc.system.syslist.index(est[0])]
+            W = resp.states[start:start + est[0].nstates]
+            proj = np.array([np.abs(est[0].model.projections(w)).max()
+                             for w in W.T])
+            m['max_abs_projection'] = float(proj.max())
+        results[c] = {'scenario': sc, 'response': resp, 'metrics': m,
+                      'seconds': seconds, 'nfev': getattr(resp, 'nfev', None)}
+    return results
