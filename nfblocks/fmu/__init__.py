@@ -1,0 +1,21 @@
+"""FMU co-simulation: the plant as an FMI 2.0 FMU (issue 5).
+
+* :func:`bundled_arm_fmu` / :func:`build_arm_fmu` -- the two-link arm of
+  SPEC §1 as an FMU (Model Exchange and Co-Simulation), compiled from the C
+  source in ``nfblocks/fmu/sources/`` with the system C compiler.
+* :func:`fmu_plant` -- a Model Exchange FMU as a continuous python-control
+  block, to drop into :func:`nfblocks.closed_loop`.
+* :func:`cosimulate` -- a fixed-step co-simulation master for Co-Simulation
+  FMUs in a loop of python-control blocks.
+"""
+
+from ._build import BuildError, build_arm_fmu, bundled_arm_fmu, cache_dir
+from ._fmi import FMUError
+from ._names import BUNDLED_MAPPING
+from ._plant import fmu_plant
+from ._cosim import cosimulate, Cosimulation, replace_subsystem
+from ._cli import main
+
+__all__ = ['bundled_arm_fmu', 'build_arm_fmu', 'fmu_plant', 'cosimulate', 'Cosimulation',
+           'replace_subsystem',
+           'FMUError', 'BuildError', 'BUNDLED_MAPPING', 'cache_dir', 'main']

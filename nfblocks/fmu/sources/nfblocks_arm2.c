@@ -1,0 +1,528 @@
+/*
+ * nfblocks_arm2 -- planar two-link elbow arm of Theodoridis et al. (IJRA 2011),
+ * section 6 (Lewis, Abdallah & Dawson 1993), as an FMI 2.0 FMU with both the
+ * Model Exchange and the Co-Simulation interface in one shared library.
+ *
+ *   tau = M(q) ddq + Vm(q, dq) dq + G(q) + tau_d       (no friction)
+ *   ddq = M(q)^-1 (tau - N(q, dq) - tau_d),   N = Vm dq + G
+ *
+ *   M11 = (m1+m2) a1^2 + m2 a2^2 + 2 m2 a1 a2 cos q2
+ *   M12 = m2 a2^2 + m2 a1 a2 cos q2,   M22 = m2 a2^2
+ *   N1  = -m2 a1 a2 (2 dq1 dq2 + dq2^2) sin q2 + (m1+m2) g a1 cos q1 + m2 g a2 cos(q1+q2)
+ *   N2  =  m2 a1 a2 dq1^2 sin q2 + m2 g a2 cos(q1+q2)
+ *
+ * States q1, q2, dq1, dq2 (also the outputs); inputs tau1, tau2, tau_d1, tau_d2;
+ * parameters m1, m2, a1, a2, g (fixed: set before initialization) and h_max.
+ *
+ * Co-Simulation: fmi2DoStep(t, H) integrates with the classical fixed-step
+ * fourth-order Runge-Kutta method, the inputs held constant over the step
+ * (zero-order hold; no input derivatives), using n = ceil(H / h_max) equal
+ * internal steps of length h = H / n <= min(H, h_max).  h_max is a parameter
+ * (default 1e-3 s).  A non-finite input makes doStep return fmi2Error; a state
+ * that becomes non-finite makes it return fmi2Discard (the state is left at
+ * the start of the step).
+ *
+ * Model Exchange: no event indicators, no time events, completedIntegratorStep
+ * not needed.  Derivatives and outputs are computed from the current time,
+ * states, inputs and parameters on every call (no cached results).
+ *
+ * The value references below must match modelDescription.xml
+ * (tests/test_fmu.py checks it).
+ */
+
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+#define MODEL_IDENTIFIER_STRING "nfblocks_arm2"
+#define MODEL_GUID "{5f0c2a8e-7b1d-4e3a-9c6f-2d8b4a1e0c73}"
+
+/* value references */
+enum {
+    VR_Q1 = 0, VR_Q2, VR_DQ1, VR_DQ2,            /* states and outputs   */
+    VR_DER_Q1, VR_DER_Q2, VR_DER_DQ1, VR_DER_DQ2,/* state derivatives    */
+    VR_TAU1, VR_TAU2, VR_TAUD1, VR_TAUD2,        /* inputs               */
+    VR_M1, VR_M2, VR_A1, VR_A2, VR_G,            /* parameters           */
+    VR_HMAX,                                     /* CS internal step bound */
+    N_VR
+};
+
+#define N_STATES 4
+
+typedef enum {
+    MODE_INSTANTIATED, MODE_INIT, MODE_EVENT, MODE_CONTINUOUS,
+    MODE_STEP_COMPLETE, MODE_TERMINATED, MODE_ERROR
+} Mode;
+
+typedef struct {
+    fmi2Real r[N_VR];   /* values by value reference (derivatives unused) */
+    fmi2Real time;
+    fmi2Type type;
+    Mode mode;
+    fmi2Boolean loggingOn;
+    fmi2String instanceName;  /* owned copy */
+    const fmi2CallbackFunctions *cb;
+} Instance;
+
+static const fmi2Real START[N_VR] = {
+    0.0, 0.0, 0.0, 0.0,
+    0.0, 0.0, 0.0, 0.0,
+    0.0, 0.0, 0.0, 0.0,
+    1.0, 1.0, 1.0, 1.0, 9.8,
+    1e-3
+};
+
+static void logmsg(Instance *c, fmi2Status status, const char *category, const char *msg)
+{
+    if (c == NULL || c->cb == NULL || c->cb->logger == NULL) return;
+    if (status == fmi2OK && !c->loggingOn) return;
+    c->cb->logger(c->cb->componentEnvironment, c->instanceName, status, category, "%s", msg);
+}
+
+static fmi2Status fail(Instance *c, const char *msg)
+{
+    logmsg(c, fmi2Error, "logStatusError", msg);
+    return fmi2Error;
+}
+
+static void reset_values(Instance *c)
+{
+    memcpy(c->r, START, sizeof(START));
+    c->time = 0.0;
+}
+
+/* right-hand side: x = (q1, q2, dq1, dq2), p = value array (params, inputs) */
+static void rhs(const fmi2Real *p, const fmi2Real *x, fmi2Real *dx)
+{
+    const fmi2Real m1 = p[VR_M1], m2 = p[VR_M2], a1 = p[VR_A1], a2 = p[VR_A2], g = p[VR_G];
+    const fmi2Real q1 = x[0], q2 = x[1], dq1 = x[2], dq2 = x[3];
+    const fmi2Real c2 = cos(q2), s2 = sin(q2), c1 = cos(q1), c12 = cos(q1 + q2);
+    const fmi2Real h = m2 * a1 * a2;
+    const fmi2Real M11 = (m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2.0 * h * c2;
+    const fmi2Real M12 = m2 * a2 * a2 + h * c2;
+    const fmi2Real M22 = m2 * a2 * a2;
+    const fmi2Real N1 = -h * (2.0 * dq1 * dq2 + dq2 * dq2) * s2
+                        + (m1 + m2) * g * a1 * c1 + m2 * g * a2 * c12;
+    const fmi2Real N2 = h * dq1 * dq1 * s2 + m2 * g * a2 * c12;
+    const fmi2Real b1 = p[VR_TAU1] - N1 - p[VR_TAUD1];
+    const fmi2Real b2 = p[VR_TAU2] - N2 - p[VR_TAUD2];
+    const fmi2Real det = M11 * M22 - M12 * M12;
+    dx[0] = dq1;
+    dx[1] = dq2;
+    dx[2] = (M22 * b1 - M12 * b2) / det;
+    dx[3] = (M11 * b2 - M12 * b1) / det;
+}
+
+static fmi2Status check_parameters(Instance *c)
+{
+    const fmi2Real *p = c->r;
+    if (!(p[VR_M1] > 0.0)) return fail(c, "parameter m1 must be > 0");
+    if (!(p[VR_M2] > 0.0)) return fail(c, "parameter m2 must be > 0");
+    if (!(p[VR_A1] > 0.0)) return fail(c, "parameter a1 must be > 0");
+    if (!(p[VR_A2] > 0.0)) return fail(c, "parameter a2 must be > 0");
+    if (!isfinite(p[VR_G])) return fail(c, "parameter g must be finite");
+    if (!(p[VR_HMAX] > 0.0) || !isfinite(p[VR_HMAX])) return fail(c, "parameter h_max must be > 0");
+    return fmi2OK;
+}
+
+/* ---------------------------------------------------------------- common */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn,
+                               size_t nCategories, const fmi2String categories[])
+{
+    Instance *c = (Instance *)comp;
+    (void)nCategories; (void)categories;
+    if (c == NULL) return fmi2Error;
+    c->loggingOn = loggingOn;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    Instance *c;
+    size_t len;
+    char *name;
+    (void)fmuResourceLocation; (void)visible;
+    if (functions == NULL || functions->allocateMemory == NULL || functions->freeMemory == NULL)
+        return NULL;
+    if (instanceName == NULL) instanceName = "";
+    if (fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        if (functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
+                              "logStatusError", "GUID mismatch: expected %s", MODEL_GUID);
+        return NULL;
+    }
+    if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) return NULL;
+    c = (Instance *)functions->allocateMemory(1, sizeof(Instance));
+    if (c == NULL) return NULL;
+    len = strlen(instanceName);
+    name = (char *)functions->allocateMemory(len + 1, 1);
+    if (name == NULL) { functions->freeMemory(c); return NULL; }
+    memcpy(name, instanceName, len + 1);
+    c->instanceName = name;
+    c->cb = functions;
+    c->type = fmuType;
+    c->loggingOn = loggingOn;
+    c->mode = MODE_INSTANTIATED;
+    reset_values(c);
+    return (fmi2Component)c;
+}
+
+void fmi2FreeInstance(fmi2Component comp)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return;
+    c->cb->freeMemory((void *)c->instanceName);
+    c->cb->freeMemory(c);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    Instance *c = (Instance *)comp;
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    if (c == NULL) return fmi2Error;
+    if (c->mode != MODE_INSTANTIATED) return fail(c, "fmi2SetupExperiment: not in instantiated mode");
+    c->time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    if (c->mode != MODE_INSTANTIATED) return fail(c, "fmi2EnterInitializationMode: not in instantiated mode");
+    c->mode = MODE_INIT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
+{
+    Instance *c = (Instance *)comp;
+    fmi2Status s;
+    if (c == NULL) return fmi2Error;
+    if (c->mode != MODE_INIT) return fail(c, "fmi2ExitInitializationMode: not in initialization mode");
+    s = check_parameters(c);
+    if (s != fmi2OK) { c->mode = MODE_ERROR; return s; }
+    c->mode = (c->type == fmi2ModelExchange) ? MODE_EVENT : MODE_STEP_COMPLETE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    c->mode = MODE_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    reset_values(c);
+    c->mode = MODE_INSTANTIATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
+    Instance *c = (Instance *)comp;
+    fmi2Real dx[N_STATES];
+    int have_dx = 0;
+    size_t i;
+    if (c == NULL) return fmi2Error;
+    if (nvr > 0 && (vr == NULL || value == NULL)) return fail(c, "fmi2GetReal: NULL argument");
+    for (i = 0; i < nvr; i++) {
+        fmi2ValueReference k = vr[i];
+        if (k >= N_VR) return fail(c, "fmi2GetReal: unknown value reference");
+        if (k >= VR_DER_Q1 && k <= VR_DER_DQ2) {
+            if (!have_dx) { rhs(c->r, c->r, dx); have_dx = 1; }
+            value[i] = dx[k - VR_DER_Q1];
+        } else {
+            value[i] = c->r[k];
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
+{
+    Instance *c = (Instance *)comp;
+    size_t i;
+    if (c == NULL) return fmi2Error;
+    if (nvr > 0 && (vr == NULL || value == NULL)) return fail(c, "fmi2SetReal: NULL argument");
+    for (i = 0; i < nvr; i++) {
+        fmi2ValueReference k = vr[i];
+        if (k >= N_VR) return fail(c, "fmi2SetReal: unknown value reference");
+        if (k >= VR_DER_Q1 && k <= VR_DER_DQ2)
+            return fail(c, "fmi2SetReal: state derivatives cannot be set");
+        if (k >= VR_M1 && c->mode != MODE_INSTANTIATED && c->mode != MODE_INIT)
+            return fail(c, "fmi2SetReal: parameters are fixed after initialization");
+        if (k <= VR_DQ2 && c->mode != MODE_INSTANTIATED && c->mode != MODE_INIT)
+            return fail(c, "fmi2SetReal: states can only be set before initialization "
+                           "(Model Exchange: use fmi2SetContinuousStates)");
+        c->r[k] = value[i];
+    }
+    return fmi2OK;
+}
+
+static fmi2Status no_such(Instance *c, size_t nvr, const char *what)
+{
+    if (c == NULL) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    return fail(c, what);
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
+{ (void)vr; (void)value; return no_such((Instance *)c, nvr, "fmi2GetInteger: the model has no Integer variables"); }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+{ (void)vr; (void)value; return no_such((Instance *)c, nvr, "fmi2GetBoolean: the model has no Boolean variables"); }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
+{ (void)vr; (void)value; return no_such((Instance *)c, nvr, "fmi2GetString: the model has no String variables"); }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
+{ (void)vr; (void)value; return no_such((Instance *)c, nvr, "fmi2SetInteger: the model has no Integer variables"); }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[])
+{ (void)vr; (void)value; return no_such((Instance *)c, nvr, "fmi2SetBoolean: the model has no Boolean variables"); }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
+{ (void)vr; (void)value; return no_such((Instance *)c, nvr, "fmi2SetString: the model has no String variables"); }
+
+/* FMU state: a copy of the instance values (canGetAndSetFMUstate="true") */
+typedef struct { fmi2Real r[N_VR]; fmi2Real time; Mode mode; } Snapshot;
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *state)
+{
+    Instance *c = (Instance *)comp;
+    Snapshot *s;
+    if (c == NULL || state == NULL) return fmi2Error;
+    s = (Snapshot *)*state;
+    if (s == NULL) {
+        s = (Snapshot *)c->cb->allocateMemory(1, sizeof(Snapshot));
+        if (s == NULL) return fail(c, "fmi2GetFMUstate: out of memory");
+        *state = (fmi2FMUstate)s;
+    }
+    memcpy(s->r, c->r, sizeof(c->r));
+    s->time = c->time;
+    s->mode = c->mode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate state)
+{
+    Instance *c = (Instance *)comp;
+    const Snapshot *s = (const Snapshot *)state;
+    if (c == NULL) return fmi2Error;
+    if (s == NULL) return fail(c, "fmi2SetFMUstate: NULL state");
+    memcpy(c->r, s->r, sizeof(c->r));
+    c->time = s->time;
+    c->mode = s->mode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *state)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL || state == NULL) return fmi2Error;
+    if (*state != NULL) c->cb->freeMemory(*state);
+    *state = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size)
+{ (void)s; (void)size; return fail((Instance *)c, "fmi2SerializedFMUstateSize: not supported"); }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n)
+{ (void)s; (void)b; (void)n; return fail((Instance *)c, "fmi2SerializeFMUstate: not supported"); }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
+{ (void)s; (void)b; (void)n; return fail((Instance *)c, "fmi2DeSerializeFMUstate: not supported"); }
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vu[], size_t nu,
+                                        const fmi2ValueReference vk[], size_t nk,
+                                        const fmi2Real dvk[], fmi2Real dvu[])
+{
+    (void)vu; (void)nu; (void)vk; (void)nk; (void)dvk; (void)dvu;
+    return fail((Instance *)c, "fmi2GetDirectionalDerivative: not provided");
+}
+
+/* --------------------------------------------------------- Model Exchange */
+
+fmi2Status fmi2EnterEventMode(fmi2Component comp)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    c->mode = MODE_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL || info == NULL) return fmi2Error;
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    c->mode = MODE_CONTINUOUS;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetPrior,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation)
+{
+    (void)noSetPrior;
+    if (comp == NULL) return fmi2Error;
+    if (enterEventMode) *enterEventMode = fmi2False;
+    if (terminateSimulation) *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    c->time = time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component comp, const fmi2Real x[], size_t nx)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    if (nx != N_STATES || x == NULL) return fail(c, "fmi2SetContinuousStates: expected 4 states");
+    memcpy(&c->r[VR_Q1], x, N_STATES * sizeof(fmi2Real));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real dx[], size_t nx)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    if (nx != N_STATES || dx == NULL) return fail(c, "fmi2GetDerivatives: expected 4 states");
+    rhs(c->r, &c->r[VR_Q1], dx);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component comp, fmi2Real z[], size_t ni)
+{
+    (void)z;
+    if (comp == NULL) return fmi2Error;
+    if (ni != 0) return fail((Instance *)comp, "fmi2GetEventIndicators: the model has no event indicators");
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component comp, fmi2Real x[], size_t nx)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL) return fmi2Error;
+    if (nx != N_STATES || x == NULL) return fail(c, "fmi2GetContinuousStates: expected 4 states");
+    memcpy(x, &c->r[VR_Q1], N_STATES * sizeof(fmi2Real));
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component comp, fmi2Real x_nominal[], size_t nx)
+{
+    size_t i;
+    if (comp == NULL) return fmi2Error;
+    if (nx != N_STATES || x_nominal == NULL)
+        return fail((Instance *)comp, "fmi2GetNominalsOfContinuousStates: expected 4 states");
+    for (i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------ Co-Simulation */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[])
+{
+    (void)vr; (void)order; (void)value;
+    return no_such((Instance *)c, nvr, "fmi2SetRealInputDerivatives: canInterpolateInputs is false");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[])
+{
+    (void)vr; (void)order; (void)value;
+    return no_such((Instance *)c, nvr, "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0");
+}
+
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real H, fmi2Boolean noSetPrior)
+{
+    Instance *c = (Instance *)comp;
+    fmi2Real x[N_STATES], k1[N_STATES], k2[N_STATES], k3[N_STATES], k4[N_STATES], y[N_STATES];
+    fmi2Real h, ratio;
+    long n, s;
+    int j;
+    (void)noSetPrior;
+    if (c == NULL) return fmi2Error;
+    if (c->type != fmi2CoSimulation) return fail(c, "fmi2DoStep: instance is not a Co-Simulation instance");
+    if (c->mode != MODE_STEP_COMPLETE) return fail(c, "fmi2DoStep: not in step-complete mode");
+    if (!(H > 0.0) || !isfinite(H)) return fail(c, "fmi2DoStep: communication step size must be > 0");
+    if (fabs(t - c->time) > 1e-9 * (1.0 + fabs(t)))
+        return fail(c, "fmi2DoStep: currentCommunicationPoint differs from the FMU time");
+    for (j = VR_TAU1; j <= VR_TAUD2; j++)
+        if (!isfinite(c->r[j])) return fail(c, "fmi2DoStep: an input is not finite");
+    ratio = H / c->r[VR_HMAX];
+    n = (long)ceil(ratio * (1.0 - 1e-12));
+    if (n < 1) n = 1;
+    h = H / (fmi2Real)n;
+    memcpy(x, &c->r[VR_Q1], sizeof(x));
+    for (s = 0; s < n; s++) {
+        rhs(c->r, x, k1);
+        for (j = 0; j < N_STATES; j++) y[j] = x[j] + 0.5 * h * k1[j];
+        rhs(c->r, y, k2);
+        for (j = 0; j < N_STATES; j++) y[j] = x[j] + 0.5 * h * k2[j];
+        rhs(c->r, y, k3);
+        for (j = 0; j < N_STATES; j++) y[j] = x[j] + h * k3[j];
+        rhs(c->r, y, k4);
+        for (j = 0; j < N_STATES; j++)
+            x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
+    }
+    for (j = 0; j < N_STATES; j++) {
+        if (!isfinite(x[j])) {
+            logmsg(c, fmi2Discard, "logStatusDiscard", "fmi2DoStep: the state became non-finite");
+            return fmi2Discard;
+        }
+    }
+    memcpy(&c->r[VR_Q1], x, sizeof(x));
+    c->time = t + H;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c)
+{ return fail((Instance *)c, "fmi2CancelStep: doStep never returns fmi2Pending"); }
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{ (void)s; (void)value; return fail((Instance *)c, "fmi2GetStatus: not supported"); }
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real *value)
+{
+    Instance *c = (Instance *)comp;
+    if (c == NULL || value == NULL) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime) { *value = c->time; return fmi2OK; }
+    return fail(c, "fmi2GetRealStatus: not supported for this kind");
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{ (void)s; (void)value; return fail((Instance *)c, "fmi2GetIntegerStatus: not supported"); }
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{ (void)s; (void)value; return fail((Instance *)c, "fmi2GetBooleanStatus: not supported"); }
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{ (void)s; (void)value; return fail((Instance *)c, "fmi2GetStringStatus: not supported"); }
