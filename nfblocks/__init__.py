@@ -24,5 +24,9 @@ from .nn import OneLayerNN, nn_estimator
 from . import scenarios
 from .fmu import fmu_plant, cosimulate
 
-__version__ = '0.1.0'
 
+from .analysis import (linearize_along, linearize_at, TrajectoryLinearization,
+                       plot_frozen_poles, lyapunov_monitor, LyapunovMonitor,
+                       plot_lyapunov, fit_reference_weights, robot_function)
+
+__version__ = '0.1.0'
