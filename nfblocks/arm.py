@@ -457,6 +457,34 @@ class TwoLinkArm(_ModelBase):
         return np.array([(M22 * b1 - M12 * b2) / det,
                          (M11 * b2 - M12 * b1) / det])
 
+    def accel_kernel(self):
+        """Check-free ``(q1, q2, dq1, dq2, t1, t2) -> (ddq1, ddq2)`` on
+        Python floats, the arithmetic of :meth:`forward_dynamics` with the
+        constants hoisted (bitwise equal); ``t = tau - tau_d``.  None with
+        friction (use :meth:`forward_dynamics`)."""
+        if self.friction_model is not None:
+            return None
+        m1, m2, a1, a2, g = self.m1, self.m2, self.a1, self.a2, self.g
+        h = m2 * a1 * a2
+        M11c = (m1 + m2) * a1 * a1 + m2 * a2 * a2
+        M22 = m2 * a2 * a2
+        g1, g2 = (m1 + m2) * g * a1, m2 * g * a2
+        h2 = 2 * h
+        sin, cos = math.sin, math.cos
+
+        def accel(q1, q2, dq1, dq2, t1, t2):
+            c2, s2 = cos(q2), sin(q2)
+            c12 = cos(q1 + q2)
+            M11 = M11c + h2 * c2
+            M12 = M22 + h * c2
+            N1 = -h * (2 * dq1 * dq2 + dq2 * dq2) * s2 + g1 * cos(q1) \
+                + g2 * c12
+            N2 = h * dq1 * dq1 * s2 + g2 * c12
+            b1, b2 = t1 - N1, t2 - N2
+            det = M11 * M22 - M12 * M12
+            return (M22 * b1 - M12 * b2) / det, (M11 * b2 - M12 * b1) / det
+        return accel
+
     def jacobians(self, q, dq, tau, tau_d=None):
         """Analytic derivatives of :meth:`forward_dynamics`.
 

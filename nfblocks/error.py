@@ -56,18 +56,16 @@ def filtered_error(Lambda=5.0, n=2, *, name='error', inputs=None,
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
     L = gain_matrix(Lambda, n, 'Lambda', positive_definite=True)
-    diag = np.allclose(L, np.diag(np.diag(L)))
-    ld = np.diag(L).copy()
 
     def outfcn(t, x, u, params=None):
-        q, dq = u[:n], u[n:2 * n]
-        qd, dqd, ddqd = u[2 * n:3 * n], u[3 * n:4 * n], u[4 * n:]
-        e = qd - q
-        de = dqd - dq
-        Le = ld * e if diag else L @ e
-        Lde = ld * de if diag else L @ de
-        return np.concatenate((e, de, de + Le, ddqd + Lde, dqd + Le,
-                               np.sin(q), np.cos(q), dq))
+        # every output but sin q, cos q is linear in u: one matmul with the
+        # constant D0 (built below; its sin/cos rows are zero), then the
+        # two trigonometric rows
+        y = D0 @ u
+        q = u[:n]
+        y[5 * n:6 * n] = np.sin(q)
+        y[6 * n:7 * n] = np.cos(q)
+        return y
 
     I = np.eye(n)
     Z = np.zeros((n, n))

@@ -54,18 +54,12 @@ def torque_sum(Kv=20.0, n=2, *, robust=True, name='torque', inputs=None,
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
     K = gain_matrix(Kv, n, 'Kv', positive_definite=True)
-    diag = np.allclose(K, np.diag(np.diag(K)))
-    kd = np.diag(K).copy()
     nin = 3 * n if robust else 2 * n
 
-    def outfcn(t, x, u, params=None):
-        r = u[n:2 * n]
-        out = u[:n] + (kd * r if diag else K @ r)
-        if robust:
-            out = out - u[2 * n:]
-        return out
-
     D = np.hstack([np.eye(n), K] + ([-np.eye(n)] if robust else []))
+
+    def outfcn(t, x, u, params=None):
+        return D @ u                    # fhat + Kv r (- v): linear, eq. 18
 
     def jacobian(t, x, u):
         return (np.zeros((0, 0)), np.zeros((0, nin)), np.zeros((n, 0)),

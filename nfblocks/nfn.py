@@ -396,6 +396,72 @@ class NFN:
             (self._Df / self._XX)[:, None]
         return P - hop[:, :, None] * self._Xf3
 
+    # ------------------------------------------------------- hot path
+    def kernels(self):
+        """Check-free ``(output(w, x), update(w, x, r), both(w, x, r))``
+        for the block.
+
+        ``w`` is the flat weight vector (C order of :attr:`shape`), ``x``
+        and ``r`` 1-D float arrays; ``update`` returns the flat ``dW/dt``
+        and ``both`` the pair ``(output, update)`` with the regressor and
+        the projections formed once.  Same values as :meth:`output` and
+        :meth:`update`; the ideal law and hopping are specialised,
+        the other modifications call :meth:`update`.
+        """
+        n, L, m = self._n, self._L, self._m
+        shape, nL = (n, L, m), (n, L)
+        terms = self._terms.kernel()
+        XfT = self._Xcol                                        # (n, m, 1)
+        Xf3, Df, XXDf = self._Xf3, self._Df, self._XX * self._Df
+        mod, kappa = self._modification, self._kappa
+        matmul, outer = np.matmul, np.multiply.outer
+
+        def output(w, x):
+            return matmul(w.reshape(shape), XfT).reshape(nL) @ terms(x)
+
+        if mod is None:
+            def update(w, x, r):
+                return (outer(Df * r, terms(x))[:, :, None] * Xf3).reshape(-1)
+
+            def both(w, x, r):
+                s = terms(x)
+                y = matmul(w.reshape(shape), XfT).reshape(nL) @ s
+                return y, (outer(Df * r, s)[:, :, None] * Xf3).reshape(-1)
+        elif mod == 'hopping':
+            bound = self._bound[:, None]
+            bmin = float(self._bound.min())
+            scale = (self._Df / self._XX)[:, None]
+
+            def law(p, s, r):
+                P = outer(Df * r, s)[:, :, None] * Xf3
+                if np.abs(p).max() < bmin:          # no hop possible
+                    return P.reshape(-1)
+                dp = (XXDf * r)[:, None] * s[None, :]
+                active = (np.abs(p) >= bound) & (np.sign(p) * dp > 0)
+                if not active.any():
+                    return P.reshape(-1)
+                rn = float(np.sqrt(r @ r))
+                hop = np.where(active, (kappa * rn) * p, 0.0) * scale
+                return (P - hop[:, :, None] * Xf3).reshape(-1)
+
+            def update(w, x, r):
+                return law(matmul(w.reshape(shape), XfT).reshape(nL),
+                           terms(x), r)
+
+            def both(w, x, r):
+                s = terms(x)
+                p = matmul(w.reshape(shape), XfT).reshape(nL)
+                return p @ s, law(p, s, r)
+        else:
+            slow = self.update
+
+            def update(w, x, r):
+                return slow(w.reshape(shape), x, r).reshape(-1)
+
+            def both(w, x, r):
+                return output(w, x), update(w, x, r)
+        return output, update, both
+
     # ------------------------------------------------------------ Jacobians
     def output_jacobian(self, W, x):
         """Analytic Jacobians of :meth:`output`.
@@ -616,17 +682,22 @@ def _wrap(model, W0, name, inputs, outputs, state_names):
                               [f'fhat[{i}]' for i in range(n)])
     x0 = _initial_weights(W0, shape)
     x0.flags.writeable = False
-    update, output = model.update, model.output
+    output, update, both = model.kernels()
 
     def updfcn(t, w, u, params=None):
-        return update(w.reshape(shape), u[:nx], u[nx:]).ravel()
+        return update(w, u[:nx], u[nx:])
 
     def outfcn(t, w, u, params=None):
-        return output(w.reshape(shape), u[:nx])
+        return output(w, u[:nx])
+
+    def output_and_update(t, w, u, params=None):
+        return both(w, u[:nx], u[nx:])
 
     sys = ct.NonlinearIOSystem(updfcn, outfcn, inputs=in_names,
                                outputs=out_names, states=list(state_names),
                                name=name)
+    # (outfcn, updfcn) in one call, for nfblocks.fastsim's evaluator
+    sys.output_and_update = output_and_update
 
     def jacobian(t, x, u):
         W = np.asarray(x, dtype=float).reshape(shape)

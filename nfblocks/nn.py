@@ -135,6 +135,25 @@ class OneLayerNN:
         r = np.asarray(r, dtype=float)
         return self._terms(x)[:, None] * (self._F * r)[None, :]
 
+    def kernels(self):
+        """Check-free ``(output(w, x), update(w, x, r), both(w, x, r))``
+        on flat weights (the block's hot path; same values as
+        :meth:`output` and :meth:`update`; ``both`` gives the pair with
+        the regressor formed once)."""
+        terms, F, shape = self._terms.kernel(), self._F, self.shape
+
+        def output(w, x):
+            return terms(x) @ w.reshape(shape)
+
+        def update(w, x, r):
+            return (terms(x)[:, None] * (F * r)[None, :]).reshape(-1)
+
+        def both(w, x, r):
+            s = terms(x)
+            return (s @ w.reshape(shape),
+                    (s[:, None] * (F * r)[None, :]).reshape(-1))
+        return output, update, both
+
     def output_jacobian(self, W, x):
         """``C = d f_hat/d W`` (n, L n) and ``Dx = d f_hat/d x`` (n, nx)."""
         W = self.weights(W)

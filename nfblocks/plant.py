@@ -104,10 +104,22 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
         k = bisect.bisect_right(times, t)
         return model if k == 0 else models[k - 1]
 
-    def updfcn(t, x, u, params=None):
-        m = model_at(t)
-        return np.concatenate(
-            (x[n:], m.forward_dynamics(x[:n], x[n:], u[:n], u[n:])))
+    kernels = [getattr(m, 'accel_kernel', lambda: None)()
+               for m in (model,) + models]
+    if n == 2 and all(k is not None for k in kernels):
+        # hot path of the two-link arm: scalar closed form, no checks
+        def updfcn(t, x, u, params=None):
+            accel = kernels[bisect.bisect_right(times, t)] if times \
+                else kernels[0]
+            q1, q2, dq1, dq2 = x.tolist()
+            t1, t2, d1, d2 = u.tolist()
+            a1, a2 = accel(q1, q2, dq1, dq2, t1 - d1, t2 - d2)
+            return np.array((dq1, dq2, a1, a2))
+    else:
+        def updfcn(t, x, u, params=None):
+            m = model_at(t)
+            return np.concatenate(
+                (x[n:], m.forward_dynamics(x[:n], x[n:], u[:n], u[n:])))
 
     def outfcn(t, x, u, params=None):
         return x

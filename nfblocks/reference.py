@@ -6,6 +6,8 @@ outputs depend on time only.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ._blocks import make_block, names, signals
@@ -85,12 +87,33 @@ def sinusoid_reference(amplitude=1.0, omega=1.0, phase=(0.0, np.pi / 2),
         ('amplitude', amplitude), ('omega', omega), ('phase', phase),
         ('offset', offset)))
 
-    def fun(t):
-        s = np.sin(w * t + p)
-        co = np.cos(w * t + p)
-        return np.concatenate((A * s + c, A * w * co, -A * w * w * s))
+    Aw, mAww = A * w, -A * w * w          # hoisted (same rounding)
+    if n <= 8:
+        # few joints: Python floats beat numpy's per-call overhead
+        Al, wl, pl, cl, Awl, mAwwl = (v.tolist() for v in
+                                      (A, w, p, c, Aw, mAww))
+        joints, msin, mcos, array = range(n), math.sin, math.cos, np.array
 
-    return _source(fun, n, name, outputs, trajectory=fun)
+        def fun(t):
+            out = [0.0] * (3 * n)
+            for j in joints:
+                ph = wl[j] * t + pl[j]
+                s = msin(ph)
+                out[j] = Al[j] * s + cl[j]
+                out[n + j] = Awl[j] * mcos(ph)
+                out[2 * n + j] = mAwwl[j] * s
+            return array(out)
+    else:
+        sin, cos, concatenate = np.sin, np.cos, np.concatenate
+
+        def fun(t):
+            ph = w * t + p
+            s = sin(ph)
+            return concatenate((A * s + c, Aw * cos(ph), mAww * s))
+
+    return _source(fun, n, name, outputs, trajectory=fun,
+                   sinusoid={'amplitude': A, 'omega': w, 'phase': p,
+                             'offset': c})
 
 
 def quintic_reference(q0, qf, t0=0.0, tf=1.0, *, name='reference',

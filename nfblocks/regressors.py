@@ -382,6 +382,40 @@ class SigmoidTerms:
             return phi[..., self._gather]
         return np.prod(phi[..., None, :] ** self._E, axis=-1)
 
+    def kernel(self):
+        """A check-free evaluator ``s(x)`` for one 1-D float ``x``.
+
+        The hot path of the estimator blocks: the same arithmetic as
+        :meth:`__call__` (bitwise equal results) without argument
+        conversion, and without the gather when the terms are the inputs
+        in order.
+        """
+        hb, ha, gamma = 0.5 * self._beta, 0.5 * self._a, self._gamma
+        tanh = np.tanh
+        if self._first:
+            gather = self._gather
+            identity = bool(np.array_equal(gather,
+                                           np.arange(self._ninputs)))
+
+            def terms(x):
+                s = hb * x                 # 0.5 (beta x), exact scaling
+                tanh(s, out=s)
+                s += 1.0
+                s *= ha                    # a * (0.5 (1 + tanh))
+                s -= gamma
+                return s if identity else s[gather]
+            return terms
+        E = self._E
+
+        def terms(x):
+            s = hb * x
+            tanh(s, out=s)
+            s += 1.0
+            s *= ha
+            s -= gamma
+            return np.prod(s[None, :] ** E, axis=-1)
+        return terms
+
     def jacobian(self, x):
         """Analytic Jacobian ``d s_l / d x_j``.
 

@@ -120,4 +120,4 @@ def robust_term(kind='linear', gain=300.0, n=2, *, width=0.05,
         None, outfcn, inputs=names(inputs, signals(src, n), 'input', 'inputs'),
         outputs=names(outputs, signals('v', n), 'output', 'outputs'),
         states=0, name=name, jacobian=jacobian, feedthrough=True, kind=kind,
-        gain=K)
+        gain=K, width=width)
