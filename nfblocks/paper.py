@@ -59,11 +59,11 @@ def _delta(runs, ref_runs, ctrl, ref_ctrl, window):
     return [a - b for a, b in zip(with_, without)], with_, without
 
 
-def _affected_claim(scenario, runs, ref, window, claim, joint2=True,
-                    ref_keys=('nfn_no_disturbance', 'ctpd_no_disturbance'),
-                    ref_text="scenario 2's undisturbed runs"):
-    d_nfn, nfn_w, nfn_ref = _delta(runs, ref, 'nfn', ref_keys[0], window)
-    d_ct, ct_w, ct_ref = _delta(runs, ref, 'ctpd', ref_keys[1], window)
+def _affected_claim(scenario, runs, ref, window, claim, joint2=True):
+    d_nfn, nfn_w, nfn_ref = _delta(runs, ref, 'nfn', 'nfn_no_disturbance',
+                                   window)
+    d_ct, ct_w, ct_ref = _delta(runs, ref, 'ctpd', 'ctpd_no_disturbance',
+                                window)
     seriously = all(c >= 5 * max(f, 0.0) and c > 0
                     for c, f in zip(d_ct, d_nfn))
     mostly2 = d_ct[1] > d_ct[0]
@@ -71,7 +71,7 @@ def _affected_claim(scenario, runs, ref, window, claim, joint2=True,
     below = [a < b for a, b in zip(nfn_w, ct_w)]
     evidence = (
         f"window {window[0]:g}-{window[1]:g} s MSE, event vs no event "
-        f"({ref_text}): CT-PD {_fmt(ct_w)} vs "
+        f"(scenario 2's undisturbed runs): CT-PD {_fmt(ct_w)} vs "
         f"{_fmt(ct_ref)} (increase {_fmt(d_ct)}); NFN {_fmt(nfn_w)} vs "
         f"{_fmt(nfn_ref)} (increase {_fmt(d_nfn)}). Criterion: CT-PD's "
         f"increase >= 5x the NFN's on both joints"
@@ -148,10 +148,15 @@ def evaluate_claims(results):
         alt = _affected_claim(
             3, results['3-alt'], s2, sc._WINDOWS[3],
             'Alternative reading (tau_d = 20 of scenario 2 kept in scenario '
-            '3): the load drop seriously affects CT-PD, especially joint 2, '
-            'and only slightly the NFN.', ref_keys=('nfn', 'ctpd'),
-            ref_text="reference: scenario 2's runs with tau_d = 20 and no "
-                     "load drop")
+            '3): the load drop with the disturbance seriously affects CT-PD, '
+            'especially joint 2, and only slightly the NFN.')
+        own_ct = _delta(results['3-alt'], s2, 'ctpd', 'ctpd', sc._WINDOWS[3])
+        own_nf = _delta(results['3-alt'], s2, 'nfn', 'nfn', sc._WINDOWS[3])
+        alt['evidence'] += (
+            f" The load drop's own share (against scenario 2's tau_d = 20 "
+            f"runs): CT-PD {_fmt(own_ct[0])}, NFN {_fmt(own_nf[0])} — under "
+            f"this reading the disturbance, not the load drop, dominates "
+            f"CT-PD's error.")
         alt['reading'] = 'alternative'
         claims.append(alt)
     hop = []
