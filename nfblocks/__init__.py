@@ -25,6 +25,7 @@ from . import scenarios
 from .fmu import fmu_plant, cosimulate
 
 
+from ._compiled import compile_loop
 from .analysis import (linearize_along, linearize_at, TrajectoryLinearization,
                        plot_frozen_poles, lyapunov_monitor, LyapunovMonitor,
                        plot_lyapunov, fit_reference_weights, robot_function)

@@ -30,6 +30,11 @@ def main(argv=None):
                    help='output directory (default: ./nfblocks-paper)')
     p.add_argument('--quiet', action='store_true',
                    help='no progress output')
+    p.add_argument('--evaluator', choices=('scheduled', 'python-control'),
+                   default='scheduled',
+                   help="how loops are evaluated: nfblocks' scheduled "
+                        "evaluator (default) or python-control's own "
+                        "(same results, slower; for comparison)")
     sub.add_parser('fmu', help='the bundled FMU (nfblocks fmu build --help)',
                    add_help=False)
     if argv[:1] == ['fmu']:
@@ -47,7 +52,8 @@ def main(argv=None):
         return 0
     if args.command == 'paper':
         from .paper import main as paper_main
-        paper_main(args.out, progress=not args.quiet)
+        paper_main(args.out, progress=not args.quiet,
+                   fast=args.evaluator == 'scheduled')
         return 0
     parser.print_help()
     return 2

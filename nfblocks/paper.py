@@ -23,7 +23,7 @@ def _window_mse(resp, window):
     return sc.metrics(resp, window)['mse_window']
 
 
-def run_all(progress=True, stream=None, alternatives=True):
+def run_all(progress=True, stream=None, alternatives=True, fast=True):
     """Run every controller of every scenario (and the alternative reading
     of scenario 3).
 
@@ -38,12 +38,12 @@ def run_all(progress=True, stream=None, alternatives=True):
     for k in sc.CONTROLLERS:
         if progress:
             print(f'scenario {k}: {sc._DESCRIPTIONS[k]}', file=stream)
-        out[k] = sc.run(k, progress=progress)
+        out[k] = sc.run(k, progress=progress, fast=fast)
     if alternatives:
         if progress:
             print('scenario 3, alternative reading: tau_d = 20 kept',
                   file=stream)
-        out['3-alt'] = sc.run(3, progress=progress, tau_d=20.0)
+        out['3-alt'] = sc.run(3, progress=progress, tau_d=20.0, fast=fast)
     return out
 
 
@@ -331,11 +331,11 @@ def write_outputs(results, out, seconds, figures=True):
     return data, paths
 
 
-def main(out='nfblocks-paper', progress=True, stream=None):
+def main(out='nfblocks-paper', progress=True, stream=None, fast=True):
     """Run the paper's scenarios and write the outputs (the CLI's job)."""
     stream = stream or _sys.stderr
     t0 = _time.perf_counter()
-    results = run_all(progress=progress, stream=stream)
+    results = run_all(progress=progress, stream=stream, fast=fast)
     seconds = _time.perf_counter() - t0
     data, paths = write_outputs(results, out, seconds)
     total = _time.perf_counter() - t0

@@ -289,7 +289,8 @@ def metrics(resp, window=None):
     return out
 
 
-def run(scenario, controllers=None, *, progress=True, **build_kwargs):
+def run(scenario, controllers=None, *, progress=True, fast=True,
+        **build_kwargs):
     """Run the controllers of one scenario.
 
     Parameters
@@ -299,6 +300,9 @@ def run(scenario, controllers=None, *, progress=True, **build_kwargs):
         Default all of ``CONTROLLERS[scenario]``.
     progress : bool, optional
         Print progress to stderr.
+    fast : bool, optional
+        Use the scheduled evaluator (default); False integrates through
+        python-control's own interconnect evaluation (same results, slower).
     **build_kwargs
         Passed to :func:`build` (``T``, ``dt``, ``tau_d``, ``arm``).
 
@@ -315,7 +319,8 @@ def run(scenario, controllers=None, *, progress=True, **build_kwargs):
         sc = build(scenario, c, **build_kwargs)
         t0 = _time.perf_counter()
         resp = sc.simulate(
-            progress=f'scenario {scenario} {c:<20}' if progress else False)
+            progress=f'scenario {scenario} {c:<20}' if progress else False,
+            fast=fast)
         seconds = _time.perf_counter() - t0
         m = metrics(resp, sc.window)
         est = [s for s in sc.system.syslist if hasattr(s, 'model')
