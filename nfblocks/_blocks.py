@@ -98,17 +98,19 @@ def make_block(updfcn, outfcn, *, inputs, outputs, states, name,
     return sys
 
 
-def central_difference(fun, x, step=None):
+def central_difference(fun, x, step=None, nrows=None):
     """Central-difference Jacobian of ``fun`` at ``x`` (columns per entry).
 
     Step ``h_j = step * max(1, |x_j|)`` with ``step = eps**(1/3)`` by
     default (error about ``eps**(2/3)`` relative for smooth ``fun``).
+    ``nrows``, the size of ``fun``'s value, saves one evaluation.
     """
     x = np.asarray(x, dtype=float)
     if step is None:
         step = np.finfo(float).eps ** (1 / 3)
-    f0 = np.asarray(fun(x), dtype=float)
-    J = np.empty((f0.size, x.size))
+    if nrows is None:
+        nrows = np.asarray(fun(x), dtype=float).size
+    J = np.empty((nrows, x.size))
     for j in range(x.size):
         h = step * max(1.0, abs(x[j]))
         xp = x.copy()

@@ -816,25 +816,16 @@ class CompiledLoop:
             'compiled'``, ``segments`` and ``path`` (``'compiled rk45'``).
         """
         import control as ct
-        from .simulation import solver_hints
+        from .simulation import (_initial_state, _segments, _time_grid,
+                                 solver_hints)
         if method != 'RK45':
             raise ValueError(f"the compiled path integrates with RK45 only, "
                              f"got method={method!r}")
         sys = self.system
-        if np.ndim(T) == 0:
-            nseg = int(round(float(T) / dt))
-            timepts = np.linspace(0.0, nseg * dt, nseg + 1)
-            if timepts[-1] < float(T) - 1e-12:
-                timepts = np.append(timepts, float(T))
-        else:
-            timepts = np.asarray(T, dtype=float).reshape(-1)
+        timepts = _time_grid(T, dt)
         if warmup:
             timepts = timepts[:3]
-        if X0 is None:
-            X0 = getattr(sys, 'x0', np.zeros(sys.nstates))
-        X0 = np.asarray(X0, dtype=float).reshape(-1)
-        if X0.size == 1 and sys.nstates > 1:
-            X0 = np.full(sys.nstates, float(X0[0]))
+        X0 = _initial_state(sys, X0)
         Uarr = np.asarray(U, dtype=float)
         m = sys.ninputs
         if Uarr.ndim == 0:
@@ -852,19 +843,12 @@ class CompiledLoop:
         if breakpoints is not None:
             bps = tuple(sorted(set(bps) | {float(b) for b in breakpoints}))
         max_step = hint if max_step is None else float(max_step)
-        t0, tf = timepts[0], timepts[-1]
-        edges = [t0] + [b for b in bps if t0 < b < tf] + [tf]
         X = np.empty((sys.nstates, timepts.size))
         x = X0
         ws = np.zeros(self._nws)
         nfev = 0
         segments = []
-        for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
-            last = k == len(edges) - 2
-            sel = (timepts >= a) & ((timepts <= b) if last else (timepts < b))
-            teval = timepts[sel]
-            if not last:
-                teval = np.append(teval, b)
+        for a, b, sel, teval, last in _segments(timepts, bps):
             ys, nf, status, _ = self._integrate(
                 float(a), float(b), np.ascontiguousarray(x), u, ws,
                 np.ascontiguousarray(teval), rtol, atol_v, max_step)

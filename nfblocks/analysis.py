@@ -88,6 +88,9 @@ import control as ct
 from control.nlsys import InterconnectedSystem, NonlinearIOSystem
 from control.statesp import StateSpace
 
+from ._blocks import central_difference
+from .fastsim import _blockdiag
+
 __all__ = ['FD_STEP', 'TrajectoryLinearization', 'linearize_along',
            'linearize_at', 'plot_frozen_poles', 'BlockTrajectory',
            'block_trajectory', 'robot_function', 'ReferenceWeights',
@@ -114,16 +117,6 @@ def _expandable(sys):
             and cls._out is InterconnectedSystem._out
             and cls._compute_static_io
             is InterconnectedSystem._compute_static_io)
-
-
-def _blockdiag(mats, shape):
-    out = np.zeros(shape)
-    r = c = 0
-    for m in mats:
-        out[r:r + m.shape[0], c:c + m.shape[1]] = m
-        r += m.shape[0]
-        c += m.shape[1]
-    return out
 
 
 def _flatten(sys, path):
@@ -193,19 +186,6 @@ def _takes_params(fun):
                                 for p in sig.parameters.values())
 
 
-def _central(fun, z, nrows, step):
-    """Central-difference Jacobian of ``fun`` (R^len(z) -> R^nrows)."""
-    J = np.empty((nrows, z.size))
-    for j in range(z.size):
-        h = step * max(1.0, abs(z[j]))
-        zp = z.copy()
-        zm = z.copy()
-        zp[j] += h
-        zm[j] -= h
-        J[:, j] = (fun(zp) - fun(zm)) / (2.0 * h)
-    return J
-
-
 def _numerical_jacobian(sys, t, x, u, step):
     """Central differences of a system's ``_rhs``/``_out`` (params as set
     by the last ``_update_params``)."""
@@ -221,7 +201,7 @@ def _numerical_jacobian(sys, t, x, u, step):
 
     z = np.concatenate((np.asarray(x, float).reshape(-1),
                         np.asarray(u, float).reshape(-1)))
-    J = _central(fun, z, nx + ny, step)
+    J = central_difference(fun, z, step, nrows=nx + ny)
     return J[:nx, :nx], J[:nx, nx:], J[nx:, :nx], J[nx:, nx:]
 
 

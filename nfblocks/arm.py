@@ -37,7 +37,7 @@ that sign is a typo, and the plant here is
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace as _dc_replace
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -231,12 +231,21 @@ class _ModelBase:
     def replace(self, **changes):
         """Return a copy of the model with some parameters changed.
 
+        The keywords are those of the model's constructor.
+
         Examples
         --------
         >>> TwoLinkArm().replace(m2=0.8).m2
         0.8
         """
-        return _dc_replace(self, **changes)
+        kw = self._init_kwargs()
+        unknown = set(changes) - set(kw)
+        if unknown:
+            raise TypeError(
+                f"unknown {type(self).__name__} parameter(s) "
+                f"{sorted(unknown)}; expected some of {sorted(kw)}")
+        kw.update(changes)
+        return type(self)(**kw)
 
 
 def numerical_jacobians(model, q, dq, tau, tau_d=None, step=None):
@@ -336,23 +345,9 @@ class TwoLinkArm(_ModelBase):
         set_(self, 'friction_model', _check_friction(friction, 2))
         set_(self, 'n', 2)
 
-    def replace(self, **changes):
-        """Return a copy with some of m1, m2, a1, a2, g, friction changed.
-
-        Examples
-        --------
-        >>> TwoLinkArm().replace(m2=0.8).m2
-        0.8
-        """
-        kw = dict(m1=self.m1, m2=self.m2, a1=self.a1, a2=self.a2, g=self.g,
-                  friction=self.friction_model)
-        unknown = set(changes) - set(kw)
-        if unknown:
-            raise TypeError(
-                f"unknown TwoLinkArm parameter(s) {sorted(unknown)}; "
-                f"expected some of {sorted(kw)}")
-        kw.update(changes)
-        return TwoLinkArm(**kw)
+    def _init_kwargs(self):
+        return dict(m1=self.m1, m2=self.m2, a1=self.a1, a2=self.a2, g=self.g,
+                    friction=self.friction_model)
 
     # -- model terms -------------------------------------------------------
     def inertia(self, q):
@@ -569,17 +564,9 @@ class PlanarArm(_ModelBase):
         set_(self, 'n', len(masses))
         set_(self, 'friction_model', _check_friction(friction, len(masses)))
 
-    def replace(self, **changes):
-        """Return a copy with some of masses, lengths, g, friction changed."""
-        kw = dict(masses=self.masses, lengths=self.lengths, g=self.g,
-                  friction=self.friction_model)
-        unknown = set(changes) - set(kw)
-        if unknown:
-            raise TypeError(
-                f"unknown PlanarArm parameter(s) {sorted(unknown)}; "
-                f"expected some of {sorted(kw)}")
-        kw.update(changes)
-        return PlanarArm(**kw)
+    def _init_kwargs(self):
+        return dict(masses=self.masses, lengths=self.lengths, g=self.g,
+                    friction=self.friction_model)
 
     def _kin(self, q):
         """Absolute angles, and the tip Jacobians J[k] (2 x n) and their

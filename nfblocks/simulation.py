@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import sys as _sys
 import time as _time
-import warnings
 
 import numpy as np
 import scipy.integrate
@@ -46,6 +45,59 @@ def solver_hints(sys):
         bps.update(float(b) for b in getattr(leaf, 'breakpoints', ()) or ())
         step = min(step, float(getattr(leaf, 'max_step', math.inf)))
     return tuple(sorted(bps)), step
+
+
+def _time_grid(T, dt):
+    """Output grid from a horizon (``0, dt, ..., T``) or explicit points."""
+    if np.ndim(T) == 0:
+        Tf = float(T)
+        if not (math.isfinite(Tf) and Tf > 0):
+            raise ValueError(f"T must be a positive horizon, got {T!r}")
+        dt = float(dt)
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt!r}")
+        nseg = int(round(Tf / dt))
+        timepts = np.linspace(0.0, nseg * dt, nseg + 1)
+        if timepts[-1] < Tf - 1e-12:
+            timepts = np.append(timepts, Tf)
+        return timepts
+    timepts = np.asarray(T, dtype=float).reshape(-1)
+    if timepts.size < 2 or np.any(np.diff(timepts) <= 0):
+        raise ValueError(
+            "T must be a horizon or at least two increasing time points")
+    return timepts
+
+
+def _initial_state(sys, X0):
+    """``X0`` as a flat array; default ``sys.x0`` (or zero)."""
+    if X0 is None:
+        X0 = getattr(sys, 'x0', np.zeros(sys.nstates))
+    X0 = np.asarray(X0, dtype=float).reshape(-1)
+    if X0.size == 1 and sys.nstates > 1:
+        X0 = np.full(sys.nstates, float(X0[0]))
+    if X0.shape != (sys.nstates,):
+        raise ValueError(
+            f"X0 must have {sys.nstates} entries, got {X0.size}")
+    return X0
+
+
+def _segments(timepts, breakpoints):
+    """Integration intervals between breakpoints inside the grid.
+
+    Yields ``(a, b, sel, teval, last)``: the interval, the grid points it
+    owns (``a <= t < b``, and ``t <= b`` for the last), and the evaluation
+    times (those points, plus ``b`` itself except for the last interval,
+    whose state starts the next one).
+    """
+    t0, tf = timepts[0], timepts[-1]
+    edges = [t0] + [b for b in breakpoints if t0 < b < tf] + [tf]
+    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+        last = k == len(edges) - 2
+        sel = (timepts >= a) & ((timepts <= b) if last else (timepts < b))
+        teval = timepts[sel]
+        if not last:
+            teval = np.append(teval, b)
+        yield a, b, sel, teval, last
 
 
 class _Progress:
@@ -167,33 +219,9 @@ def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
             f"{sys!r}")
     if not sys.nstates:
         raise ValueError("sys has no states; use sys.output() directly")
-    # time grid
-    if np.ndim(T) == 0:
-        Tf = float(T)
-        if not (math.isfinite(Tf) and Tf > 0):
-            raise ValueError(f"T must be a positive horizon, got {T!r}")
-        dt = float(dt)
-        if not dt > 0:
-            raise ValueError(f"dt must be > 0, got {dt!r}")
-        nseg = int(round(Tf / dt))
-        timepts = np.linspace(0.0, nseg * dt, nseg + 1)
-        if timepts[-1] < Tf - 1e-12:
-            timepts = np.append(timepts, Tf)
-    else:
-        timepts = np.asarray(T, dtype=float).reshape(-1)
-        if timepts.size < 2 or np.any(np.diff(timepts) <= 0):
-            raise ValueError(
-                "T must be a horizon or at least two increasing time points")
+    timepts = _time_grid(T, dt)
     t0, tf = timepts[0], timepts[-1]
-    # initial state
-    if X0 is None:
-        X0 = getattr(sys, 'x0', np.zeros(sys.nstates))
-    X0 = np.asarray(X0, dtype=float).reshape(-1)
-    if X0.size == 1 and sys.nstates > 1:
-        X0 = np.full(sys.nstates, float(X0[0]))
-    if X0.shape != (sys.nstates,):
-        raise ValueError(
-            f"X0 must have {sys.nstates} entries, got {X0.size}")
+    X0 = _initial_state(sys, X0)
     # inputs
     m = sys.ninputs
     Uarr = np.asarray(U, dtype=float)
@@ -236,23 +264,15 @@ def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
         return rhs(t, x, Ufun(t))
 
     # integrate segment by segment
-    edges = [t0] + [b for b in bps if t0 < b < tf] + [tf]
     X = np.empty((sys.nstates, timepts.size))
     x = X0
     segments = []
-    for k, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
-        last = k == len(edges) - 2
-        sel = (timepts >= a) & ((timepts <= b) if last else (timepts < b))
-        teval = timepts[sel]
-        if not last:
-            teval = np.append(teval, b)
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore', RuntimeWarning)
-            sol = scipy.integrate.solve_ivp(ivp_rhs, (a, b), x, t_eval=teval,
-                                            **kwargs)
+    for a, b, sel, teval, last in _segments(timepts, bps):
+        sol = scipy.integrate.solve_ivp(ivp_rhs, (a, b), x, t_eval=teval,
+                                        **kwargs)
         if not sol.success:
             raise RuntimeError(
-                f"solve_ivp failed on [{a}, {b}] at t = {sol.t[-1] if sol.t.size else a}: "
+                f"solve_ivp failed on the interval [{a}, {b}] s: "
                 f"{sol.message}")
         ys = sol.y
         x = ys[:, -1]
