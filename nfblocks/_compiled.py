@@ -623,7 +623,8 @@ def _make_rk45(rhs):
         return math.sqrt(np.dot(v, v)) / v.size ** 0.5
 
     @njit(cache=False)
-    def integrate(t0, tf, y0, u, ws, t_eval, rtol, atol, max_step):
+    def integrate(t0, tf, y0, u, ws, t_eval, rtol, atol, max_step, tcap):
+        # tcap: the rhs sees min(t, tcap), the left limit at a breakpoint
         n = y0.size
         nfev = 0
         nt = t_eval.size
@@ -631,7 +632,7 @@ def _make_rk45(rhs):
         K = np.empty((n_stages + 1, n))
         y = y0.copy()
         f = np.empty(n)
-        rhs(t0, y, u, ws, f)
+        rhs(min(t0, tcap), y, u, ws, f)
         nfev += 1
         # select_initial_step
         interval = abs(tf - t0)
@@ -648,7 +649,7 @@ def _make_rk45(rhs):
             h0 = min(h0, interval)
             y1 = y + h0 * f
             f1 = np.empty(n)
-            rhs(t0 + h0, y1, u, ws, f1)
+            rhs(min(t0 + h0, tcap), y1, u, ws, f1)
             nfev += 1
             d2 = rmsnorm((f1 - f) / scale) / h0
             if d1 <= 1e-15 and d2 <= 1e-15:
@@ -690,14 +691,14 @@ def _make_rk45(rhs):
                         for i in range(s):
                             acc += K[i, j] * A[s, i]
                         ytmp[j] = y[j] + acc * h
-                    rhs(t + C[s] * h, ytmp, u, ws, K[s])
+                    rhs(min(t + C[s] * h, tcap), ytmp, u, ws, K[s])
                     nfev += 1
                 for j in range(n):
                     acc = 0.0
                     for i in range(n_stages):
                         acc += K[i, j] * B[i]
                     y_new[j] = y[j] + h * acc
-                rhs(t + h, y_new, u, ws, K[n_stages])
+                rhs(min(t + h, tcap), y_new, u, ws, K[n_stages])
                 nfev += 1
                 err2 = 0.0
                 for j in range(n):
@@ -849,9 +850,11 @@ class CompiledLoop:
         nfev = 0
         segments = []
         for a, b, sel, teval, last in _segments(timepts, bps):
+            tcap = float(np.nextafter(b, a)) if not last or b in bps \
+                else math.inf
             ys, nf, status, _ = self._integrate(
                 float(a), float(b), np.ascontiguousarray(x), u, ws,
-                np.ascontiguousarray(teval), rtol, atol_v, max_step)
+                np.ascontiguousarray(teval), rtol, atol_v, max_step, tcap)
             nfev += nf
             if status != 0:
                 raise RuntimeError(f"compiled RK45 failed on [{a}, {b}]: "

@@ -21,6 +21,10 @@ DEFAULT_DT = 0.01
 
 
 def _leaves(sys):
+    inner = getattr(sys, 'system', None)    # a fastsim.FastSystem wraps one
+    if isinstance(inner, ct.InputOutputSystem) and inner is not sys:
+        yield from _leaves(inner)
+        return
     if isinstance(sys, ct.InterconnectedSystem):
         for s in sys.syslist:
             yield from _leaves(s)
@@ -56,10 +60,14 @@ def _time_grid(T, dt):
         dt = float(dt)
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt!r}")
-        nseg = int(round(Tf / dt))
+        # whole steps that fit (the 1e-9 absorbs rounding of T / dt), and T
+        # itself when it is not on the grid: the grid never passes T
+        nseg = int(math.floor(Tf / dt + 1e-9))
         timepts = np.linspace(0.0, nseg * dt, nseg + 1)
-        if timepts[-1] < Tf - 1e-12:
+        if timepts[-1] < Tf - 1e-9 * dt:
             timepts = np.append(timepts, Tf)
+        else:
+            timepts[-1] = Tf
         return timepts
     timepts = np.asarray(T, dtype=float).reshape(-1)
     if timepts.size < 2 or np.any(np.diff(timepts) <= 0):
@@ -126,6 +134,9 @@ class _Progress:
 
 def _evaluator(sys, params, fast):
     """Return ``(rhs, out, kind)`` for the system."""
+    from .fastsim import FastSystem
+    if isinstance(sys, FastSystem):
+        return sys.fast_rhs, sys.fast_out, 'scheduled'
     sys._update_params(params)
     if fast and isinstance(sys, ct.InterconnectedSystem):
         try:
@@ -149,7 +160,8 @@ def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
     right-hand side that (1) uses solver defaults suited to the paper's
     loops, (2) restarts the integrator at the blocks' breakpoints (a
     disturbance window opening or closing, a payload switch) so that no
-    step straddles a discontinuity, (3) bounds the step by the blocks'
+    step straddles a discontinuity (within an interval the blocks are
+    evaluated at most at the left limit of its end), (3) bounds the step by the blocks'
     ``max_step`` (a tenth of the period of a fast sinusoidal disturbance)
     and (4) evaluates interconnected systems with the scheduled evaluator of
     :mod:`nfblocks.fastsim` when the loop allows it.
@@ -175,9 +187,9 @@ def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
         loops are not stiff at the paper's gains; use ``'LSODA'`` or
         ``'Radau'`` for very high gains).
     rtol, atol : float, optional
-        Tolerances (defaults 1e-7 and 1e-9: tight enough that the paper's
-        MSE figures are reproduced to well below their printed digits; see
-        the tests).
+        Tolerances (defaults 1e-7 and 1e-9: the scenarios' MSE then agree
+        with a run at rtol 1e-10, atol 1e-12 to 1e-4 relative, see the
+        tests).
     max_step : float, optional
         Step bound; default the smallest ``max_step`` declared by the
         blocks (none: unbounded).
@@ -243,6 +255,9 @@ def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
             f"U must be a scalar, {m} values, or an array of shape ({m}, "
             f"{timepts.size}), got shape {Uarr.shape}")
     # solver settings
+    for name, value in (('rtol', rtol), ('atol', atol)):
+        if not np.all(np.asarray(value, dtype=float) > 0):
+            raise ValueError(f"{name} must be > 0, got {value!r}")
     bps, hint = solver_hints(sys)
     if breakpoints is not None:
         bps = tuple(sorted(set(bps) | {float(b) for b in breakpoints}))
@@ -256,11 +271,17 @@ def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
         prog = _Progress(progress if isinstance(progress, str) else sys.name,
                          t0, tf)
     nfev = [0]
+    tcap = [math.inf]
 
     def ivp_rhs(t, x):
+        # within a segment the blocks see at most tcap, the left limit of
+        # its end: RK45's last stages evaluate at t = b exactly, where a
+        # switching block (payload schedule, disturbance window) already
+        # gives its post-jump value
         nfev[0] += 1
         if prog is not None:
             prog(t)
+        t = min(t, tcap[0])
         return rhs(t, x, Ufun(t))
 
     # integrate segment by segment
@@ -268,12 +289,15 @@ def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
     x = X0
     segments = []
     for a, b, sel, teval, last in _segments(timepts, bps):
+        tcap[0] = float(np.nextafter(b, a)) if not last or b in bps \
+            else math.inf
         sol = scipy.integrate.solve_ivp(ivp_rhs, (a, b), x, t_eval=teval,
                                         **kwargs)
         if not sol.success:
+            reached = sol.t[-1] if sol.t.size else a
             raise RuntimeError(
-                f"solve_ivp failed on the interval [{a}, {b}] s: "
-                f"{sol.message}")
+                f"solve_ivp failed on the interval [{a}, {b}] s after "
+                f"t = {reached} s: {sol.message}")
         ys = sol.y
         x = ys[:, -1]
         X[:, sel] = ys if last else ys[:, :-1]

@@ -165,3 +165,57 @@ def test_simulate_errors():
         nfb.simulate(loop, 1.0, U=[1, 2, 3])
     with pytest.raises(TypeError, match='sys'):
         nfb.simulate('loop', 1.0)
+
+
+def test_no_step_sees_the_dynamics_after_a_breakpoint():
+    """Up to a switch time the run must be that of the model before it:
+    integrating to the switch, the post-switch dynamics must not leak in
+    through RK45's last stages (which evaluate at the interval's end)."""
+    arm = nfb.TwoLinkArm()
+    before = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    switched = nfb.closed_loop(
+        nfb.arm_plant(arm, schedule=[(5.0, arm.replace(m2=0.5))]),
+        nfb.ctpd_controller(arm))
+    T = np.linspace(0, 5, 501)
+    a, b = nfb.simulate(before, T), nfb.simulate(switched, T)
+    # the same steps; the values differ only through the reference being
+    # read one ulp before t = 5 in the last stage (the left limit)
+    assert a.nfev == b.nfev
+    assert np.allclose(a.states, b.states, rtol=1e-12, atol=1e-14)
+    # and on a longer run, the part before the switch is unchanged too
+    c = nfb.simulate(switched, np.linspace(0, 8, 801))
+    d = nfb.simulate(before, np.linspace(0, 8, 801), breakpoints=[5.0])
+    assert np.allclose(c.states[:, :501], d.states[:, :501], rtol=1e-12,
+                       atol=1e-14)
+    assert not np.allclose(c.states[:, 600:], d.states[:, 600:])
+
+
+def test_time_grid_never_passes_the_horizon():
+    from nfblocks.simulation import _time_grid
+    g = _time_grid(1.006, 0.01)
+    assert g[-1] == 1.006 and g[-2] == pytest.approx(1.0)
+    g = _time_grid(30.0, 0.01)
+    assert g.size == 3001 and g[-1] == 30.0
+    assert _time_grid(0.5, 0.3).tolist() == [0.0, 0.3, 0.5]
+
+
+def test_simulate_a_compiled_fastsystem_keeps_the_solver_hints():
+    from nfblocks.fastsim import compile_interconnect
+    from nfblocks.simulation import solver_hints
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm),
+                           disturbance=nfb.disturbance(nfb.Window(
+                               nfb.Sinusoid(5.0, 18 * np.pi), 1.0, 2.0)))
+    fs = compile_interconnect(loop)
+    assert solver_hints(fs) == solver_hints(loop)
+    a, b = nfb.simulate(loop, 3.0), nfb.simulate(fs, 3.0)
+    assert b.evaluator == 'scheduled' and np.array_equal(a.states, b.states)
+
+
+def test_simulate_rejects_bad_tolerances():
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    with pytest.raises(ValueError, match='rtol'):
+        nfb.simulate(loop, 1.0, rtol=-1.0)
+    with pytest.raises(ValueError, match='atol'):
+        nfb.simulate(loop, 1.0, atol=0.0)
