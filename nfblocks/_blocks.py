@@ -32,15 +32,25 @@ def names(given, default, what, argname):
     return given
 
 
+def _floats(value, argname):
+    """``np.asarray(value, float)``, with a TypeError naming the argument."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"{argname} must be a number or an array of numbers, got "
+            f"{value!r}") from None
+
+
 def gain_matrix(value, n, argname, *, positive_definite=False,
-                symmetric=False, allow_zero=False):
+                symmetric=False):
     """Turn a scalar, a vector (diagonal) or a matrix into an (n, n) array.
 
     Raises ValueError naming ``argname`` for wrong sizes, non-finite
     entries, or (when asked) a matrix that is not symmetric positive
     definite.
     """
-    arr = np.asarray(value, dtype=float)
+    arr = _floats(value, argname)
     if arr.ndim == 0:
         mat = float(arr) * np.eye(n)
     elif arr.ndim == 1:
@@ -66,8 +76,6 @@ def gain_matrix(value, n, argname, *, positive_definite=False,
             raise ValueError(
                 f"{argname} must be positive definite, got {value!r} "
                 f"(smallest eigenvalue {eig.min():.3g})")
-    elif not allow_zero and not np.any(mat):
-        pass
     mat.setflags(write=False)
     return mat
 

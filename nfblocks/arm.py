@@ -126,7 +126,12 @@ class Friction:
 
     def __post_init__(self):
         for name in ('viscous', 'coulomb'):
-            v = np.asarray(getattr(self, name), dtype=float)
+            try:
+                v = np.asarray(getattr(self, name), dtype=float)
+            except (TypeError, ValueError):
+                raise TypeError(
+                    f"Friction {name} must be a number or an array of "
+                    f"numbers, got {getattr(self, name)!r}") from None
             if not np.all(np.isfinite(v)) or np.any(v < 0):
                 raise ValueError(
                     f"Friction {name} must be finite and >= 0, got "

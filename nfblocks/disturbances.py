@@ -4,7 +4,7 @@ A disturbance is described by an immutable *signal* (a function of time
 that knows where it is not smooth and how fast it oscillates), and made a
 block by :func:`disturbance`.  Signals add with ``+``::
 
-    # scenario 4 of the paper: tau_d = 10 + 5 sin(18 pi t) for 10 <= t <= 20
+    # scenario 4 of the paper: tau_d = 10 + 5 sin(18 pi t) for 10 <= t < 20
     sig = Window(Constant(10.0) + Sinusoid(5.0, 18 * np.pi), 10.0, 20.0)
     block = disturbance(sig, n=2)
 
@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ._blocks import make_block, names, signals
+from ._blocks import _floats, make_block, names, signals
 
 __all__ = ['Constant', 'Sinusoid', 'Window', 'SignalSum', 'FunctionSignal',
            'disturbance', 'constant_disturbance']
@@ -41,7 +41,7 @@ class Signal:
 
 
 def _value(name, value):
-    v = np.asarray(value, dtype=float)
+    v = _floats(value, name)
     if v.ndim > 1 or not np.all(np.isfinite(v)):
         raise ValueError(
             f"{name} must be a finite scalar or vector, got {value!r}")
@@ -111,7 +111,8 @@ class Window(Signal):
     def __init__(self, inner, t_on, t_off=math.inf):
         if not isinstance(inner, Signal):
             raise TypeError(f"inner must be a Signal, got {inner!r}")
-        t_on, t_off = float(t_on), float(t_off)
+        t_on = float(_floats(t_on, 't_on'))
+        t_off = float(_floats(t_off, 't_off'))
         if not (math.isfinite(t_on) and t_off > t_on):
             raise ValueError(
                 f"Window needs a finite t_on < t_off, got t_on={t_on}, "
@@ -177,10 +178,13 @@ class FunctionSignal(Signal):
         if not callable(fun):
             raise TypeError(f"fun must be callable, got {fun!r}")
         self.fun = fun
-        self.breakpoints = tuple(sorted(float(b) for b in breakpoints))
-        if not max_step > 0:
-            raise ValueError(f"max_step must be > 0, got {max_step!r}")
-        self.max_step = float(max_step)
+        self.breakpoints = tuple(sorted(
+            float(b) for b in _floats(breakpoints, 'breakpoints').ravel()))
+        step = _floats(max_step, 'max_step')
+        if step.ndim or not step > 0:
+            raise ValueError(f"max_step must be a number > 0, got "
+                             f"{max_step!r}")
+        self.max_step = float(step)
 
     def __call__(self, t, n):
         v = np.asarray(self.fun(t), dtype=float)

@@ -171,8 +171,7 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
             f"controller must output fhat[0..{n - 1}] (an estimator) or "
             f"tau[0..{n - 1}] (a controller), got outputs {outs}")
     if reference is None:
-        reference = sinusoid_reference(
-            phase=np.pi / 2 * (np.arange(n) % 2), n=n)
+        reference = sinusoid_reference(n=n)
     _check_block(reference, 'reference')
     if error is None:
         error = filtered_error(Lambda, n)

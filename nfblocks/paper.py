@@ -23,15 +23,31 @@ def _window_mse(resp, window):
     return sc.metrics(resp, window)['mse_window']
 
 
+#: Extra runs beside SPEC §8's: key -> (scenario, controllers, build
+#: keywords, description).
+ALTERNATIVES = {
+    '3-alt': (3, None, {'tau_d': 20.0},
+              'scenario 3 with the tau_d = 20 of scenario 2 kept (an '
+              'alternative reading of SPEC §8)'),
+    '1-on-reference': (1, None, {'start_on_reference': True},
+                       'scenario 1 started on the reference, q(0) = qd(0), '
+                       'dq(0) = dqd(0): no start-up transient'),
+    '1-hopping': (1, ('nfn',), {'bound': 1000.0},
+                  'scenario 1 NFN with the hopping bound M_fi = 1000, below '
+                  'the largest |Xf_i . W_il| of the ideal law, so hopping '
+                  'acts'),
+}
+
+
 def run_all(progress=True, stream=None, alternatives=True, fast=True):
-    """Run every controller of every scenario (and the alternative reading
-    of scenario 3).
+    """Run every controller of every scenario, and the extra runs of
+    :data:`ALTERNATIVES`.
 
     Returns
     -------
     dict
         ``{scenario: {controller: run}}`` as :func:`nfblocks.scenarios.run`
-        returns, plus key ``'3-alt'`` for scenario 3 with tau_d = 20 kept.
+        returns, plus one entry per key of :data:`ALTERNATIVES`.
     """
     stream = stream or _sys.stderr
     out = {}
@@ -40,10 +56,10 @@ def run_all(progress=True, stream=None, alternatives=True, fast=True):
             print(f'scenario {k}: {sc._DESCRIPTIONS[k]}', file=stream)
         out[k] = sc.run(k, progress=progress, fast=fast)
     if alternatives:
-        if progress:
-            print('scenario 3, alternative reading: tau_d = 20 kept',
-                  file=stream)
-        out['3-alt'] = sc.run(3, progress=progress, tau_d=20.0, fast=fast)
+        for key, (k, ctrls, kw, text) in ALTERNATIVES.items():
+            if progress:
+                print(f'{key}: {text}', file=stream)
+            out[key] = sc.run(k, ctrls, progress=progress, fast=fast, **kw)
     return out
 
 
@@ -123,7 +139,13 @@ def evaluate_claims(results):
                     f"transient): CT-PD {_fmt(ct0['mse_window'])} vs NFN "
                     f"{_fmt(nf0['mse_window'])}; whole run (start-up "
                     f"included): CT-PD {_fmt(ct0['mse'])} vs NFN "
-                    f"{_fmt(nf0['mse'])}."})
+                    f"{_fmt(nf0['mse'])}"
+                    + ''.join(
+                        f"; on the whole run the NFN is better on joint "
+                        f"{i + 1}, because CT-PD's start-up transient "
+                        f"counts there"
+                        for i in range(2)
+                        if nf0['mse'][i] < ct0['mse'][i]) + '.'})
     claims.append(_affected_claim(
         2, s2, s2, w2, 'With tau_d = 20, CT-PD is seriously affected while '
         'the NFN is only slightly affected.', joint2=False))
@@ -152,36 +174,76 @@ def evaluate_claims(results):
             'especially joint 2, and only slightly the NFN.')
         own_ct = _delta(results['3-alt'], s2, 'ctpd', 'ctpd', sc._WINDOWS[3])
         own_nf = _delta(results['3-alt'], s2, 'nfn', 'nfn', sc._WINDOWS[3])
+        total_ct = _delta(results['3-alt'], s2, 'ctpd',
+                          'ctpd_no_disturbance', sc._WINDOWS[3])[0]
+        share = [abs(a) / b if b > 0 else math.nan
+                 for a, b in zip(own_ct[0], total_ct)]
         alt['evidence'] += (
             f" The load drop's own share (against scenario 2's tau_d = 20 "
-            f"runs): CT-PD {_fmt(own_ct[0])}, NFN {_fmt(own_nf[0])} — under "
-            f"this reading the disturbance, not the load drop, dominates "
-            f"CT-PD's error.")
+            f"runs): CT-PD {_fmt(own_ct[0])}, NFN {_fmt(own_nf[0])}; "
+            f"|share| / CT-PD's total rise: {_fmt(share)}"
+            + (" — under this reading the disturbance, not the load drop, "
+               "dominates CT-PD's error." if max(share) < 0.5 else '.'))
         alt['reading'] = 'alternative'
         claims.append(alt)
-    hop = []
-    for k, runs in results.items():
-        for c, r in runs.items():
-            p = r['metrics'].get('max_abs_projection')
-            if p is not None:
-                hop.append(p)
-    bound = sc.SETTINGS['nfn']['bound']
-    claims.append({
-        'scenario': None,
-        'claim': f'Weight hopping keeps |Xf_i . W_il| below M_fi = {bound:g}.',
-        'holds': bool(max(hop) <= bound * (1 + 1e-6)),
-        'evidence': f"largest |Xf_i . W_il| over all NFN runs: "
-                    f"{max(hop):.4g} (the bound is "
-                    f"{'not reached: hopping never acted' if max(hop) < bound else 'reached: hopping acted'})."})
     return claims
 
 
-def _results_json(results, claims, seconds):
+def evaluate_checks(results):
+    """Checks of our readings (not claims of the paper).
+
+    Returns
+    -------
+    list of dict
+        ``{'check', 'holds', 'evidence'}``; ``holds`` is None where the
+        check was not exercised.
+    """
+    checks = []
+    hop = [r['metrics']['max_abs_projection']
+           for k, runs in results.items() if isinstance(k, int)
+           for r in runs.values() if 'max_abs_projection' in r['metrics']]
+    bound = sc.SETTINGS['nfn']['bound']
+    checks.append({
+        'check': f'In the SPEC §8 runs the hopping bound M_fi = {bound:g} '
+                 f'is not reached, so they are runs of the ideal law (24).',
+        'holds': bool(max(hop) < bound),
+        'evidence': f"largest |Xf_i . W_il| over the NFN runs: "
+                    f"{max(hop):.4g}."})
+    if '1-hopping' in results:
+        run = results['1-hopping']['nfn']
+        b = ALTERNATIVES['1-hopping'][2]['bound']
+        p = run['metrics']['max_abs_projection']
+        ideal = results[1]['nfn']['metrics']
+        checks.append({
+            'check': f'With M_fi = {b:g} (reached) hopping keeps every '
+                     f'|Xf_i . W_il| within the bound (0.1 % tolerance), and '
+                     f'the NFN still tracks better than the NN.',
+            'holds': bool(p <= b * 1.001 and all(
+                a < c for a, c in zip(run['metrics']['mse'],
+                                      results[1]['nn']['metrics']['mse']))),
+            'evidence': f"largest |Xf_i . W_il|: {p:.6g}; MSE with hopping "
+                        f"{_fmt(run['metrics']['mse'])} vs ideal law "
+                        f"{_fmt(ideal['mse'])} and NN "
+                        f"{_fmt(results[1]['nn']['metrics']['mse'])}."})
+    if '1-on-reference' in results:
+        r = results['1-on-reference']
+        nfn, nn = r['nfn']['metrics']['mse'], r['nn']['metrics']['mse']
+        checks.append({
+            'check': 'Scenario 1 started on the reference (no start-up '
+                     'transient): the NFN still tracks better than the NN.',
+            'holds': bool(all(a < b for a, b in zip(nfn, nn))),
+            'evidence': f"whole-run MSE NFN {_fmt(nfn)} vs NN {_fmt(nn)}."})
+    return checks
+
+
+def _results_json(results, claims, checks, seconds):
     scen, alts = {}, {}
     for k, runs in results.items():
         key = str(k)
-        target = scen if isinstance(k, int) else alts
-        target[key] = {}
+        if not isinstance(k, int):
+            alts[key] = {'description': ALTERNATIVES[key][3], 'runs': {}}
+        dest = scen.setdefault(key, {}) if isinstance(k, int) else \
+            alts[key]['runs']
         for c, r in runs.items():
             m = dict(r['metrics'])
             m['seconds'] = round(r['seconds'], 3)
@@ -189,15 +251,14 @@ def _results_json(results, claims, seconds):
             if isinstance(k, int) and k in sc.PAPER_MSE and \
                     c in sc.PAPER_MSE[k]:
                 m['paper_mse'] = sc.PAPER_MSE[k][c]
-            target[key][c] = m
+            dest[c] = m
     settings = dict(sc.SETTINGS)
     settings['mse_grid'] = (f"uniform, dt = {sc.SETTINGS['dt']} s, "
                             f"0..{sc.SETTINGS['T']} s")
     settings['versions'] = _versions()
-    return {'settings': settings, 'scenarios': scen,
-            'alternatives': {'3-alt': 'scenario 3 with the tau_d = 20 of '
-                             'scenario 2 kept', **alts},
-            'claims': claims, 'total_seconds': round(seconds, 2)}
+    return {'settings': settings, 'scenarios': scen, 'alternatives': alts,
+            'claims': claims, 'checks': checks,
+            'total_seconds': round(seconds, 2)}
 
 
 def _versions():
@@ -252,7 +313,7 @@ def write_figures(results, out):
     return paths
 
 
-def _report(results, claims, seconds):
+def _report(results, claims, checks, seconds):
     L = ['# nfblocks: the paper\'s section 6, reproduced', '',
          'Theodoridis, Boutalis & Christodoulou, "A new adaptive neuro-fuzzy '
          'controller for trajectory tracking of robot manipulators", IJRA '
@@ -262,7 +323,10 @@ def _report(results, claims, seconds):
          'Whole run: mean of e_i(t)^2 over the uniform grid 0, 0.01, ..., '
          '30 s. Window: the same over the event window (scenario 2 and 3: '
          't >= 5 s; scenario 4: 10 <= t <= 20 s). The paper prints MSE '
-         'values for scenario 1 only.', '',
+         'values for scenario 1 only. Rows below the four scenarios are the '
+         'extra runs: ' + '; '.join(f'`{k}`: {v[3]}'
+                                   for k, v in ALTERNATIVES.items()) + '.',
+         '',
          '| scenario | controller | MSE joint 1 | MSE joint 2 | paper joint 1 '
          '| paper joint 2 | window MSE joint 1 | window MSE joint 2 '
          '| max abs e (after 5 s) |',
@@ -291,6 +355,11 @@ def _report(results, claims, seconds):
         tag = ' (alternative reading)' if c.get('reading') else ''
         L.append(f"- **{where}{tag}: {c['claim']}** — *{verdict}*. "
                  f"{c['evidence']}")
+    L += ['', '## Checks of our readings', '']
+    for c in checks:
+        verdict = {True: 'holds', False: 'does not hold',
+                   None: 'not exercised'}[c['holds']]
+        L.append(f"- **{c['check']}** — *{verdict}*. {c['evidence']}")
     L += ['', '## Readings used', '',
           'Beyond what the paper states (see `nfblocks.scenarios` and '
           'SPEC.md for each):', '']
@@ -303,12 +372,7 @@ def _report(results, claims, seconds):
           'are Xf_1 = [-35, -15, 30, 75, 100], Xf_2 = [10, 20, 75, 110, 170] '
           '(the only increasing ordering of the garbled rows).', '',
           '## Why our MSE values are lower than the paper\'s', '',
-          'The paper\'s scenario-1 MSE values (0.0843 / 0.0274 for the NFN) '
-          'are one to three orders of magnitude above ours. Its initial '
-          'state, solver and MSE grid are not stated; with q(0) = 0 the '
-          'whole-run MSE is dominated by the start-up transient of joint 2 '
-          '(e2(0) = 1 rad). The ordering of the controllers, which is what '
-          'the claims are about, does not depend on these details.', '',
+          _gap_text(results), '',
           '## Figures', '']
     for fname, (_, _, _, title) in _FIGS.items():
         L.append(f'- `{fname}.png`: {title}')
@@ -316,17 +380,41 @@ def _report(results, claims, seconds):
     return '\n'.join(L)
 
 
+def _gap_text(results):
+    """The paragraph comparing our scenario-1 MSE with the paper's."""
+    ours = {c: results[1][c]['metrics']['mse'] for c in ('nfn', 'nn')}
+    ratios = {c: [p / o for p, o in zip(sc.PAPER_MSE[1][c], ours[c])]
+              for c in ours}
+    text = (
+        "The paper's scenario-1 MSE values are above ours by factors "
+        f"{_fmt(ratios['nfn'])} (NFN, joints 1 and 2) and "
+        f"{_fmt(ratios['nn'])} (NN). The paper does not state its initial "
+        "state, solver or MSE grid; with q(0) = 0 our whole-run MSE of "
+        "joint 2 is dominated by the start-up transient (e2(0) = 1 rad).")
+    if '1-on-reference' in results:
+        r = results['1-on-reference']
+        holds = all(a < b for a, b in zip(r['nfn']['metrics']['mse'],
+                                          r['nn']['metrics']['mse']))
+        text += (
+            " Started on the reference instead (no transient), the MSE are "
+            f"NFN {_fmt(r['nfn']['metrics']['mse'])} and NN "
+            f"{_fmt(r['nn']['metrics']['mse'])}: the ordering of the "
+            f"controllers {'is the same' if holds else 'changes'}.")
+    return text
+
+
 def write_outputs(results, out, seconds, figures=True):
     """Write results.json, report.md and the figures into ``out``."""
     os.makedirs(out, exist_ok=True)
     claims = evaluate_claims(results)
-    data = _results_json(results, claims, seconds)
+    checks = evaluate_checks(results)
+    data = _results_json(results, claims, checks, seconds)
     with open(os.path.join(out, 'results.json'), 'w') as f:
         json.dump(data, f, indent=2, allow_nan=False,
                   default=lambda o: o.tolist() if hasattr(o, 'tolist')
                   else str(o))
     with open(os.path.join(out, 'report.md'), 'w') as f:
-        f.write(_report(results, claims, seconds))
+        f.write(_report(results, claims, checks, seconds))
     paths = write_figures(results, out) if figures else []
     return data, paths
 
@@ -346,5 +434,9 @@ def main(out='nfblocks-paper', progress=True, stream=None, fast=True):
         mark = 'holds' if c['holds'] else 'DOES NOT HOLD'
         print(f"  scenario {c['scenario']}: {mark}: {c['claim']}",
               file=stream)
+    for c in data['checks']:
+        mark = {True: 'holds', False: 'DOES NOT HOLD',
+                None: 'not exercised'}[c['holds']]
+        print(f"  check: {mark}: {c['check']}", file=stream)
     print(f'total time {total:.1f} s', file=stream)
     return data

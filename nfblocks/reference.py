@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ._blocks import make_block, names, signals
+from ._blocks import _floats, make_block, names, signals
 
 __all__ = ['sinusoid_reference', 'quintic_reference', 'function_reference']
 
@@ -34,7 +34,7 @@ def _source(fun, n, name, outputs, **attrs):
 
 
 def _vec(name, value, n):
-    v = np.asarray(value, dtype=float)
+    v = _floats(value, name)
     if v.ndim == 0:
         v = np.full(n, float(v))
     if v.shape != (n,) or not np.all(np.isfinite(v)):
@@ -44,7 +44,7 @@ def _vec(name, value, n):
     return v
 
 
-def sinusoid_reference(amplitude=1.0, omega=1.0, phase=(0.0, np.pi / 2),
+def sinusoid_reference(amplitude=1.0, omega=1.0, phase=None,
                        offset=0.0, *, n=None, name='reference',
                        outputs=None):
     """Sinusoidal reference ``qd_i = A_i sin(omega_i t + phase_i) + c_i``.
@@ -55,7 +55,8 @@ def sinusoid_reference(amplitude=1.0, omega=1.0, phase=(0.0, np.pi / 2),
     ----------
     amplitude, omega, phase, offset : float or array_like
         Amplitudes (rad), angular frequencies (rad/s), phases (rad) and
-        offsets (rad), per joint or one for all.
+        offsets (rad), per joint or one for all.  The default phase is 0 on
+        even and pi/2 on odd joints (``sin t``, ``cos t``, ``sin t``, ...).
     n : int, optional
         Number of joints; inferred from the array arguments (default 2).
     name : str, optional
@@ -75,14 +76,18 @@ def sinusoid_reference(amplitude=1.0, omega=1.0, phase=(0.0, np.pi / 2),
     >>> np.allclose(ref.output(np.pi / 2, [], []), [1, 0, 0, -1, -1, 0])
     True
     """
+    if n is not None and (not isinstance(n, (int, np.integer)) or n < 1):
+        raise ValueError(f"n must be a positive integer, got {n!r}")
     if n is None:
         sizes = {np.size(a) for a in (amplitude, omega, phase, offset)
-                 if np.ndim(a) > 0}
+                 if a is not None and np.ndim(a) > 0}
         if len(sizes) > 1:
             raise ValueError(
                 f"amplitude, omega, phase and offset have different lengths "
                 f"{sorted(sizes)}")
         n = sizes.pop() if sizes else 2
+    if phase is None:           # sin t on even joints, cos t on odd ones
+        phase = np.pi / 2 * (np.arange(n) % 2)
     A, w, p, c = (_vec(k, v, n) for k, v in (
         ('amplitude', amplitude), ('omega', omega), ('phase', phase),
         ('offset', offset)))
@@ -138,7 +143,7 @@ def quintic_reference(q0, qf, t0=0.0, tf=1.0, *, name='reference',
     >>> np.allclose(ref.output(1.0, [], [])[:2], [0.5, 1.0])
     True
     """
-    q0 = np.atleast_1d(np.asarray(q0, dtype=float))
+    q0 = np.atleast_1d(_floats(q0, 'q0'))
     n = q0.size
     q0 = _vec('q0', q0, n)
     qf = _vec('qf', qf, n)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._blocks import gain_matrix, make_block, names, signals
+from ._blocks import _floats, gain_matrix, make_block, names, signals
 
 __all__ = ['robust_term']
 
@@ -76,7 +76,7 @@ def robust_term(kind='linear', gain=300.0, n=2, *, width=0.05,
                 f"gain must be positive (semi)definite, got {gain!r}")
         k = None
     else:
-        k = np.asarray(gain, dtype=float)
+        k = _floats(gain, 'gain')
         if k.ndim == 0:
             k = np.full(n, float(k))
         if k.shape != (n,) or not np.all(np.isfinite(k)) or np.any(k < 0):
@@ -84,8 +84,8 @@ def robust_term(kind='linear', gain=300.0, n=2, *, width=0.05,
                 f"gain must be a scalar or {n} non-negative values for kind "
                 f"{kind!r}, got {gain!r}")
         K = np.diag(k)
-    width = float(width)
-    if not width > 0:
+    width = float(_floats(width, 'width')) if np.ndim(width) == 0 else None
+    if width is None or not width > 0:
         raise ValueError(f"width must be > 0, got {width!r}")
 
     if kind == 'linear':

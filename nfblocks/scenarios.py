@@ -26,13 +26,21 @@ Readings (beyond the paper; SPEC §7 unless marked *ours*):
   ``kappa_min`` that makes the bound forward invariant, 2.7 and 7.1).
   Under the ideal law the runs reach ``max |Xf_i W_il|`` of about 1140, so
   the bound is not reached and the runs are those of the ideal law (24);
-  the report prints the largest value of each run.  A bound below that
-  (e.g. 1000) makes hopping act and changes the MSE by a few per cent;
+  results.json gives the largest value of each run
+  (``max_abs_projection``).  A bound below that (1000) makes hopping act:
+  the report's ablation runs scenario 1 that way (joint-1 MSE about 15 %
+  lower);
 * *ours*: scenario 4's disturbance ``10 + 5 sin(18 pi t)`` acts on both
   joints, as scenario 2's constant 20 does ("in both cases" read as both
   joints);
 * the event windows for the window MSE are scenario 2: t >= 5 s, scenario
-  3: t >= 5 s, scenario 4: 10 <= t <= 20 s (SPEC §8); scenario 1 has none.
+  3: t >= 5 s, scenario 4: 10 <= t <= 20 s (SPEC §8; the disturbance
+  itself acts for 10 <= t < 20 s); scenario 1 has none;
+* *ours*: "CT-PD seriously affected, the NFN only slightly" is judged by
+  the rise of each controller's window MSE over its run without the event
+  (scenario 2's undisturbed runs): it holds when CT-PD's rise is at least
+  5 times the NFN's on every joint concerned (the factor is our choice;
+  the report also prints the absolute window MSE of both).
 """
 
 from __future__ import annotations
@@ -102,7 +110,7 @@ _DESCRIPTIONS = {
     1: 'no disturbance, v = 0: NFN vs one-layer NN',
     2: 'tau_d = 20 on both joints; NFN with v = 300 e vs CT-PD',
     3: 'load dropped: m2 from 1 to 0.8 kg at t = 5 s; NFN vs CT-PD',
-    4: 'tau_d = 10 + 5 sin(18 pi t) for 10 <= t <= 20 s; NFN vs CT-PD',
+    4: 'tau_d = 10 + 5 sin(18 pi t) for 10 <= t < 20 s; NFN vs CT-PD',
 }
 
 
@@ -146,10 +154,11 @@ class Scenario:
         return simulate(self.system, self.timepts, self.X0, self.U, **kwargs)
 
 
-def _nfn(name='nfn'):
+def _nfn(name='nfn', bound=None):
     p = SETTINGS['nfn']
     return nfn_estimator(p['centres'], p['Df'], sigmoid=tuple(p['sigmoid']),
-                         modification=p['modification'], bound=p['bound'],
+                         modification=p['modification'],
+                         bound=p['bound'] if bound is None else bound,
                          kappa=p['kappa'], name=name)
 
 
@@ -158,8 +167,19 @@ def _nn(name='nn'):
     return nn_estimator(2, p['F'], sigmoid=tuple(p['sigmoid']), name=name)
 
 
+def _real(name, value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a real number, got {value!r}") \
+            from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
 def build(scenario, controller, *, T=None, dt=None, tau_d=None,
-          arm=None):
+          arm=None, bound=None, start_on_reference=False):
     """Build one controller run of one of the paper's scenarios.
 
     Parameters
@@ -175,6 +195,13 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
         the alternative reading of SPEC §8 (default none).
     arm : TwoLinkArm, optional
         The true arm (default the paper's).
+    bound : float, optional
+        NFN runs only: the hopping bound ``M_fi`` (both joints) instead of
+        ``SETTINGS['nfn']['bound']``, for ablations where hopping acts.
+    start_on_reference : bool, optional
+        Start the arm on the reference, ``q(0) = qd(0)``, ``dq(0) =
+        dqd(0)``, instead of at rest at zero (SPEC §7's reading): the check
+        that the comparisons do not hinge on the start-up transient.
 
     Returns
     -------
@@ -194,16 +221,31 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
         raise ValueError(
             f"controller for scenario {scenario} must be one of "
             f"{list(CONTROLLERS[scenario])}, got {controller!r}")
-    if tau_d is not None and scenario != 3:
-        raise ValueError("tau_d applies to scenario 3 only")
-    T = float(SETTINGS['T'] if T is None else T)
-    dt = float(SETTINGS['dt'] if dt is None else dt)
+    if tau_d is not None:
+        if scenario != 3:
+            raise ValueError("tau_d applies to scenario 3 only")
+        tau_d = _real('tau_d', tau_d)
+    T = _real('T', SETTINGS['T'] if T is None else T)
+    dt = _real('dt', SETTINGS['dt'] if dt is None else dt)
     if not (T > 0 and dt > 0):
         raise ValueError(f"T and dt must be > 0, got T={T}, dt={dt}")
+    if bound is not None:
+        if not controller.startswith('nfn'):
+            raise ValueError("bound applies to the NFN runs only")
+        bound = _real('bound', bound)
+        if bound <= 0:
+            raise ValueError(f"bound must be > 0, got {bound}")
     arm = TwoLinkArm(**SETTINGS['arm']) if arm is None else arm
+    if not isinstance(arm, TwoLinkArm):
+        raise TypeError(
+            f"arm must be a TwoLinkArm (the scenarios are the paper's "
+            f"two-link runs), got {arm!r}")
     nominal = TwoLinkArm(**SETTINGS['arm'])
     schedule = [(5.0, arm.replace(m2=0.8))] if scenario == 3 else None
-    plant = arm_plant(arm, schedule=schedule)
+    q0 = dq0 = None
+    if start_on_reference:              # qd(0) = [sin 0, cos 0], dqd(0)
+        q0, dq0 = [0.0, 1.0], [1.0, 0.0]
+    plant = arm_plant(arm, schedule=schedule, q0=q0, dq0=dq0)
 
     dist = None
     if scenario == 2 and not controller.endswith('no_disturbance'):
@@ -218,7 +260,8 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
     if kind == 'nfn':
         robust = None if scenario == 1 else robust_term(
             'linear', SETTINGS['robust_gain'])
-        system = closed_loop(plant, _nfn(), disturbance=dist, robust=robust,
+        system = closed_loop(plant, _nfn(bound=bound), disturbance=dist,
+                             robust=robust,
                              Kv=Kv, Lambda=Lam,
                              name=f'scenario{scenario}_{controller}')
     elif kind == 'nn':
@@ -238,7 +281,8 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
         window = (window[0], min(window[1], T))
     return Scenario(scenario, controller, system, T, system.x0.copy(),
                     timepts, 0.0, window, _DESCRIPTIONS[scenario],
-                    {'tau_d': tau_d})
+                    {'tau_d': tau_d, 'bound': bound,
+                     'start_on_reference': bool(start_on_reference)})
 
 
 def _signal(resp, base):
@@ -262,7 +306,9 @@ def metrics(resp, window=None):
     -------
     dict
         ``mse`` (per joint, over the whole grid), ``mse_window`` (or None),
-        ``max_abs_e``, ``rms_tau``.
+        ``max_abs_e`` (whole run: for joint 2 of the paper's runs this is
+        the initial error e2(0) = 1), ``max_abs_e_window`` (or None),
+        ``rms_tau``.
 
     Examples
     --------
@@ -274,18 +320,32 @@ def metrics(resp, window=None):
     >>> m['mse_window'] == [(0.25 + 0.5625 + 1) / 3, 4 * (0.25 + 0.5625 + 1) / 3]
     True
     """
+    if window is not None:
+        try:
+            w0, w1 = (float(w) for w in window)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"window must be a pair (start, end) of times, got "
+                f"{window!r}") from None
+        if not w1 > w0:
+            raise ValueError(f"window must have end > start, got {window!r}")
+        window = (w0, w1)
     e = _signal(resp, 'e')
     tau = _signal(resp, 'tau')
+    if e.shape[0] == 0:
+        raise ValueError("resp has no outputs named e[i]")
     t = resp.time
     out = {
         'mse': np.mean(e ** 2, axis=1).tolist(),
         'mse_window': None,
         'max_abs_e': np.max(np.abs(e), axis=1).tolist(),
+        'max_abs_e_window': None,
         'rms_tau': np.sqrt(np.mean(tau ** 2, axis=1)).tolist(),
     }
     if window is not None:
         sel = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
         out['mse_window'] = np.mean(e[:, sel] ** 2, axis=1).tolist()
+        out['max_abs_e_window'] = np.max(np.abs(e[:, sel]), axis=1).tolist()
     return out
 
 
@@ -312,7 +372,11 @@ def run(scenario, controllers=None, *, progress=True, fast=True,
         ``{controller: {'scenario': Scenario, 'response': TimeResponseData,
         'metrics': dict, 'seconds': float}}``.
     """
-    controllers = CONTROLLERS.get(scenario, ()) if controllers is None \
+    if scenario not in CONTROLLERS:
+        raise ValueError(
+            f"scenario must be one of {sorted(CONTROLLERS)}, got "
+            f"{scenario!r}")
+    controllers = CONTROLLERS[scenario] if controllers is None \
         else controllers
     results = {}
     for c in controllers:

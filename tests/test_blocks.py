@@ -281,3 +281,29 @@ def test_custom_signal_names():
     assert plant.input_labels == ['u0', 'u1', 'w0', 'w1']
     with pytest.raises(ValueError, match='inputs'):
         nfb.arm_plant(nfb.TwoLinkArm(), inputs=['u0'])
+
+
+@pytest.mark.parametrize('call, name', [
+    (lambda: nfb.filtered_error(Lambda='a'), 'Lambda'),
+    (lambda: nfb.torque_sum(Kv='a'), 'Kv'),
+    (lambda: nfb.ctpd_controller(nfb.TwoLinkArm(), Kp='a'), 'Kp'),
+    (lambda: nfb.robust_term('tanh', 1.0, width='a'), 'width'),
+    (lambda: nfb.robust_term('tanh', 'a'), 'gain'),
+    (lambda: nfb.Constant('a'), 'value'),
+    (lambda: nfb.Sinusoid(1.0, 'fast'), 'omega'),
+    (lambda: nfb.Window(nfb.Constant(1.0), 'now'), 't_on'),
+    (lambda: nfb.FunctionSignal(lambda t: t, max_step='a'), 'max_step'),
+    (lambda: nfb.Friction(viscous='a'), 'viscous'),
+    (lambda: nfb.sinusoid_reference(amplitude='a'), 'amplitude'),
+    (lambda: nfb.quintic_reference(['a'], [1.0]), 'q0'),
+])
+def test_non_numeric_arguments_are_named(call, name):
+    with pytest.raises((TypeError, ValueError), match=name):
+        call()
+
+
+def test_sinusoid_reference_size_errors_name_n():
+    with pytest.raises(ValueError, match='n must'):
+        nfb.sinusoid_reference(n=0)
+    ref = nfb.sinusoid_reference(n=3)       # default phases follow n
+    assert np.allclose(ref.output(0.0, [], [])[:3], [0.0, 1.0, 0.0])

@@ -40,32 +40,82 @@ def test_build_every_documented_key():
 def test_build_errors():
     with pytest.raises(ValueError, match='scenario'):
         sc.build(5, 'nfn')
+    with pytest.raises(ValueError, match='scenario'):
+        sc.run(9)
+    with pytest.raises(TypeError, match='T'):
+        sc.build(1, 'nfn', T='long')
+    with pytest.raises(TypeError, match='tau_d'):
+        sc.build(3, 'nfn', tau_d='a')
+    with pytest.raises(TypeError, match='arm'):
+        sc.build(1, 'nfn', arm=nfb.ThreeLinkArm())
+    with pytest.raises(ValueError, match='bound'):
+        sc.build(1, 'nn', bound=10.0)
+    with pytest.raises(ValueError, match='window'):
+        sc.metrics(sc.build(1, 'nn', T=0.1).simulate(), (5.0,))
     with pytest.raises(ValueError, match='controller'):
         sc.build(1, 'ctpd')
     with pytest.raises(ValueError, match='tau_d'):
         sc.build(2, 'nfn', tau_d=3.0)
 
 
+def blocks_of(scenario, controller):
+    return {b.name: b for b in sc.build(scenario, controller).system.syslist}
+
+
 def test_scenario_settings_are_the_papers():
-    s = sc.build(2, 'nfn')
-    blocks = {b.name: b for b in s.system.syslist}
-    nfn = blocks['nfn'].model
-    assert np.allclose(nfn.centres, [[-35, -15, 30, 75, 100],
-                                     [10, 20, 75, 110, 170]])
-    assert blocks['robust'].kind == 'linear'
-    assert np.allclose(blocks['robust'].gain, 300 * np.eye(2))
-    assert np.allclose(blocks['torque'].Kv, 20 * np.eye(2))
-    assert np.allclose(blocks['error'].Lambda, 5 * np.eye(2))
-    assert np.allclose(blocks['disturbance'].output(3.0, [], []), 20.0)
-    s3 = sc.build(3, 'ctpd')
-    plant = [b for b in s3.system.syslist if b.name == 'plant'][0]
-    assert plant.model_at(4.9).m2 == 1.0 and plant.model_at(5.0).m2 == 0.8
-    ctpd = [b for b in s3.system.syslist if b.name == 'ctpd'][0]
-    assert ctpd.model.m2 == 1.0          # the nominal model does not see it
-    s4 = sc.build(4, 'nfn')
-    d = [b for b in s4.system.syslist if b.name == 'disturbance'][0]
-    assert np.allclose(d.output(10 + 1 / 36, [], []), 15.0)
-    assert np.allclose(d.output(25.0, [], []), 0.0)
+    """Section 6's settings, read back from the built blocks."""
+    arm_values = dict(m1=1.0, m2=1.0, a1=1.0, a2=1.0, g=9.8)
+    for k, ctrls in sc.CONTROLLERS.items():
+        for c in ctrls:
+            b = blocks_of(k, c)
+            plant = b['plant']
+            assert {p: getattr(plant.model, p) for p in arm_values} == \
+                arm_values and plant.model.friction_model is None
+            assert np.allclose(b['error'].Lambda, 5 * np.eye(2))
+            assert np.allclose(b['reference'].output(0.7, [], [])[:2],
+                               [np.sin(0.7), np.cos(0.7)])
+            if c.startswith('nfn'):
+                nfn = b['nfn'].model
+                assert np.allclose(nfn.centres, [[-35, -15, 30, 75, 100],
+                                                 [10, 20, 75, 110, 170]])
+                assert np.allclose(nfn.Df, [1.8, 1.5])
+                assert nfn.terms.is_first_order and nfn.terms.nterms == 10
+                assert np.allclose(nfn.terms.sigmoid, (0.5, 0.4, 0.3))
+                assert np.allclose(b['torque'].Kv, 20 * np.eye(2))
+                # v = 300 e in scenarios 2-4 (restoring sign), none in 1
+                if k == 1:
+                    assert 'robust' not in b
+                else:
+                    assert b['robust'].kind == 'linear'
+                    assert np.allclose(b['robust'].gain, 300 * np.eye(2))
+            elif c == 'nn':
+                nn = b['nn'].model
+                assert np.allclose(nn.F, 50.0)
+                assert np.allclose(nn.terms.sigmoid, (0.6, 0.5, 0.4))
+                assert nn.terms.nterms == 10 and 'robust' not in b
+            else:
+                ctpd = b['ctpd']
+                Kp = 400.0 if c == 'ctpd_kp400' else 100.0
+                assert np.allclose(ctpd.Kp, Kp * np.eye(2))
+                assert np.allclose(ctpd.Kv, 20 * np.eye(2))
+                assert ctpd.model == nfb.TwoLinkArm()    # nominal model
+            dist = b.get('disturbance')
+            if k == 2 and not c.endswith('no_disturbance'):
+                assert np.allclose(dist.output(3.0, [], []), [20.0, 20.0])
+            elif k == 4:
+                # 10 + 5 sin(18 pi t) on both joints for 10 <= t < 20
+                for t in (10.0, 10 + 1 / 36, 13.3, 19.99):
+                    assert np.allclose(dist.output(t, [], []),
+                                       10 + 5 * np.sin(18 * np.pi * t))
+                for t in (9.99, 20.0, 25.0):
+                    assert np.allclose(dist.output(t, [], []), 0.0)
+            else:
+                assert dist is None
+            if k == 3:
+                assert plant.model_at(4.9).m2 == 1.0
+                assert plant.model_at(5.0).m2 == 0.8
+            else:
+                assert plant.breakpoints == ()
 
 
 def test_scenario1_nfn_beats_nn(results):
@@ -145,10 +195,32 @@ def test_every_claim_is_evaluated_and_reported(results, tmp_path):
         f'fig{k}.png' for k in range(3, 10)]
     for p in paths:
         assert os.path.getsize(p) > 10_000
-    # the claims SPEC §8 lists hold under our readings (report any that
-    # does not: this assertion documents the current state)
-    verdicts = {(c['scenario'], c.get('reading')): c['holds'] for c in claims}
-    assert verdicts[(1, None)] and verdicts[(2, None)]
+    assert set(saved['alternatives']) == set(paper.ALTERNATIVES)
+    for key, alt in saved['alternatives'].items():
+        assert alt['description'] == paper.ALTERNATIVES[key][3]
+        assert alt['runs']
+    for c in saved['checks']:
+        assert c['check'] in report and c['holds'] in (True, False, None)
+    # every claim of SPEC §8 holds under our readings (report.md states it
+    # with numbers; if a reading changes and a claim fails, this says which)
+    failing = [c['claim'] for c in claims if not c['holds']]
+    assert not failing
+    assert len([c for c in claims if not c.get('reading')]) == 6
+    assert all(c['holds'] for c in saved['checks'])
+
+
+def test_event_degrades_ctpd_in_absolute_terms(results):
+    """Independent of the 5x criterion: after each event, CT-PD's window
+    MSE on joint 2 is above the NFN's, and above its own undisturbed
+    value by more than the NFN's rise."""
+    for k in (2, 3, 4):
+        w = sc._WINDOWS[k]
+        ct = window_mse(results[k]['ctpd'], w)
+        nf = window_mse(results[k]['nfn'], w)
+        ct0 = window_mse(results[2]['ctpd_no_disturbance'], w)
+        nf0 = window_mse(results[2]['nfn_no_disturbance'], w)
+        assert ct[1] > nf[1]
+        assert ct[1] - ct0[1] > abs(nf[1] - nf0[1])
 
 
 def test_default_tolerances_reproduce_tight_run():
