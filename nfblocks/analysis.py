@@ -189,7 +189,7 @@ def _takes_params(fun):
 def _numerical_jacobian(sys, t, x, u, step):
     """Central differences of a system's ``_rhs``/``_out`` (params as set
     by the last ``_update_params``)."""
-    nx, nu, ny = sys.nstates, sys.ninputs, sys.noutputs
+    nx, ny = sys.nstates, sys.noutputs
 
     def fun(z):
         xs, us = z[:nx], z[nx:]
@@ -1271,7 +1271,7 @@ def lyapunov_monitor(sys, response, W_star=None, *, times=None,
         U, Y = asm.signals(t, x, u)
         up = U[pl.us]
         xp = x[pl.xs]
-        q, dq = xp[:n], xp[n:2 * n]
+        q = xp[:n]
         m = model_at(t)
         err = _find_error_signals(asm, U, Y)
         if err is None:

@@ -21,7 +21,7 @@ output partition ``k`` in ``0..m-1``.
 import numpy as np
 import control as ct
 
-from .regressors import (SigmoidTerms, _check_real, _gains,
+from .regressors import (_check_real, _default_terms, _gains,
                          _initial_weights, _signal_names)
 
 __all__ = ['NFN', 'nfn_estimator', 'MODIFICATIONS']
@@ -202,26 +202,7 @@ class NFN:
         Xf = _check_centres(centres)
         n, m = Xf.shape
         Df = _gains('Df', Df, n)
-        if terms is None:
-            if sigmoid is None:
-                sigmoid = (0.5, 0.4, 0.3)
-            if (isinstance(sigmoid, (str, bytes))
-                    or not hasattr(sigmoid, '__len__') or len(sigmoid) != 3):
-                raise ValueError("sigmoid must be a tuple (a, beta, gamma), "
-                                 f"got {sigmoid!r}")
-            terms = SigmoidTerms.first_order(5 * n, *sigmoid)
-        else:
-            if sigmoid is not None:
-                raise ValueError("sigmoid applies to the default terms only; "
-                                 "got both terms and sigmoid="
-                                 f"{sigmoid!r}")
-            if not isinstance(terms, SigmoidTerms):
-                raise ValueError("terms must be a SigmoidTerms, got "
-                                 f"{terms!r}")
-            if terms.ninputs != 5 * n:
-                raise ValueError(f"terms must act on the 5n = {5 * n} inputs "
-                                 f"of eq. (17), got terms.ninputs="
-                                 f"{terms.ninputs}")
+        terms = _default_terms(terms, sigmoid, 5 * n, (0.5, 0.4, 0.3))
         if modification == 'none':
             modification = None
         if modification not in MODIFICATIONS:
@@ -503,7 +484,7 @@ class NFN:
         """
         W = self.weights(W)
         r = np.asarray(r, dtype=float)
-        n, L, m, N = self._n, self._L, self._m, self.nstates
+        n, m, N = self._n, self._m, self.nstates
         s = self._terms(x)
         J = self._terms.jacobian(x)                        # (L, nx)
         g = self._Df * r

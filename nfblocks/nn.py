@@ -14,7 +14,7 @@ import numbers
 
 import numpy as np
 
-from .regressors import SigmoidTerms, _gains
+from .regressors import _default_terms, _gains
 from .nfn import _wrap
 
 __all__ = ['OneLayerNN', 'nn_estimator']
@@ -68,25 +68,7 @@ class OneLayerNN:
     def __init__(self, n=2, F=50.0, terms=None, *, sigmoid=None):
         n = _check_n(n)
         F = _gains('F', F, n)
-        if terms is None:
-            if sigmoid is None:
-                sigmoid = (0.6, 0.5, 0.4)
-            if (isinstance(sigmoid, (str, bytes))
-                    or not hasattr(sigmoid, '__len__') or len(sigmoid) != 3):
-                raise ValueError("sigmoid must be a tuple (a, beta, gamma), "
-                                 f"got {sigmoid!r}")
-            terms = SigmoidTerms.first_order(5 * n, *sigmoid)
-        else:
-            if sigmoid is not None:
-                raise ValueError("sigmoid applies to the default terms only; "
-                                 f"got both terms and sigmoid={sigmoid!r}")
-            if not isinstance(terms, SigmoidTerms):
-                raise ValueError(f"terms must be a SigmoidTerms, got "
-                                 f"{terms!r}")
-            if terms.ninputs != 5 * n:
-                raise ValueError(f"terms must act on the 5n = {5 * n} inputs "
-                                 f"of eq. (17), got terms.ninputs="
-                                 f"{terms.ninputs}")
+        terms = _default_terms(terms, sigmoid, 5 * n, (0.6, 0.5, 0.4))
         object.__setattr__(self, '_n', n)
         object.__setattr__(self, '_F', F)
         object.__setattr__(self, '_terms', terms)

@@ -537,3 +537,29 @@ def _initial_weights(value, shape, name='W0'):
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite")
     return arr.reshape(size)
+
+
+def _default_terms(terms, sigmoid, ninputs, default_sigmoid):
+    """The estimators' ``terms``/``sigmoid`` arguments -> a SigmoidTerms.
+
+    ``terms=None`` means first-order terms over ``ninputs`` inputs with
+    ``sigmoid`` (a, beta, gamma), default ``default_sigmoid``; an explicit
+    ``terms`` excludes ``sigmoid``.
+    """
+    if terms is None:
+        if sigmoid is None:
+            sigmoid = default_sigmoid
+        if (isinstance(sigmoid, (str, bytes))
+                or not hasattr(sigmoid, '__len__') or len(sigmoid) != 3):
+            raise ValueError("sigmoid must be a tuple (a, beta, gamma), "
+                             f"got {sigmoid!r}")
+        return SigmoidTerms.first_order(ninputs, *sigmoid)
+    if sigmoid is not None:
+        raise ValueError("sigmoid applies to the default terms only; "
+                         f"got both terms and sigmoid={sigmoid!r}")
+    if not isinstance(terms, SigmoidTerms):
+        raise ValueError(f"terms must be a SigmoidTerms, got {terms!r}")
+    if terms.ninputs != ninputs:
+        raise ValueError(f"terms must act on the 5n = {ninputs} inputs of "
+                         f"eq. (17), got terms.ninputs={terms.ninputs}")
+    return terms

@@ -19,20 +19,6 @@ from nfblocks import fmu as nfmu                         # noqa: E402
 from nfblocks.fmu import _build                          # noqa: E402
 
 
-@pytest.fixture(scope='session')
-def arm_fmu(tmp_path_factory):
-    """The bundled FMU, built on first use into a fresh cache directory."""
-    old = os.environ.get('NFBLOCKS_CACHE_DIR')
-    os.environ['NFBLOCKS_CACHE_DIR'] = str(tmp_path_factory.mktemp('nfblocks-cache'))
-    try:
-        yield nfmu.bundled_arm_fmu()
-    finally:
-        if old is None:
-            os.environ.pop('NFBLOCKS_CACHE_DIR', None)
-        else:
-            os.environ['NFBLOCKS_CACHE_DIR'] = old
-
-
 # ------------------------------------------------------------------ build
 def test_validate_fmu_finds_no_problem(arm_fmu):
     assert validate_fmu(str(arm_fmu)) == []

@@ -17,19 +17,6 @@ from nfblocks import fmu as nfmu                         # noqa: E402
 from nfblocks.scenarios import build                     # noqa: E402
 
 
-@pytest.fixture(scope='module')
-def arm_fmu(tmp_path_factory):
-    old = os.environ.get('NFBLOCKS_CACHE_DIR')
-    os.environ['NFBLOCKS_CACHE_DIR'] = str(tmp_path_factory.mktemp('nfblocks-cache'))
-    try:
-        yield nfmu.bundled_arm_fmu()
-    finally:
-        if old is None:
-            os.environ.pop('NFBLOCKS_CACHE_DIR', None)
-        else:
-            os.environ['NFBLOCKS_CACHE_DIR'] = old
-
-
 def _q(resp, labels=('q[0]', 'q[1]')):
     return resp.outputs[[resp.output_labels.index(s) for s in labels]]
 

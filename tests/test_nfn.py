@@ -225,7 +225,6 @@ def test_hopping_formula_element_by_element():
     rng = np.random.default_rng(5)
     x = rng.normal(size=10) * 3
     r = np.array([0.4, -0.7])
-    s = s_loops(x)
     # choose W_il = c_il Xf_i / |Xf_i|^2 so that p_il = c_il spans inside,
     # on and beyond the bound, with both signs
     c = rng.choice([-90.0, -60.0, -40.0, -10.0, 0.0, 35.0, 40.0, 75.0],

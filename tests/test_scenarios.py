@@ -2,7 +2,6 @@
 outputs of `nfblocks paper`."""
 
 import json
-import math
 import os
 
 import numpy as np
