@@ -1,7 +1,8 @@
 """Build of the bundled two-link-arm FMU (``nfblocks_arm2``) from its C source.
 
 The C source and ``modelDescription.xml`` ship as package data in
-``nfblocks/fmu/sources/``.  The build needs only a C compiler (``$CC``, else
+``nfblocks/fmu/sources/`` (a link to the repository's ``fmus/arm2/``).
+The build needs only a C compiler (``$CC``, else
 ``cc`` or ``gcc``) and the FMI 2.0 headers that fmpy ships in
 ``fmpy/c-code``.  Built FMUs are cached in the user cache directory
 (``$NFBLOCKS_CACHE_DIR``, else ``$XDG_CACHE_HOME/nfblocks``, else
