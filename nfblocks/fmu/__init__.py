@@ -2,7 +2,8 @@
 
 * :func:`bundled_arm_fmu` / :func:`build_arm_fmu` -- the two-link arm of
   SPEC §1 as an FMU (Model Exchange and Co-Simulation), compiled from the C
-  source in ``nfblocks/fmu/sources/`` (a link to the repository's ``fmus/arm2/``) with the system C compiler.
+  source in ``nfblocks/fmu/sources/`` (a link to the repository's
+  ``fmus/arm2/``) with the system C compiler.
 * :func:`fmu_plant` -- a Model Exchange FMU as a continuous python-control
   block, to drop into :func:`nfblocks.closed_loop`.
 * :func:`cosimulate` -- a fixed-step co-simulation master for Co-Simulation
