@@ -160,7 +160,7 @@ def test_bad_arguments(arm_fmu, kwargs, match):
 
 
 def test_invalid_parameter_is_an_fmu_error(arm_fmu):
-    with pytest.raises(nfmu.FMUError, match='m2 must be > 0') as info:
+    with pytest.raises(nfmu.FMUError, match='m2 must be finite and > 0') as info:
         nfmu.fmu_plant(arm_fmu, parameters={'m2': -1.0})
     assert info.value.status == 'Error'
     assert info.value.function == 'fmi2ExitInitializationMode'

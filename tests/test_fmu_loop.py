@@ -209,3 +209,64 @@ def test_cosimulation_x0_defaults_to_the_loop_x0(arm_fmu):
     a = nfmu.cosimulate(arm_fmu, sc.system, sc.T, 1e-3)
     b = nfmu.cosimulate(arm_fmu, sc.system, sc.T, 1e-3, X0=sc.system.x0)
     np.testing.assert_array_equal(a.states, b.states)
+
+
+def test_loop_not_wired_by_name_is_refused(arm_fmu):
+    """cosimulate/replace_subsystem rewire by signal name; a loop with an
+    explicit -1 gain would silently become positive feedback: refused."""
+    import numpy as np
+    plant = nfb.arm_plant(nfb.TwoLinkArm())
+    K = np.hstack([np.eye(2) * 100, np.eye(2) * 20])
+    ctrl = ct.ss([], np.zeros((0, 4)), np.zeros((2, 0)), K,
+                 inputs=['q[0]', 'q[1]', 'dq[0]', 'dq[1]'],
+                 outputs=['tau[0]', 'tau[1]'], name='ctrl')
+    loop = ct.interconnect(
+        [plant, ctrl],
+        connections=[['plant.tau[0]', '-ctrl.tau[0]'],
+                     ['plant.tau[1]', '-ctrl.tau[1]'],
+                     ['ctrl.q[0]', 'plant.q[0]'], ['ctrl.q[1]', 'plant.q[1]'],
+                     ['ctrl.dq[0]', 'plant.dq[0]'],
+                     ['ctrl.dq[1]', 'plant.dq[1]']],
+        outlist=['plant.q[0]', 'plant.q[1]'], outputs=['q[0]', 'q[1]'],
+        check_unused=False, name='L')
+    with pytest.raises(ValueError, match=r'plant.tau\[0\] <- -1'):
+        nfmu.cosimulate(arm_fmu, loop, 0.1, 1e-3)
+    with pytest.raises(ValueError, match='not wired by signal name'):
+        nfmu.replace_subsystem(loop, nfb.fmu_plant(arm_fmu))
+
+
+def test_extrapolated_hold_is_safe_at_jumps_and_off_grid_times(arm_fmu):
+    """A step in tau_d at 0.5 s and an output time 1 us before it: the
+    extrapolated hold must neither amplify the jump nor lose accuracy
+    (it used to hold about 5000 N m for one step)."""
+    import numpy as np
+    arm = nfb.TwoLinkArm()
+    dist = nfb.disturbance(nfb.Window(nfb.Constant(10.0), 0.5))
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm),
+                           disturbance=dist)
+    ref = nfb.simulate(loop, 0.6, rtol=1e-10, atol=1e-12)
+    tp = np.sort(np.r_[np.linspace(0, 0.6, 61), 0.5 - 1e-6])
+    errs = {}
+    for hold in ('extrapolate', 'sample'):
+        r = nfmu.cosimulate(arm_fmu, loop, 0.6, 1e-3, timepts=tp, hold=hold)
+        errs[hold] = np.abs(r.states[:2, -1] - ref.states[:2, -1]).max()
+    assert errs['extrapolate'] < errs['sample'] < 1e-3
+
+
+def test_do_step_refuses_unbounded_internal_steps(arm_fmu):
+    """h_max so small that H / h_max overflows the step count: an Error,
+    not a silent single step."""
+    from nfblocks.fmu import _fmi
+    lib = _fmi.load(arm_fmu)
+    inst = _fmi.Instance(lib, _fmi.CS, 'h')
+    try:
+        inst.set_real([17], [1e-300])
+        inst.setup_and_initialize(0.0, [])
+        assert inst.f['fmi2DoStep'](inst.c, 0.0, 1.0, 1) == 3   # fmi2Error
+    finally:
+        inst.free()
+
+
+def test_non_finite_parameter_is_refused(arm_fmu):
+    with pytest.raises(nfmu.FMUError, match='m1'):
+        nfb.fmu_plant(arm_fmu, parameters={'m1': float('inf')})

@@ -118,10 +118,10 @@ static void rhs(const fmi2Real *p, const fmi2Real *x, fmi2Real *dx)
 static fmi2Status check_parameters(Instance *c)
 {
     const fmi2Real *p = c->r;
-    if (!(p[VR_M1] > 0.0)) return fail(c, "parameter m1 must be > 0");
-    if (!(p[VR_M2] > 0.0)) return fail(c, "parameter m2 must be > 0");
-    if (!(p[VR_A1] > 0.0)) return fail(c, "parameter a1 must be > 0");
-    if (!(p[VR_A2] > 0.0)) return fail(c, "parameter a2 must be > 0");
+    if (!(p[VR_M1] > 0.0) || !isfinite(p[VR_M1])) return fail(c, "parameter m1 must be finite and > 0");
+    if (!(p[VR_M2] > 0.0) || !isfinite(p[VR_M2])) return fail(c, "parameter m2 must be finite and > 0");
+    if (!(p[VR_A1] > 0.0) || !isfinite(p[VR_A1])) return fail(c, "parameter a1 must be finite and > 0");
+    if (!(p[VR_A2] > 0.0) || !isfinite(p[VR_A2])) return fail(c, "parameter a2 must be finite and > 0");
     if (!isfinite(p[VR_G])) return fail(c, "parameter g must be finite");
     if (!(p[VR_HMAX] > 0.0) || !isfinite(p[VR_HMAX])) return fail(c, "parameter h_max must be > 0");
     return fmi2OK;
@@ -415,6 +415,13 @@ fmi2Status fmi2GetDerivatives(fmi2Component comp, fmi2Real dx[], size_t nx)
     if (c == NULL) return fmi2Error;
     if (nx != N_STATES || dx == NULL) return fail(c, "fmi2GetDerivatives: expected 4 states");
     rhs(c->r, &c->r[VR_Q1], dx);
+    for (size_t j = 0; j < N_STATES; j++) {
+        if (!isfinite(dx[j])) {
+            logmsg(c, fmi2Discard, "logStatusDiscard",
+                   "fmi2GetDerivatives: a derivative is not finite (non-finite state or input)");
+            return fmi2Discard;
+        }
+    }
     return fmi2OK;
 }
 
@@ -478,6 +485,8 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real H, fmi2Boolean no
     for (j = VR_TAU1; j <= VR_TAUD2; j++)
         if (!isfinite(c->r[j])) return fail(c, "fmi2DoStep: an input is not finite");
     ratio = H / c->r[VR_HMAX];
+    /* bounded work, and no overflow of the cast below */
+    if (!(ratio <= 1e7)) return fail(c, "fmi2DoStep: H / h_max exceeds 1e7 internal steps");
     n = (long)ceil(ratio * (1.0 - 1e-12));
     if (n < 1) n = 1;
     h = H / (fmi2Real)n;

@@ -57,10 +57,40 @@ class _Slave:
             self.inst = None
 
 
+def check_wired_by_name(loop):
+    """Raise ValueError unless ``loop``'s internal wiring is exactly the one
+    that connecting its blocks by signal name gives.
+
+    :func:`cosimulate` and :func:`replace_subsystem` rebuild a loop from its
+    blocks by signal name; a loop with explicit connections that differ
+    (a gain such as ``-1``, a signal connected under another name, an input
+    left unconnected although an output of that name exists, or only some
+    of several same-named outputs summed) would silently become another
+    system, so it is refused.
+    """
+    in_names = [(s.name, sig) for s in loop.syslist for sig in s.input_labels]
+    out_names = [(s.name, sig) for s in loop.syslist for sig in s.output_labels]
+    C = np.asarray(loop.connect_map)
+    bad = []
+    for i, (blk, sig) in enumerate(in_names):
+        by_name = {j for j, (_, o) in enumerate(out_names) if o == sig}
+        wired = set(np.flatnonzero(C[i]).tolist())
+        if wired != by_name or any(C[i, j] != 1 for j in wired):
+            srcs = ', '.join(f'{C[i, j]:g} * {out_names[j][0]}.{out_names[j][1]}'
+                             for j in sorted(wired)) or 'nothing'
+            bad.append(f'{blk}.{sig} <- {srcs}')
+    if bad:
+        raise ValueError(
+            "the loop is not wired by signal name (the blocks can only be "
+            "rewired by name, which would change it): " + '; '.join(bad[:5])
+            + (' ...' if len(bad) > 5 else ''))
+
+
 def _blocks_of(system, replaced):
     """The python-control blocks of the rest of the loop, and the full loop (or None)."""
     if isinstance(system, ct.InterconnectedSystem) and \
             any(s.name in replaced for s in system.syslist):
+        check_wired_by_name(system)
         return [s for s in system.syslist if s.name not in replaced], system
     if isinstance(system, ct.NonlinearIOSystem):
         return [system], None
@@ -351,6 +381,15 @@ class Cosimulation:
 
         nsteps = grid.size - 1
         extrapolate = self.hold == 'extrapolate'
+        from ..simulation import solver_hints
+        jumps = np.asarray(solver_hints(rest)[0], dtype=float)
+
+        def _jump_between(a, b):
+            """Whether a block of the rest declares a breakpoint in (a, b]:
+            then the last two points straddle a jump and give no slope."""
+            i = np.searchsorted(jumps, a, side='right')
+            return i < jumps.size and jumps[i] <= b
+
         for s in self.slaves:
             s.prev = None
         read_fmus()
@@ -367,11 +406,20 @@ class Cosimulation:
                 if s.driven:
                     val = np.array([sig[n] for n in s.driven_names])
                     if extrapolate:
+                        # hold the step average predicted from the slope of the
+                        # last two points; a slope from an interval shorter
+                        # than h/2 (an off-grid output time) is not trusted:
+                        # the previous slope is kept; across a declared jump
+                        # there is no slope (the sampled value is held)
                         prev = s.prev
-                        s.prev = (t, val)
-                        if prev is not None:
-                            # hold the step average predicted from the last two points
-                            val = val + (val - prev[1]) * (0.5 * h / (t - prev[0]))
+                        slope = None
+                        if prev is not None and not _jump_between(prev[0], t):
+                            dt_prev = t - prev[0]
+                            slope = (val - prev[1]) / dt_prev \
+                                if dt_prev >= 0.5 * h else prev[2]
+                        s.prev = (t, val, slope)
+                        if slope is not None:
+                            val = val + slope * (0.5 * h)
                     s.inst.set_real(s.driven_vr, val)
             for s in self.slaves:
                 status = s.inst.f['fmi2DoStep'](s.inst.c, t, h, 1)
@@ -410,7 +458,15 @@ def cosimulate(fmu, system, T, step, *, X0=None, timepts=None, mapping=None,
     which makes the coupling error second order in ``step`` (on scenario 1,
     3.1e-4 rad at 1 ms, 8.5e-5 rad at 0.5 ms); ``hold='sample'`` holds the
     value sampled at ``t_k`` (first order: 2.0e-3 rad at 1 ms).  Either way
-    the FMU sees a piecewise-constant input.
+    the FMU sees a piecewise-constant input.  The slope is not trusted
+    across a breakpoint declared by a block of the rest (a disturbance
+    window, a payload switch: the sampled value is held for that step) nor
+    from an interval shorter than half a step (an off-grid output time: the
+    previous slope is kept).
+
+    The loop is rebuilt from its blocks by signal name, so a loop whose
+    internal wiring is not that (an explicit ``-1`` gain, say) is refused
+    with a ValueError rather than silently changed.
 
     Parameters
     ----------
@@ -507,6 +563,7 @@ def replace_subsystem(loop, block, name=None):
     names = [s.name for s in loop.syslist]
     if name not in names:
         raise ValueError(f"loop has no subsystem named {name!r}; its subsystems are {names}")
+    check_wired_by_name(loop)
     syslist = [block if s.name == name else s for s in loop.syslist]
     new = ct.interconnect(syslist, inputs=list(loop.input_labels),
                           outputs=list(loop.output_labels), name=loop.name, check_unused=False)
