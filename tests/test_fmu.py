@@ -300,3 +300,17 @@ def test_nfblocks_cli_fmu_build(tmp_path, capsys):
     out = tmp_path / 'cli.fmu'
     assert main(['fmu', 'build', '--out', str(out)]) == 0
     assert validate_fmu(str(out)) == []
+
+
+def test_model_exchange_calls_need_an_initialized_me_instance(arm_fmu):
+    """The FMI 2.0 state machine: continuous-time mode only after
+    initialization."""
+    from nfblocks.fmu import _fmi
+    lib = _fmi.load(arm_fmu)
+    inst = _fmi.Instance(lib, _fmi.ME, 'sm')
+    try:
+        # before fmi2ExitInitializationMode: refused with fmi2Error (3)
+        assert inst.f['fmi2EnterContinuousTimeMode'](inst.c) == 3
+        assert inst.f['fmi2EnterEventMode'](inst.c) == 3
+    finally:
+        inst.free()

@@ -357,6 +357,9 @@ fmi2Status fmi2EnterEventMode(fmi2Component comp)
 {
     Instance *c = (Instance *)comp;
     if (c == NULL) return fmi2Error;
+    if (c->type != fmi2ModelExchange) return fail(c, "fmi2EnterEventMode: not a Model Exchange instance");
+    if (c->mode != MODE_EVENT && c->mode != MODE_CONTINUOUS)
+        return fail(c, "fmi2EnterEventMode: not after initialization");
     c->mode = MODE_EVENT;
     return fmi2OK;
 }
@@ -378,6 +381,9 @@ fmi2Status fmi2EnterContinuousTimeMode(fmi2Component comp)
 {
     Instance *c = (Instance *)comp;
     if (c == NULL) return fmi2Error;
+    if (c->type != fmi2ModelExchange) return fail(c, "fmi2EnterContinuousTimeMode: not a Model Exchange instance");
+    if (c->mode != MODE_EVENT && c->mode != MODE_CONTINUOUS)
+        return fail(c, "fmi2EnterContinuousTimeMode: not in event mode (call fmi2ExitInitializationMode first)");
     c->mode = MODE_CONTINUOUS;
     return fmi2OK;
 }
