@@ -41,7 +41,8 @@ static feedthrough chains are solved at once,
 leaf                                   Jacobian
 =====================================  ====================================
 has ``sys.jacobian(t, x, u)``          that (analytic for nfblocks'
-                                       blocks; see CONTRACT.md)
+                                       blocks: ``(A, B, C, D)`` of the
+                                       update and output functions)
 :class:`control.StateSpace`            its ``A, B, C, D``
 anything else                          central differences of its own
                                        ``_rhs``/``_out``, step
