@@ -42,6 +42,16 @@ def _axes(n, title, sharey=False):
     return fig, axes[:, 0]
 
 
+def _decorate(ax, i, tag, ylabel, window):
+    """Label, shade and finish the panel of joint ``i``."""
+    ax.set_ylabel(ylabel)
+    ax.set_title(f'({tag}) joint {i + 1}', loc='left', fontsize=10)
+    if window is not None:
+        ax.axvspan(*window, color='0.9', zorder=0)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='upper right', fontsize=8)
+
+
 def _joints(resp):
     return sum(1 for s in resp.output_labels if s.startswith('q['))
 
@@ -74,12 +84,7 @@ def plot_tracking(responses, title='Trajectory tracking', joints=None,
         for k, (label, resp) in enumerate(responses.items()):
             ax.plot(resp.time, signal(resp, f'q[{i}]'),
                     _STYLES[k % len(_STYLES)], lw=1.2, label=label)
-        ax.set_ylabel(f'q{i + 1} (rad)')
-        ax.set_title(f'({tag}) joint {i + 1}', loc='left', fontsize=10)
-        if window is not None:
-            ax.axvspan(*window, color='0.9', zorder=0)
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc='upper right', fontsize=8)
+        _decorate(ax, i, tag, f'q{i + 1} (rad)', window)
     axes[-1].set_xlabel('time (s)')
     fig.tight_layout()
     return fig
@@ -119,12 +124,7 @@ def plot_errors(responses, title='Tracking errors', joints=None,
         ax.set_ylim(ylim if ylim is not None else
                     (-1.15 * lim - 1e-6, 1.15 * lim + 1e-6))
         ax.axhline(0, color='k', lw=0.5)
-        ax.set_ylabel(f'e{i + 1} (rad)')
-        ax.set_title(f'({tag}) joint {i + 1}', loc='left', fontsize=10)
-        if window is not None:
-            ax.axvspan(*window, color='0.9', zorder=0)
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc='upper right', fontsize=8)
+        _decorate(ax, i, tag, f'e{i + 1} (rad)', window)
     axes[-1].set_xlabel('time (s)')
     fig.tight_layout()
     return fig
