@@ -3,9 +3,9 @@
 One run of each path, all in this process, same solver and tolerances:
 
   (a)  control.input_output_response on the block diagram
-  (b)  nfblocks.simulate (the scheduled evaluator of nfblocks.fastsim)
-  (b') nfblocks.fastsim.input_output_response (same, python-control's API)
-  (c)  the compiled path (nfblocks._compiled; needs the 'fast' extra, numba)
+  (b)  nfblocks.simulate (the scheduled evaluator of nfblocks.engine.scheduled)
+  (b') nfblocks.engine.scheduled.input_output_response (same, python-control's API)
+  (c)  the compiled path (nfblocks.engine.compiled; needs the 'fast' extra, numba)
   (d)  a hand-written single numpy function (benchmarks/baseline_nfn.py)
        with scipy.integrate.solve_ivp
 
@@ -31,8 +31,8 @@ import control as ct
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import nfblocks as nfb                                      # noqa: E402
-import nfblocks.scenarios as sc                             # noqa: E402
-from nfblocks import fastsim                                # noqa: E402
+import nfblocks.paper.scenarios as sc                             # noqa: E402
+from nfblocks.engine import scheduled as fastsim                                # noqa: E402
 from baseline_nfn import (make_rhs, make_rhs_tuned,          # noqa: E402
                           settings_from_loop)
 
@@ -119,7 +119,7 @@ def run(horizon=30.0, rtol=1e-7, atol=1e-9, method='RK45', skip=(),
 
     # (c) compiled path
     try:
-        from nfblocks import _compiled
+        from nfblocks.engine import compiled as _compiled
     except ImportError:
         _compiled = None
     csys = None

@@ -18,7 +18,7 @@ import numpy as np
 
 import nfblocks as nfb
 from nfblocks import fmu as nfmu
-from nfblocks.scenarios import build
+from nfblocks.paper.scenarios import build
 
 
 def best(fn, repeat):

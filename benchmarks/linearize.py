@@ -23,7 +23,7 @@ import time
 import numpy as np
 import control as ct
 
-import nfblocks.scenarios as sc
+import nfblocks.paper.scenarios as sc
 from nfblocks.analysis import linearize_along
 
 

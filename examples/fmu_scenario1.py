@@ -23,7 +23,7 @@ import numpy as np
 
 import nfblocks as nfb
 from nfblocks import fmu as nfmu
-from nfblocks.scenarios import build, metrics
+from nfblocks.paper.scenarios import build, metrics
 
 
 def main(argv=None):

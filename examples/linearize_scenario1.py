@@ -29,7 +29,7 @@ import matplotlib.pyplot as plt                         # noqa: E402
 import numpy as np                                      # noqa: E402
 
 import nfblocks as nfb                                  # noqa: E402
-import nfblocks.scenarios as sc                         # noqa: E402
+import nfblocks.paper.scenarios as sc                         # noqa: E402
 from nfblocks.analysis import (linearize_along, lyapunov_monitor,  # noqa
                                plot_frozen_poles, plot_lyapunov)
 

@@ -21,11 +21,11 @@ import pytest
 import control as ct
 
 import nfblocks as nfb
-from nfblocks import analysis as an
-from nfblocks.disturbances import Sinusoid
-from nfblocks.nfn import nfn_estimator
-from nfblocks.nn import nn_estimator
-import nfblocks.scenarios as sc
+from nfblocks.analysis import linearize as an
+from nfblocks.blocks.disturbances import Sinusoid
+from nfblocks.blocks.nfn import nfn_estimator
+from nfblocks.blocks.nn import nn_estimator
+import nfblocks.paper.scenarios as sc
 
 XF = [[-35.0, -15.0, 30.0, 75.0, 100.0], [10.0, 20.0, 75.0, 110.0, 170.0]]
 

@@ -6,7 +6,7 @@ import scipy.integrate
 import sympy as sp
 
 import nfblocks as nfb
-from nfblocks.arm import numerical_jacobians
+from nfblocks.models.arm import numerical_jacobians
 
 
 def lagrangian_two_link(m1, m2, a1, a2, g):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import nfblocks as nfb
-from nfblocks._blocks import central_difference
+from nfblocks.blocks._util import central_difference
 
 
 def check_jacobian(sys, t, x, u, rtol=1e-7):

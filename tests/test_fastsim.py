@@ -1,4 +1,4 @@
-"""Tests for nfblocks.fastsim: the scheduled evaluator must reproduce
+"""Tests for nfblocks.engine.scheduled: the scheduled evaluator must reproduce
 python-control's InterconnectedSystem exactly (to round-off)."""
 
 import warnings
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import control as ct
-from nfblocks import fastsim as fs
+from nfblocks.engine import scheduled as fs
 
 RTOL = 1e-9
 
@@ -403,9 +403,9 @@ nfb = pytest.importorskip('nfblocks')
 
 def _bundled_loops():
     """Loops that together use every bundled block kind."""
-    from nfblocks.disturbances import Constant, Sinusoid, Window
-    from nfblocks.nfn import nfn_estimator
-    from nfblocks.nn import nn_estimator
+    from nfblocks.blocks.disturbances import Constant, Sinusoid, Window
+    from nfblocks.blocks.nfn import nfn_estimator
+    from nfblocks.blocks.nn import nn_estimator
     arm = nfb.TwoLinkArm()
     Xf = [[-35, -15, 30, 75, 100], [10, 20, 75, 110, 170]]
     # NFN with hopping (the hop branch is hit at the random points of the
@@ -460,7 +460,7 @@ def test_simulate_uses_the_schedule(bundled):
 @pytest.fixture(scope='module')
 def compiled(bundled):
     pytest.importorskip('numba')
-    from nfblocks import _compiled
+    from nfblocks.engine import compiled as _compiled
     out = {k: _compiled.compile_loop(v) for k, v in bundled.items()}
     assert all(c is not None for c in out.values())
     return out
@@ -502,7 +502,7 @@ def test_compiled_simulation_equal(bundled, compiled, which):
 
 def test_compile_loop_refuses_foreign_blocks(bundled):
     pytest.importorskip('numba')
-    from nfblocks import _compiled
+    from nfblocks.engine import compiled as _compiled
     loop = make_loop()                  # generic nlsys blocks
     with pytest.warns(_compiled.CompileWarning, match='not a bundled'):
         assert _compiled.compile_loop(loop) is None
@@ -511,7 +511,7 @@ def test_compile_loop_refuses_foreign_blocks(bundled):
 
 
 def test_compiled_path_absent_without_numba(bundled, monkeypatch):
-    from nfblocks import _compiled
+    from nfblocks.engine import compiled as _compiled
     monkeypatch.setattr(_compiled, 'numba', None)
     assert not _compiled.available()
     with pytest.warns(_compiled.CompileWarning, match='numba'):

@@ -14,7 +14,7 @@ if shutil.which(os.environ.get('CC', 'cc')) is None and shutil.which('gcc') is N
 import control as ct                                     # noqa: E402
 import nfblocks as nfb                                   # noqa: E402
 from nfblocks import fmu as nfmu                         # noqa: E402
-from nfblocks.scenarios import build                     # noqa: E402
+from nfblocks.paper.scenarios import build                     # noqa: E402
 
 
 def _q(resp, labels=('q[0]', 'q[1]')):

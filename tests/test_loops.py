@@ -191,7 +191,7 @@ def test_no_step_sees_the_dynamics_after_a_breakpoint():
 
 
 def test_time_grid_never_passes_the_horizon():
-    from nfblocks.simulation import _time_grid
+    from nfblocks.engine.simulation import _time_grid
     g = _time_grid(1.006, 0.01)
     assert g[-1] == 1.006 and g[-2] == pytest.approx(1.0)
     g = _time_grid(30.0, 0.01)
@@ -200,8 +200,8 @@ def test_time_grid_never_passes_the_horizon():
 
 
 def test_simulate_a_compiled_fastsystem_keeps_the_solver_hints():
-    from nfblocks.fastsim import compile_interconnect
-    from nfblocks.simulation import solver_hints
+    from nfblocks.engine.scheduled import compile_interconnect
+    from nfblocks.engine.simulation import solver_hints
     arm = nfb.TwoLinkArm()
     loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm),
                            disturbance=nfb.disturbance(nfb.Window(

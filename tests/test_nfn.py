@@ -1,4 +1,4 @@
-"""Tests of nfblocks.nfn: NFN estimate (19), update laws (24), (31), others."""
+"""Tests of nfblocks.blocks.nfn: NFN estimate (19), update laws (24), (31), others."""
 
 import doctest
 import math
@@ -8,9 +8,9 @@ import pytest
 import control as ct
 from scipy.optimize import brentq
 
-from nfblocks import nfn as nfn_module
-from nfblocks.nfn import NFN, nfn_estimator
-from nfblocks.regressors import SigmoidTerms
+from nfblocks.blocks import nfn as nfn_module
+from nfblocks.blocks.nfn import NFN, nfn_estimator
+from nfblocks.blocks.regressors import SigmoidTerms
 
 XF = np.array([[-35, -15, 30, 75, 100], [10, 20, 75, 110, 170]], float)
 DF = np.array([1.8, 1.5])

@@ -1,4 +1,4 @@
-"""Tests of nfblocks.nn: Lewis's one-layer NN (eqs. 2, 38)."""
+"""Tests of nfblocks.blocks.nn: Lewis's one-layer NN (eqs. 2, 38)."""
 
 import doctest
 import math
@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import control as ct
 
-from nfblocks import nn as nn_module
-from nfblocks.nn import OneLayerNN, nn_estimator
-from nfblocks.nfn import nfn_estimator
-from nfblocks.regressors import SigmoidTerms
+from nfblocks.blocks import nn as nn_module
+from nfblocks.blocks.nn import OneLayerNN, nn_estimator
+from nfblocks.blocks.nfn import nfn_estimator
+from nfblocks.blocks.regressors import SigmoidTerms
 
 
 def phi_loops(x, a=0.6, beta=0.5, gamma=0.4):

@@ -1,4 +1,4 @@
-"""Tests of nfblocks.regressors: sigmoid (eq. 7), high-order terms (Def. 2)."""
+"""Tests of nfblocks.blocks.regressors: sigmoid (eq. 7), high-order terms (Def. 2)."""
 
 import doctest
 import itertools
@@ -8,8 +8,8 @@ import pickle
 import numpy as np
 import pytest
 
-from nfblocks import regressors
-from nfblocks.regressors import SigmoidTerms, sigmoid, sigmoid_derivative
+from nfblocks.blocks import regressors
+from nfblocks.blocks.regressors import SigmoidTerms, sigmoid, sigmoid_derivative
 
 
 def central_jacobian(f, x, h=1e-5):

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import nfblocks as nfb
-import nfblocks.scenarios as sc
-from nfblocks import paper
+import nfblocks.paper.scenarios as sc
+from nfblocks.paper import report as paper
 from nfblocks.cli import main as cli_main
 
 

@@ -179,7 +179,7 @@ class Cosimulation:
         applies, else python-control's own."""
         rest = self.rest
         try:
-            from ..fastsim import compile_interconnect
+            from ..engine.scheduled import compile_interconnect
             fs = compile_interconnect(rest, warn=False)
         except Exception:   # pragma: no cover - fall back to python-control
             fs = None
@@ -381,7 +381,7 @@ class Cosimulation:
 
         nsteps = grid.size - 1
         extrapolate = self.hold == 'extrapolate'
-        from ..simulation import solver_hints
+        from ..engine.simulation import solver_hints
         jumps = np.asarray(solver_hints(rest)[0], dtype=float)
 
         def _jump_between(a, b):
@@ -501,7 +501,7 @@ def cosimulate(fmu, system, T, step, *, X0=None, timepts=None, mapping=None,
         ``substeps`` per communication step) or a :func:`scipy.integrate.solve_ivp`
         method, restarted at every communication point with
         ``solve_ivp_kwargs``.  The rest is evaluated with nfblocks' scheduled
-        evaluator (:mod:`nfblocks.fastsim`) when it applies.
+        evaluator (:mod:`nfblocks.engine.scheduled`) when it applies.
     hold : {'extrapolate', 'sample'}, optional
         The value of the FMU inputs held over each step (see above).
     interpolate : bool, optional

@@ -68,7 +68,7 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         (the instance; ``sys.fmu.free()`` releases it early, otherwise it is
         freed with the block), ``reset()`` (re-initialize the FMU with the
         same parameters), ``model_description``, ``mapping``, ``feedthrough``
-        (from the FMU's ModelStructure, for :mod:`nfblocks.fastsim`) and
+        (from the FMU's ModelStructure, for :mod:`nfblocks.engine.scheduled`) and
         ``jacobian(t, x, u)``.  **Reading:** the Jacobian is taken by central
         differences of the FMU's derivatives and outputs (the FMU's own
         directional derivatives, optional in FMI 2.0, are not used), so it is

@@ -44,7 +44,7 @@ def sigmoid(x, a, beta, gamma):
 
     Examples
     --------
-    >>> from nfblocks.regressors import sigmoid
+    >>> from nfblocks.blocks.regressors import sigmoid
     >>> round(float(sigmoid(0.0, 0.5, 0.4, 0.3)), 12)   # a/2 - gamma
     -0.05
     """
@@ -60,7 +60,7 @@ def sigmoid_derivative(x, a, beta, gamma):
 
     Examples
     --------
-    >>> from nfblocks.regressors import sigmoid_derivative
+    >>> from nfblocks.blocks.regressors import sigmoid_derivative
     >>> float(sigmoid_derivative(0.0, 0.5, 0.4, 0.3))  # a beta / 4
     0.05
     """
@@ -146,7 +146,7 @@ class SigmoidTerms:
     Examples
     --------
     >>> import numpy as np
-    >>> from nfblocks.regressors import SigmoidTerms
+    >>> from nfblocks.blocks.regressors import SigmoidTerms
     >>> t = SigmoidTerms(3, [[0], [0, 2], [1]], [[1], [2, 1], [3]],
     ...                  a=1.0, beta=2.0, gamma=0.5)
     >>> t.nterms, t.ninputs
@@ -264,7 +264,7 @@ class SigmoidTerms:
 
         Examples
         --------
-        >>> from nfblocks.regressors import SigmoidTerms
+        >>> from nfblocks.blocks.regressors import SigmoidTerms
         >>> SigmoidTerms.first_order(10).nterms
         10
         """
@@ -299,7 +299,7 @@ class SigmoidTerms:
 
         Examples
         --------
-        >>> from nfblocks.regressors import SigmoidTerms
+        >>> from nfblocks.blocks.regressors import SigmoidTerms
         >>> t = SigmoidTerms.products(2, 2)
         >>> t.index_sets, t.exponents
         (((0,), (1,), (0,), (0, 1), (1,)), ((1,), (1,), (2,), (1, 1), (2,)))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._blocks import _floats, gain_matrix, make_block, names, signals
+from ._util import _floats, gain_matrix, make_block, names, signals
 
 __all__ = ['robust_term']
 

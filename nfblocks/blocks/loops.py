@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import control as ct
 
-from ._blocks import gain_matrix, make_block, names, signals
+from ._util import gain_matrix, make_block, names, signals
 from .error import filtered_error
 from .reference import sinusoid_reference
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .arm import check_model
-from ._blocks import central_difference, gain_matrix, make_block, names, \
+from ..models.arm import check_model
+from ._util import central_difference, gain_matrix, make_block, names, \
     signals
 
 __all__ = ['ctpd_controller']

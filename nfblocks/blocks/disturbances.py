@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from ._blocks import _floats, make_block, names, signals
+from ._util import _floats, make_block, names, signals
 
 __all__ = ['Constant', 'Sinusoid', 'Window', 'SignalSum', 'FunctionSignal',
            'disturbance', 'constant_disturbance']

@@ -1,6 +1,6 @@
 """The paper's four simulation scenarios (section 6; SPEC §7–8) as data.
 
->>> import nfblocks.scenarios as sc
+>>> import nfblocks.paper.scenarios as sc
 >>> s = sc.build(1, 'nfn')
 >>> s.system.nstates, s.T, s.timepts[:3].tolist()
 (104, 30.0, [0.0, 0.01, 0.02])
@@ -51,15 +51,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .arm import TwoLinkArm
-from .ctpd import ctpd_controller
-from .disturbances import Constant, Sinusoid, Window, disturbance
-from .loops import closed_loop
-from .nfn import nfn_estimator
-from .nn import nn_estimator
-from .plant import arm_plant
-from .robust import robust_term
-from .simulation import simulate
+from ..models.arm import TwoLinkArm
+from ..blocks.ctpd import ctpd_controller
+from ..blocks.disturbances import Constant, Sinusoid, Window, disturbance
+from ..blocks.loops import closed_loop
+from ..blocks.nfn import nfn_estimator
+from ..blocks.nn import nn_estimator
+from ..blocks.plant import arm_plant
+from ..blocks.robust import robust_term
+from ..engine.simulation import simulate
 
 __all__ = ['CONTROLLERS', 'PAPER_MSE', 'SETTINGS', 'Scenario', 'build',
            'run', 'metrics']

@@ -134,13 +134,13 @@ class _Progress:
 
 def _evaluator(sys, params, fast):
     """Return ``(rhs, out, kind)`` for the system."""
-    from .fastsim import FastSystem
+    from .scheduled import FastSystem
     if isinstance(sys, FastSystem):
         return sys.fast_rhs, sys.fast_out, 'scheduled'
     sys._update_params(params)
     if fast and isinstance(sys, ct.InterconnectedSystem):
         try:
-            from .fastsim import compile_interconnect
+            from .scheduled import compile_interconnect
         except ImportError:       # pragma: no cover - fastsim is bundled
             compile_interconnect = None
         if compile_interconnect is not None:
@@ -164,7 +164,7 @@ def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
     evaluated at most at the left limit of its end), (3) bounds the step by the blocks'
     ``max_step`` (a tenth of the period of a fast sinusoidal disturbance)
     and (4) evaluates interconnected systems with the scheduled evaluator of
-    :mod:`nfblocks.fastsim` when the loop allows it.
+    :mod:`nfblocks.engine.scheduled` when the loop allows it.
 
     Parameters
     ----------

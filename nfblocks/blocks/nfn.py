@@ -625,7 +625,7 @@ def nfn_estimator(centres, Df, terms=None, *, sigmoid=None,
     --------
     >>> import numpy as np
     >>> import control as ct
-    >>> from nfblocks.nfn import nfn_estimator
+    >>> from nfblocks.blocks.nfn import nfn_estimator
     >>> Xf = [[-35, -15, 30, 75, 100], [10, 20, 75, 110, 170]]
     >>> est = nfn_estimator(Xf, [1.8, 1.5], bound=50.0, kappa=200.0)
     >>> est.nstates, est.ninputs, est.noutputs
@@ -677,7 +677,7 @@ def _wrap(model, W0, name, inputs, outputs, state_names):
     sys = ct.NonlinearIOSystem(updfcn, outfcn, inputs=in_names,
                                outputs=out_names, states=list(state_names),
                                name=name)
-    # (outfcn, updfcn) in one call, for nfblocks.fastsim's evaluator
+    # (outfcn, updfcn) in one call, for nfblocks.engine.scheduled's evaluator
     sys.output_and_update = output_and_update
 
     def jacobian(t, x, u):

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ._blocks import _floats, make_block, names, signals
+from ._util import _floats, make_block, names, signals
 
 __all__ = ['sinusoid_reference', 'quintic_reference', 'function_reference']
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._blocks import gain_matrix, make_block, names, signals
+from ._util import gain_matrix, make_block, names, signals
 
 __all__ = ['filtered_error']
 

@@ -6,8 +6,8 @@ import bisect
 
 import numpy as np
 
-from .arm import check_model
-from ._blocks import make_block, names, signals
+from ..models.arm import check_model
+from ._util import make_block, names, signals
 
 __all__ = ['arm_plant']
 

@@ -584,7 +584,7 @@ class _Codegen:
                 + f"\n    except (ValueError, TypeError):\n"
                 f"        return _{kind}_safe(t, x, u)\n")
         self.source = '\n'.join(src)
-        exec(compile(self.source, '<nfblocks.fastsim>', 'exec'), ns)
+        exec(compile(self.source, '<nfblocks.engine.scheduled>', 'exec'), ns)
         return ns['_rhs_fast'], ns['_out_fast']
 
 
@@ -731,7 +731,7 @@ def compile_interconnect(sys, params=None, *, warn=True):
     Examples
     --------
     >>> import numpy as np, control as ct
-    >>> from nfblocks import fastsim
+    >>> from nfblocks.engine import scheduled as fastsim
     >>> plant = ct.nlsys(lambda t, x, u, p: -x + u, lambda t, x, u, p: x,
     ...                  states=1, inputs=['u'], outputs=['y'], name='plant')
     >>> plant = fastsim.declare_feedthrough(plant, False)
@@ -772,7 +772,7 @@ def compile_interconnect(sys, params=None, *, warn=True):
     except _AlgebraicLoop as exc:
         if warn:
             warnings.warn(
-                f"nfblocks.fastsim: algebraic loop in {sys.name!r} ({exc}); "
+                f"nfblocks.engine.scheduled: algebraic loop in {sys.name!r} ({exc}); "
                 f"using python-control's own evaluation",
                 AlgebraicLoopWarning, stacklevel=2)
         return None

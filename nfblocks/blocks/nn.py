@@ -160,7 +160,7 @@ def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
                  name='nn', inputs=None, outputs=None):
     r"""Lewis's one-layer NN estimator block (eqs. 2, 38).
 
-    Same ports as :func:`nfblocks.nfn.nfn_estimator`, so the two are
+    Same ports as :func:`nfblocks.blocks.nfn.nfn_estimator`, so the two are
     interchangeable in a loop.
 
     Parameters
@@ -197,7 +197,7 @@ def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
     Examples
     --------
     >>> import numpy as np
-    >>> from nfblocks.nn import nn_estimator
+    >>> from nfblocks.blocks.nn import nn_estimator
     >>> est = nn_estimator()
     >>> est.nstates, est.ninputs, est.noutputs, est.state_labels[1]
     (20, 12, 2, 'W[0,1]')

@@ -14,7 +14,7 @@ import time as _time
 import numpy as np
 
 from . import scenarios as sc
-from .plotting import plot_errors, plot_tracking
+from ..plotting import plot_errors, plot_tracking
 
 __all__ = ['run_all', 'evaluate_claims', 'write_outputs', 'main']
 
@@ -46,7 +46,7 @@ def run_all(progress=True, stream=None, alternatives=True, fast=True):
     Returns
     -------
     dict
-        ``{scenario: {controller: run}}`` as :func:`nfblocks.scenarios.run`
+        ``{scenario: {controller: run}}`` as :func:`nfblocks.paper.scenarios.run`
         returns, plus one entry per key of :data:`ALTERNATIVES`.
     """
     stream = stream or _sys.stderr
@@ -264,7 +264,7 @@ def _results_json(results, claims, checks, seconds):
 def _versions():
     import control
     import scipy
-    from . import __version__
+    from .. import __version__
     return {'nfblocks': __version__, 'python': platform.python_version(),
             'control': control.__version__, 'numpy': np.__version__,
             'scipy': scipy.__version__}
@@ -361,7 +361,7 @@ def _report(results, claims, checks, seconds):
                    None: 'not exercised'}[c['holds']]
         L.append(f"- **{c['check']}** — *{verdict}*. {c['evidence']}")
     L += ['', '## Readings used', '',
-          'Beyond what the paper states (see `nfblocks.scenarios` and '
+          'Beyond what the paper states (see `nfblocks.paper.scenarios` and '
           'SPEC.md for each):', '']
     doc = sc.__doc__.split('Readings (beyond the paper; SPEC §7 unless '
                            'marked *ours*):')[1]

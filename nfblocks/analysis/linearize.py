@@ -89,8 +89,8 @@ import control as ct
 from control.nlsys import InterconnectedSystem, NonlinearIOSystem
 from control.statesp import StateSpace
 
-from ._blocks import central_difference
-from .fastsim import _blockdiag
+from ..blocks._util import central_difference
+from ..engine.scheduled import _blockdiag
 
 __all__ = ['FD_STEP', 'TrajectoryLinearization', 'linearize_along',
            'linearize_at', 'plot_frozen_poles', 'BlockTrajectory',

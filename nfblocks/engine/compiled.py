@@ -5,7 +5,7 @@ pulls in numba).  `compile_loop` recognises each block of an interconnect
 as one of the kinds below, builds a numba kernel for it from the block's own
 design data, checks every kernel against the block's Python functions at a
 few random points, and generates one compiled right-hand side in the order
-of `nfblocks.fastsim`'s schedule.  `CompiledLoop.simulate` integrates it
+of `nfblocks.engine.scheduled`'s schedule.  `CompiledLoop.simulate` integrates it
 with a compiled copy of scipy's RK45 (the same tableau, initial step
 selection, step-size control and dense output as
 ``scipy.integrate.solve_ivp(method='RK45')``), restarting at the blocks'
@@ -52,7 +52,7 @@ try:                                       # the optional 'fast' extra
 except ImportError:                        # pragma: no cover - no numba
     numba = njit = None
 
-from . import fastsim
+from . import scheduled as fastsim
 
 __all__ = ['available', 'compile_loop', 'CompiledLoop', 'CompileWarning']
 
@@ -104,7 +104,7 @@ def _statespace_kernels(sys):
 
 
 def _plant_kernels(sys):
-    from .arm import TwoLinkArm
+    from ..models.arm import TwoLinkArm
     model = getattr(sys, 'model', None)
     model_at = getattr(sys, 'model_at', None)
     if not isinstance(model, TwoLinkArm) or model_at is None or \
@@ -277,7 +277,7 @@ def _terms_kernel(terms):
 
 
 def _nfn_kernels(sys):
-    from .nfn import NFN
+    from ..blocks.nfn import NFN
     model = getattr(sys, 'model', None)
     if not isinstance(model, NFN) or \
             model.modification not in (None, 'hopping'):
@@ -337,7 +337,7 @@ def _nfn_kernels(sys):
 
 
 def _nn_kernels(sys):
-    from .nn import OneLayerNN
+    from ..blocks.nn import OneLayerNN
     model = getattr(sys, 'model', None)
     if not isinstance(model, OneLayerNN):
         raise _NotCompilable
@@ -403,7 +403,7 @@ def _robust_kernels(sys):
 
 
 def _ctpd_kernels(sys):
-    from .arm import TwoLinkArm
+    from ..models.arm import TwoLinkArm
     model = getattr(sys, 'model', None)
     Kp, Kv = getattr(sys, 'Kp', None), getattr(sys, 'Kv', None)
     if not isinstance(model, TwoLinkArm) or model.friction_model is not None \
@@ -441,7 +441,7 @@ def _signal_atoms(sig, n, t_on=-math.inf, t_off=math.inf):
     """Flatten a disturbance Signal into windowed sinusoids (constants have
     amplitude 0): rows (t_on, t_off, amplitude[n], omega[n], phase[n],
     offset[n])."""
-    from .disturbances import Constant, Sinusoid, Window, SignalSum
+    from ..blocks.disturbances import Constant, Sinusoid, Window, SignalSum
     b = lambda v: np.broadcast_to(np.asarray(v, dtype=float), (n,))  # noqa
     if isinstance(sig, Constant):
         return [(t_on, t_off, b(0.0), b(0.0), b(0.0), b(sig.value))]
@@ -597,7 +597,7 @@ def _codegen(fast, kernels):
            + '\n    '.join(body(rhs_steps, updates) + ['return None'])
            + '\n\ndef out(t, x, u, ws, y):\n    '
            + '\n    '.join(out_lines + ['return None']) + '\n')
-    exec(compile(src, '<nfblocks._compiled>', 'exec'), ns)
+    exec(compile(src, '<nfblocks.engine.compiled>', 'exec'), ns)
     return njit(ns['rhs']), njit(ns['out']), nws, src
 
 
@@ -886,7 +886,7 @@ def compile_loop(loop, *, check=True, warn=True):
     Parameters
     ----------
     loop : InterconnectedSystem
-        E.g. from `nfblocks.closed_loop` or `nfblocks.scenarios.build`.
+        E.g. from `nfblocks.closed_loop` or `nfblocks.paper.scenarios.build`.
     check : bool, default True
         Compare every block kernel with the block's Python functions at a
         few random points first.
@@ -901,7 +901,7 @@ def compile_loop(loop, *, check=True, warn=True):
     """
     def fail(why):
         if warn:
-            warnings.warn(f"nfblocks._compiled: {why}; using the Python "
+            warnings.warn(f"nfblocks.engine.compiled: {why}; using the Python "
                           f"path", CompileWarning, stacklevel=3)
         return None
 

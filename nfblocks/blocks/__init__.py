@@ -1,0 +1,1 @@
+"""The block contract (:class:`Block`) and every bundled block."""

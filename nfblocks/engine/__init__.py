@@ -1,0 +1,2 @@
+"""The engine: one graph of a loop's blocks, the backends that evaluate it
+(scheduled Python, compiled numba, python-control's own) and ``simulate``."""
