@@ -6,6 +6,7 @@ adaptive neuro-fuzzy controller for trajectory tracking of robot
 manipulators", Int. J. Robotics and Automation 26(1), 2011.
 """
 
+from .blocks._block import Block, ParamSpec, param
 from .models.arm import (Manipulator, Friction, TwoLinkArm, PlanarArm,
                   ThreeLinkArm, numerical_jacobians)
 from .blocks.plant import arm_plant

@@ -90,7 +90,7 @@ from control.nlsys import InterconnectedSystem, NonlinearIOSystem
 from control.statesp import StateSpace
 
 from ..blocks._util import central_difference
-from ..engine.scheduled import _blockdiag
+from ..engine.graph import _blockdiag
 
 __all__ = ['FD_STEP', 'TrajectoryLinearization', 'linearize_along',
            'linearize_at', 'plot_frozen_poles', 'BlockTrajectory',

@@ -127,3 +127,86 @@ def central_difference(fun, x, step=None, nrows=None):
         xm[j] -= h
         J[:, j] = (np.asarray(fun(xp)) - np.asarray(fun(xm))) / (2 * h)
     return J
+
+
+class GainConvert:
+    """Param conversion for an (n, n) gain: a scalar means ``s I``, a vector
+    the diagonal, a matrix itself (see :func:`gain_matrix`).  A class, so
+    the blocks that use it pickle."""
+
+    __slots__ = ('name', 'n', 'positive_definite', 'symmetric')
+
+    def __init__(self, name, n, *, positive_definite=False, symmetric=False):
+        self.name, self.n = name, int(n)
+        self.positive_definite = bool(positive_definite)
+        self.symmetric = bool(symmetric)
+
+    def __call__(self, value):
+        if isinstance(value, (bool, np.bool_, str, bytes)):
+            raise TypeError(f"{self.name} must be a number or an array of "
+                            f"numbers, got {value!r}")
+        mat = np.array(gain_matrix(value, self.n, self.name,
+                                   positive_definite=self.positive_definite,
+                                   symmetric=self.symmetric))
+        return np.ascontiguousarray(mat)
+
+    def __getstate__(self):
+        return (self.name, self.n, self.positive_definite, self.symmetric)
+
+    def __setstate__(self, state):
+        (self.name, self.n, self.positive_definite, self.symmetric) = state
+
+
+class VectorConvert:
+    """Param conversion for a per-joint vector: a scalar is broadcast to
+    ``n`` entries; optional lower bound (``positive``: > 0,
+    ``nonnegative``: >= 0)."""
+
+    __slots__ = ('name', 'n', 'positive', 'nonnegative')
+
+    def __init__(self, name, n, *, positive=False, nonnegative=False):
+        self.name, self.n = name, int(n)
+        self.positive, self.nonnegative = bool(positive), bool(nonnegative)
+
+    def __call__(self, value):
+        if isinstance(value, (bool, np.bool_, str, bytes)):
+            raise TypeError(f"{self.name} must be a number or {self.n} "
+                            f"numbers, got {value!r}")
+        arr = _floats(value, self.name)
+        if arr.ndim == 0:
+            arr = np.full(self.n, float(arr))
+        if arr.shape != (self.n,) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{self.name} must be a finite scalar or {self.n}"
+                             f" finite values, got {value!r}")
+        if self.positive and np.any(arr <= 0):
+            raise ValueError(f"{self.name} must be > 0, got {value!r}")
+        if self.nonnegative and np.any(arr < 0):
+            raise ValueError(f"{self.name} must be >= 0, got {value!r}")
+        return np.ascontiguousarray(arr, dtype=float)
+
+    def __getstate__(self):
+        return (self.name, self.n, self.positive, self.nonnegative)
+
+    def __setstate__(self, state):
+        (self.name, self.n, self.positive, self.nonnegative) = state
+
+
+class ScalarConvert:
+    """Param conversion for one real number with an optional bound."""
+
+    __slots__ = ('name', 'positive', 'nonnegative')
+
+    def __init__(self, name, *, positive=False, nonnegative=False):
+        self.name = name
+        self.positive, self.nonnegative = bool(positive), bool(nonnegative)
+
+    def __call__(self, value):
+        from ._block import as_real
+        return as_real(self.name, value, positive=self.positive,
+                       nonnegative=self.nonnegative)
+
+    def __getstate__(self):
+        return (self.name, self.positive, self.nonnegative)
+
+    def __setstate__(self, state):
+        (self.name, self.positive, self.nonnegative) = state

@@ -53,6 +53,7 @@ except ImportError:                        # pragma: no cover - no numba
     numba = njit = None
 
 from . import scheduled as fastsim
+from . import graph as _graph
 
 __all__ = ['available', 'compile_loop', 'CompiledLoop', 'CompileWarning']
 
@@ -482,7 +483,7 @@ def _disturbance_kernels(sys):
 
 def _block_kernels(sys):
     from control.statesp import StateSpace
-    if isinstance(sys, StateSpace) and fastsim._standard_fcn_block(sys):
+    if isinstance(sys, StateSpace) and _graph._standard_fcn_block(sys):
         return _statespace_kernels(sys)
     for maker in (_plant_kernels, _nfn_kernels, _nn_kernels,
                   _sinusoid_kernels, _error_kernels, _ctpd_kernels,

@@ -1,0 +1,526 @@
+"""The block contract: :class:`Block`.
+
+A :class:`Block` is a :class:`control.NonlinearIOSystem` whose constructor
+declares everything a consumer (the engine's backends, linearization,
+co-simulation, the catalogue) may use, and nothing else is read:
+
+=================  ==========================================================
+declaration        meaning
+=================  ==========================================================
+``inputs``,        signal names (python-control's); they wire by name in
+``outputs``,       :func:`control.interconnect`
+``states``
+``params``         python-control's params: ``{name: default}``, numbers a
+                   user tunes or sweeps (gains, masses, adaptation rates,
+                   bounds), given at run time through ``params=`` of
+                   :func:`nfblocks.simulate`, :func:`control.interconnect`,
+                   :func:`control.input_output_response`, ...  Each value is
+                   a float or a float array of fixed shape.
+``constants``      construction data the kernels need (structure: sizes,
+                   index arrays, switches); fixed for the life of the block
+``x0``             initial state
+``feedthrough``    which outputs depend directly on which inputs (bool, or a
+                   bool array of shape (noutputs, ninputs))
+``update``,        the kernels, written **once** over plain arrays:
+``output``         ``update(t, x, u, p, dx)`` writes ``dx/dt`` into ``dx``,
+                   ``output(t, x, u, p, y)`` writes the outputs into ``y``;
+                   ``p`` is a named tuple of the params and constants.  They
+                   run in Python and, jitted by numba, in the scheduled and
+                   compiled backends, so they must stay in the part of
+                   Python and numpy that numba compiles (loops over arrays,
+                   ``math`` functions, array arithmetic); module-level
+                   functions are cached on disk by numba
+``jacobian``       optional ``jacobian(t, x, u, p) -> (A, B, C, D)``, the
+                   analytic linearization with the same ``p``
+``breakpoints``,   solver hints: times where the block's functions jump, and
+``max_step``       a step bound that resolves its fastest oscillation
+=================  ==========================================================
+
+A static block (no states) passes ``update=None``; ``output=None`` means the
+outputs are the states.
+
+Examples
+--------
+A proportional-derivative controller as a user block, tuned at run time:
+
+>>> import numpy as np, nfblocks as nfb
+>>> def pd_output(t, x, u, p, y):
+...     n = y.size
+...     for i in range(n):
+...         y[i] = p.Kp * u[i] + p.Kd * u[n + i]
+>>> pd = nfb.Block(None, pd_output, inputs=['e[0]', 'de[0]'],
+...                outputs=['tau[0]'], params={'Kp': 100.0, 'Kd': 20.0},
+...                feedthrough=True, name='pd')
+>>> pd.output(0.0, [], [0.1, -1.0]).tolist()
+[-10.0]
+>>> pd.output(0.0, [], [0.1, -1.0], params={'Kp': 300.0}).tolist()
+[10.0]
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import numbers
+
+import numpy as np
+import control as ct
+
+__all__ = ['Block', 'ParamSpec', 'param']
+
+try:                                        # numba is a default dependency
+    import numba as _numba
+except ImportError:                         # pragma: no cover - no numba
+    _numba = None
+
+
+class ParamSpec:
+    """How a block turns a run-time value of one of its params into the
+    array its kernels read.
+
+    Parameters
+    ----------
+    default : float or array_like
+        The default value (already in the kernel's form).
+    convert : callable, optional
+        ``convert(value) -> value in the kernel's form``; raises
+        ValueError/TypeError naming the param.  Default: a finite float (for
+        a scalar default) or a float array of the default's shape (a scalar
+        is broadcast).
+    doc : str, optional
+        One line for the block catalogue (unit, paper equation).
+    """
+
+    __slots__ = ('default', 'convert', 'doc')
+
+    def __init__(self, default, convert=None, doc=''):
+        self.default = default
+        self.convert = convert
+        self.doc = doc
+
+
+def param(default, convert=None, doc=''):
+    """Shorthand for :class:`ParamSpec`."""
+    return ParamSpec(default, convert, doc)
+
+
+class DefaultConvert:
+    """The default param conversion: a finite float for a scalar default,
+    else a float array of the default's shape (a scalar is broadcast);
+    bools and strings are refused.  A class, so blocks pickle."""
+
+    __slots__ = ('name', 'shape')
+
+    def __init__(self, name, default):
+        self.name, self.shape = name, np.shape(default)
+
+    def __call__(self, value):
+        name, shape = self.name, self.shape
+        if isinstance(value, (bool, np.bool_, str, bytes)):
+            raise TypeError(f"param {name!r} must be a number or an array of "
+                            f"numbers, got {value!r}")
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"param {name!r} must be a number or an array of "
+                            f"numbers, got {value!r}") from None
+        if not shape:
+            if arr.ndim:
+                raise ValueError(f"param {name!r} must be a scalar, got "
+                                 f"shape {arr.shape}")
+            v = float(arr)
+            if not math.isfinite(v):
+                raise ValueError(f"param {name!r} must be finite, got "
+                                 f"{value!r}")
+            return v
+        if arr.ndim == 0:
+            arr = np.full(shape, float(arr))
+        if arr.shape != shape:
+            raise ValueError(f"param {name!r} must have shape {shape} (or be "
+                             f"a scalar), got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"param {name!r} must be finite, got {value!r}")
+        return np.ascontiguousarray(arr)
+
+    def __getstate__(self):
+        return (self.name, self.shape)
+
+    def __setstate__(self, state):
+        self.name, self.shape = state
+
+
+def _freeze(value):
+    if isinstance(value, np.ndarray):
+        value = np.ascontiguousarray(value)
+        value.setflags(write=False)
+    return value
+
+
+def _check_feedthrough(value, noutputs, ninputs, name):
+    shape = (noutputs, ninputs)
+    if isinstance(value, (bool, np.bool_)):
+        return np.full(shape, bool(value))
+    arr = np.asarray(value)
+    if arr.dtype.kind not in 'bui' or arr.shape != shape:
+        raise ValueError(
+            f"feedthrough of block {name!r} must be a bool or a boolean "
+            f"array of shape (noutputs, ninputs) = {shape}, got {value!r}")
+    return arr.astype(bool)
+
+
+_TUPLE_TYPES = {}
+
+
+def _tuple_type(fields):
+    """One named-tuple class per field list (so equal blocks share it and
+    numba compiles one specialization)."""
+    key = tuple(fields)
+    cls = _TUPLE_TYPES.get(key)
+    if cls is None:
+        cls = collections.namedtuple('BlockParams', key)
+        _TUPLE_TYPES[key] = cls
+    return cls
+
+
+def _rebuild_tuple(fields, values):
+    return _tuple_type(fields)(*values)
+
+
+class Block(ct.NonlinearIOSystem):
+    """A python-control block with a declared contract (module docstring).
+
+    Parameters
+    ----------
+    update : callable or None
+        ``update(t, x, u, p, dx)``: write the state derivative into ``dx``.
+        None for a static block.
+    output : callable or None
+        ``output(t, x, u, p, y)``: write the outputs into ``y``.  None: the
+        outputs are the states.
+    inputs, outputs, states : list of str or int
+        Signal names (python-control's keywords).
+    params : dict, optional
+        ``{name: default}`` or ``{name: ParamSpec}``; the run-time params.
+    constants : dict, optional
+        ``{name: value}``: fixed data the kernels read as ``p.name``.
+    x0 : array_like, optional
+        Initial state (default zero).
+    feedthrough : bool or array_like of bool, optional
+        Which outputs depend directly on which inputs.  Default True (every
+        output on every input: always safe, but a loop then needs the other
+        blocks to break every cycle).
+    jacobian : callable, optional
+        ``jacobian(t, x, u, p) -> (A, B, C, D)``.
+    breakpoints : sequence of float, optional
+        Times where the block's functions jump.
+    max_step : float, optional
+        Largest solver step that resolves the block (default inf).
+    name : str, optional
+        System name.
+    doc : dict, optional
+        Catalogue entries: ``{'summary': ..., 'equations': ...}``.
+
+    Notes
+    -----
+    ``sys.p`` is the named tuple the kernels see for the current params
+    (after ``sys._update_params``); :meth:`param_tuple` builds one for any
+    params dict.  Blocks pickle when their kernels are module-level
+    functions (every bundled block's are).
+    """
+
+    def __init__(self, update, output, *, inputs, outputs, states=None,
+                 params=None, constants=None, x0=None, feedthrough=True,
+                 jacobian=None, breakpoints=(), max_step=math.inf,
+                 name=None, doc=None):
+        for what, fn in (('update', update), ('output', output),
+                         ('jacobian', jacobian)):
+            if fn is not None and not callable(fn):
+                raise TypeError(f"{what} must be callable or None, got "
+                                f"{fn!r}")
+        if update is None:
+            if states not in (None, 0, []):
+                raise ValueError("a block with states needs an update "
+                                 "kernel (update=None means static)")
+            states = None
+        elif states is None:
+            raise ValueError("a block with an update kernel must declare its "
+                             "states")
+        specs = {}
+        for key, value in (params or {}).items():
+            if not isinstance(key, str) or not key.isidentifier():
+                raise ValueError(f"param names must be identifiers, got "
+                                 f"{key!r}")
+            spec = value if isinstance(value, ParamSpec) else ParamSpec(value)
+            if spec.convert is None:
+                spec = ParamSpec(spec.default,
+                                 DefaultConvert(key, spec.default),
+                                 spec.doc)
+            specs[key] = ParamSpec(_freeze(spec.convert(spec.default)),
+                                   spec.convert, spec.doc)
+        consts = {}
+        for key, value in (constants or {}).items():
+            if not isinstance(key, str) or not key.isidentifier():
+                raise ValueError(f"constant names must be identifiers, got "
+                                 f"{key!r}")
+            if key in specs:
+                raise ValueError(f"{key!r} is both a param and a constant")
+            consts[key] = _freeze(value)
+        self._kernel_update = update
+        self._kernel_output = output
+        self._kernel_jacobian = jacobian
+        self._param_specs = specs
+        self._constants = consts
+        self._fields = tuple(specs) + tuple(consts)
+        super().__init__(
+            self._updfcn if update is not None else None,
+            self._outfcn if output is not None else None,
+            inputs=inputs, outputs=outputs, states=states, name=name,
+            params={k: s.default for k, s in specs.items()})
+        nx = self.nstates
+        if x0 is None:
+            x0 = np.zeros(nx)
+        x0 = np.array(x0, dtype=float).reshape(-1)
+        if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 of block {self.name!r} must be {nx} finite "
+                             f"values, got {x0!r}")
+        self.x0 = _freeze(x0)
+        self.feedthrough = _check_feedthrough(
+            feedthrough if output is not None else False, self.noutputs,
+            self.ninputs, self.name)
+        bps = tuple(sorted(float(b) for b in breakpoints))
+        if any(not math.isfinite(b) for b in bps):
+            raise ValueError(f"breakpoints of block {self.name!r} must be "
+                             f"finite, got {breakpoints!r}")
+        self.breakpoints = bps
+        max_step = float(max_step)
+        if not max_step > 0:
+            raise ValueError(f"max_step of block {self.name!r} must be > 0, "
+                             f"got {max_step!r}")
+        self.max_step = max_step
+        self.doc = dict(doc or {})
+        self._p_key = None
+        self.p = self.param_tuple(None)
+        self._jit = None
+
+    # ---------------------------------------------------------- declaration
+    @property
+    def param_specs(self):
+        """``{name: ParamSpec}`` of the run-time params."""
+        return dict(self._param_specs)
+
+    @property
+    def constants(self):
+        """``{name: value}`` of the construction data the kernels read."""
+        return dict(self._constants)
+
+    @property
+    def kernels(self):
+        """``(update, output)`` kernel functions (None where absent)."""
+        return self._kernel_update, self._kernel_output
+
+    @property
+    def has_jacobian(self):
+        """Whether the block declares an analytic Jacobian."""
+        return self._kernel_jacobian is not None
+
+    # ---------------------------------------------------------------- params
+    def param_values(self, params=None):
+        """The params the kernels see: defaults overridden by ``params``
+        (unknown names are ignored, as python-control does, since one
+        params dict serves every block of a loop); each value converted and
+        checked by its :class:`ParamSpec`."""
+        out = {}
+        for key, spec in self._param_specs.items():
+            if params is not None and key in params:
+                value = params[key]
+                if value is spec.default:
+                    out[key] = value
+                else:
+                    try:
+                        out[key] = spec.convert(value)
+                    except (TypeError, ValueError) as exc:
+                        raise type(exc)(f"block {self.name!r}: {exc}") \
+                            from None
+            else:
+                out[key] = spec.default
+        return out
+
+    def param_tuple(self, params=None):
+        """The named tuple ``p`` the kernels read (params, then constants)."""
+        vals = self.param_values(params)
+        return _tuple_type(self._fields)(
+            *[vals[k] for k in self._param_specs],
+            *self._constants.values())
+
+    def _update_params(self, params):
+        super()._update_params(params)
+        self.p = self.param_tuple(self._current_params)
+        self._p_key = self._current_params
+
+    def _tuple_for(self, params):
+        if params is self._p_key or params is self._current_params:
+            return self.p
+        return self.param_tuple(params)
+
+    # ------------------------------------------------------ python-control
+    def _jitted(self):
+        """numba-compiled (update, output), or the Python kernels when numba
+        is missing or cannot compile them."""
+        if self._jit is None:
+            self._jit = jit_kernels(self)
+        return self._jit
+
+    def _updfcn(self, t, x, u, params=None):
+        dx = np.empty(self.nstates)
+        self._kernel_update(float(t), _vec(x), _vec(u), self._tuple_for(
+            params), dx)
+        return dx
+
+    def _outfcn(self, t, x, u, params=None):
+        y = np.empty(self.noutputs)
+        self._kernel_output(float(t), _vec(x), _vec(u), self._tuple_for(
+            params), y)
+        return y
+
+    def jacobian(self, t, x, u, params=None):
+        """Analytic ``(A, B, C, D)`` at ``(t, x, u)`` with ``params`` (the
+        current params when None); AttributeError-free: raises
+        NotImplementedError when the block declares none."""
+        if self._kernel_jacobian is None:
+            raise NotImplementedError(f"block {self.name!r} declares no "
+                                      f"analytic Jacobian")
+        p = self.p if params is None else self.param_tuple(params)
+        return self._kernel_jacobian(float(t), _vec(x), _vec(u), p)
+
+    # --------------------------------------------------------------- pickle
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state['_jit'] = None
+        state['_p_key'] = None
+        state['p'] = None
+        # python-control stores bound methods (fine) or lambdas for absent
+        # functions (not picklable): rebuild those on load
+        for key in ('updfcn', 'outfcn'):
+            if getattr(state.get(key), '__self__', None) is not self:
+                state[key] = None
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        zero = _zero_fcn
+        if self.updfcn is None:
+            self.updfcn = zero
+        if self.outfcn is None and self.noutputs == 0:
+            self.outfcn = zero
+        self.p = self.param_tuple(self._current_params)
+
+    def __copy__(self):
+        new = object.__new__(type(self))
+        new.__setstate__(self.__getstate__())
+        return new
+
+    def __str__(self):
+        text = super().__str__()
+        if self._constants:
+            text += f"\nConstants: {list(self._constants)}"
+        return text
+
+
+def _zero_fcn(t, x, u, params=None):
+    return np.zeros(0)
+
+
+def _vec(a):
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 1:
+        return a
+    return np.ascontiguousarray(a, dtype=float).reshape(-1)
+
+
+# ---------------------------------------------------------------------------
+# numba
+# ---------------------------------------------------------------------------
+
+class Jitted:
+    """A block's kernels as numba dispatchers (or Python where not jitted).
+
+    Attributes
+    ----------
+    update, output : callable or None
+    compiled : bool
+        True when numba compiles both kernels.
+    reason : str
+        Why not, when ``compiled`` is False.
+    """
+
+    __slots__ = ('update', 'output', 'compiled', 'reason')
+
+    def __init__(self, update, output, compiled, reason=''):
+        self.update, self.output = update, output
+        self.compiled, self.reason = compiled, reason
+
+
+_JIT_CACHE = {}
+
+
+def _njit(fn):
+    """One dispatcher per kernel function (cached on disk for module-level
+    functions)."""
+    disp = _JIT_CACHE.get(fn)
+    if disp is None:
+        cacheable = '<locals>' not in getattr(fn, '__qualname__', '<locals>')
+        disp = _numba.njit(cache=cacheable, nogil=True)(fn)
+        _JIT_CACHE[fn] = disp
+    return disp
+
+
+def jit_kernels(block):
+    """Compile a block's kernels with numba and check them against the
+    Python kernels once; :class:`Jitted` (``compiled=False`` and the reason
+    when numba is missing or refuses them)."""
+    upd, out = block.kernels
+    if _numba is None:
+        return Jitted(upd, out, False, 'numba is not installed')
+    try:
+        ju = _njit(upd) if upd is not None else None
+        jo = _njit(out) if out is not None else None
+        rng = np.random.default_rng(0)
+        x = rng.standard_normal(block.nstates) * 0.1
+        u = rng.standard_normal(block.ninputs) * 0.1
+        p = block.p
+        for fn, jfn, size in ((upd, ju, block.nstates),
+                              (out, jo, block.noutputs)):
+            if fn is None:
+                continue
+            a, b = np.empty(size), np.empty(size)
+            fn(0.1, x, u, p, a)
+            jfn(0.1, x, u, p, b)
+            if not np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True):
+                return Jitted(upd, out, False,
+                              'its numba-compiled kernel disagrees with '
+                              'the Python one')
+    except Exception as exc:   # numba's typing errors have many classes
+        first = str(exc).strip().splitlines()
+        return Jitted(upd, out, False,
+                      f"numba cannot compile its kernels "
+                      f"({type(exc).__name__}: {first[0] if first else ''})")
+    return Jitted(ju, jo, True)
+
+
+def is_block(sys):
+    """Whether ``sys`` is a :class:`Block`."""
+    return isinstance(sys, Block)
+
+
+def as_real(name, value, *, positive=False, nonnegative=False):
+    """A finite float from a number (bools and strings refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (numbers.Real, np.floating, np.integer)):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and not v > 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonnegative and v < 0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return v
