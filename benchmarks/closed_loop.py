@@ -3,22 +3,24 @@
 One run of each path, all in this process, same solver and tolerances:
 
   (a)  control.input_output_response on the block diagram
-  (b)  nfblocks.simulate (the scheduled evaluator of nfblocks.engine.scheduled)
-  (b') nfblocks.engine.scheduled.input_output_response (same, python-control's API)
-  (c)  the compiled path (nfblocks.engine.compiled; needs the 'fast' extra, numba)
+  (b)  nfblocks.simulate, backend='scheduled'
+  (c)  nfblocks.simulate, backend='compiled' (numba + CyRK; its compilation
+       or load from the disk cache is not timed)
   (d)  a hand-written single numpy function (benchmarks/baseline_nfn.py)
        with scipy.integrate.solve_ivp
 
 and prints wall time, right-hand-side evaluations, microseconds per
 evaluation (wall / evaluations, so the solver's own work is included), the
-cost of the bare right-hand side alone, and the ratios of the issue: (a)/(b) (target >= 5), (b)/(d) (target <= 1.2),
-(c)/(d) (target <= 0.1).  Every path's states are compared with (a).
+cost of the bare right-hand side alone, and the ratios (a)/(b) (target
+>= 5), (b)/(d) (target <= 1.2), (c)/(d) (target <= 0.1) and (c)/(b)
+(target <= 1/20).  Every path's states are compared with (a).
 
     python benchmarks/closed_loop.py              # 30 s, RK45 1e-7/1e-9
     python benchmarks/closed_loop.py --horizon 5  # quicker
 """
 
 import argparse
+import copy
 import os
 import sys
 import time
@@ -32,7 +34,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import nfblocks as nfb                                      # noqa: E402
 import nfblocks.paper.scenarios as sc                             # noqa: E402
-from nfblocks.engine import scheduled as fastsim                                # noqa: E402
+from nfblocks.engine import scheduled as fastsim              # noqa: E402
 from baseline_nfn import (make_rhs, make_rhs_tuned,          # noqa: E402
                           settings_from_loop)
 
@@ -90,7 +92,14 @@ def run(horizon=30.0, rtol=1e-7, atol=1e-9, method='RK45', skip=(),
 
     # (a) python-control (run once: it is the slow one)
     if 'a' not in skip:
-        proxy, count = fastsim._counting_proxy(loop)
+        count = [0]
+        rhs = loop._rhs
+
+        def counted(t, x, u):
+            count[0] += 1
+            return rhs(t, x, u)
+        proxy = copy.copy(loop)
+        proxy._rhs = counted
         wall, resp = _best(lambda: ct.input_output_response(
             proxy, T, U, X0, solve_ivp_method=method,
             solve_ivp_kwargs=ivp, return_x=True), 1)
@@ -100,45 +109,29 @@ def run(horizon=30.0, rtol=1e-7, atol=1e-9, method='RK45', skip=(),
                None, _rhs_us(lambda t, x: loop._rhs(t, x, u0), T, ref,
                              n=50, repeat=3))
 
-    # (b) nfblocks.simulate
-    wall, resp = _best(lambda: nfb.simulate(
-        loop, T, X0, U, method=method, rtol=rtol, atol=atol), repeat)
-    if ref is None:
-        ref = resp.states
+    # (b) nfblocks.simulate, scheduled backend; (c) compiled backend (its
+    # compilation, or the load from the disk cache, is not timed)
     fast = fastsim.compile_interconnect(loop)
-    record(f'(b) nfblocks.simulate [{resp.evaluator}]', 'b', wall,
-           resp.nfev, resp.states,
-           _rhs_us(lambda t, x: fast.fast_rhs(t, x, u0), T, ref))
-
-    # (b') fastsim.input_output_response
-    wall, resp = _best(lambda: fastsim.input_output_response(
-        fast, T, U, X0, solve_ivp_method=method, solve_ivp_kwargs=ivp,
-        return_x=True), repeat)
-    record(f"(b') fastsim.input_output_response [{resp.sim_path}]", "b'",
-           wall, resp.nfev, resp.states)
-
-    # (c) compiled path
-    try:
-        from nfblocks.engine import compiled as _compiled
-    except ImportError:
-        _compiled = None
-    csys = None
-    if _compiled is not None and _compiled.available():
+    for key, backend in (('b', 'scheduled'), ('c', 'compiled')):
         t0 = time.perf_counter()
-        csys = _compiled.compile_loop(loop)
-        if csys is not None:
-            csys.simulate(T, X0, U, method=method, rtol=rtol, atol=atol,
-                          warmup=True)              # JIT, not timed
-            jit = time.perf_counter() - t0
-            wall, res = _best(lambda: csys.simulate(
-                T, X0, U, method=method, rtol=rtol, atol=atol), repeat)
-            record(f'(c) compiled [{res.path}; JIT {jit:.1f} s untimed]',
-                   'c', wall, res.nfev, res.states,
-                   _rhs_us(lambda t, x: csys.rhs(t, x, u0), T, ref))
-    if csys is None:
-        rows.append(dict(label='(c) compiled: not available (pip install '
-                         'nfblocks[fast])', key='c', wall=None, nfev=None,
-                         err=None, rhs_us=None))
+        nfb.simulate(loop, T[:3], U, X0, backend=backend)     # warm up
+        warm = time.perf_counter() - t0
+        wall, resp = _best(lambda: nfb.simulate(
+            loop, T, U, X0, backend=backend, solve_ivp_method=method,
+            rtol=rtol, atol=atol), repeat)
+        if ref is None:
+            ref = resp.states
+        if key == 'b':
+            rhs_us = _rhs_us(lambda t, x: fast.fast_rhs(t, x, u0), T, ref)
+            label = '(b) nfblocks.simulate [scheduled]'
+        else:
+            from nfblocks.engine.compiled import CompiledBackend
+            be = CompiledBackend(loop)
+            be.prepare(None, T[[0, -1]], np.repeat(u0[:, None], 2, axis=1))
+            rhs_us = _rhs_us(lambda t, x: be.rhs(t, x, u0), T, ref)
+            label = (f'(c) nfblocks.simulate [compiled; first run '
+                     f'{warm:.1f} s untimed]')
+        record(label, key, wall, resp.nfev, resp.states, rhs_us)
 
     # (d) hand-written numpy rhs, solve_ivp
     settings = settings_from_loop(loop)
@@ -190,6 +183,7 @@ def table(rows, horizon, rtol, atol, method):
     for x, y, target, ok in (('a', 'b', '>= 5', lambda v: v >= 5),
                              ('b', 'd', '<= 1.2', lambda v: v <= 1.2),
                              ('c', 'd', '<= 0.1', lambda v: v <= 0.1),
+                             ('c', 'b', '<= 1/20', lambda v: v <= 0.05),
                              ('b', "d'", '(tuned baseline)', None),
                              ('c', "d'", '(tuned baseline)', None)):
         v = ratio(x, y)

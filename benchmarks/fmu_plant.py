@@ -42,8 +42,8 @@ def main(argv=None):
     fmu_loop = nfmu.replace_subsystem(py_loop, nfmu.fmu_plant(path))
 
     rows = []
-    for fast, label in ((True, 'scheduled'), (False, 'python-control')):
-        run = lambda loop: nfb.simulate(loop, sc.timepts, sc.X0, sc.U, fast=fast)  # noqa: E731
+    for label in ('scheduled', 'python-control'):
+        run = lambda loop: nfb.simulate(loop, sc.timepts, sc.U, sc.X0, backend=label)  # noqa: E731
         run(py_loop), run(fmu_loop)                       # warm up
         tp, rp = best(lambda: run(py_loop), args.repeat)
         tf, rf = best(lambda: run(fmu_loop), args.repeat)

@@ -45,7 +45,7 @@ def main(argv=None):
     # 2. Model Exchange: the FMU block replaces the Python plant in the same loop
     me_loop = nfmu.replace_subsystem(sc.system, nfb.fmu_plant(path))
     t = time.perf_counter()
-    runs['FMU, Model Exchange'] = nfb.simulate(me_loop, sc.timepts, sc.X0, sc.U)
+    runs['FMU, Model Exchange'] = nfb.simulate(me_loop, sc.timepts, sc.U, sc.X0)
     times['FMU, Model Exchange'] = time.perf_counter() - t
 
     # 3. Co-Simulation: the FMU integrates itself (RK4 inside), the master

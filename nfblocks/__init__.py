@@ -6,29 +6,28 @@ adaptive neuro-fuzzy controller for trajectory tracking of robot
 manipulators", Int. J. Robotics and Automation 26(1), 2011.
 """
 
-from .blocks._block import Block, ParamSpec, param
+from .blocks._block import Block, ParamSpec, param, initial_state
 from .models.arm import (Manipulator, Friction, TwoLinkArm, PlanarArm,
-                  ThreeLinkArm, numerical_jacobians)
+                         ThreeLinkArm, numerical_jacobians)
 from .blocks.plant import arm_plant
 from .blocks.reference import (sinusoid_reference, quintic_reference,
-                        function_reference)
+                               function_reference)
 from .blocks.error import filtered_error
 from .blocks.disturbances import (Constant, Sinusoid, Window, SignalSum,
-                          FunctionSignal, disturbance, constant_disturbance)
+                                  FunctionSignal, disturbance,
+                                  constant_disturbance)
 from .blocks.robust import robust_term
 from .blocks.ctpd import ctpd_controller
 from .blocks.loops import torque_sum, closed_loop
-from .engine.simulation import simulate
 from .blocks.regressors import sigmoid, SigmoidTerms
 from .blocks.nfn import NFN, nfn_estimator
 from .blocks.nn import OneLayerNN, nn_estimator
+from .engine.simulation import simulate, BackendNotice
+from .engine.compiled import compile_loop
 from .paper import scenarios
 from .fmu import fmu_plant, cosimulate
-
-
-from .engine.compiled import compile_loop
 from .analysis import (linearize_along, linearize_at, TrajectoryLinearization,
                        plot_frozen_poles, lyapunov_monitor, LyapunovMonitor,
                        plot_lyapunov, fit_reference_weights, robot_function)
 
-__version__ = '0.1.0'
+__version__ = '0.2.0'

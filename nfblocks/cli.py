@@ -1,6 +1,6 @@
 """The ``nfblocks`` command.
 
-``nfblocks paper [--out DIR]``
+``nfblocks paper [--out DIR] [--backend NAME]``
     Run the paper's four scenarios and write results.json, report.md and
     fig3.png ... fig9.png into DIR (default ./nfblocks-paper).
 ``nfblocks fmu build [--out PATH]``
@@ -30,11 +30,13 @@ def main(argv=None):
                    help='output directory (default: ./nfblocks-paper)')
     p.add_argument('--quiet', action='store_true',
                    help='no progress output')
-    p.add_argument('--evaluator', choices=('scheduled', 'python-control'),
-                   default='scheduled',
-                   help="how loops are evaluated: nfblocks' scheduled "
-                        "evaluator (default) or python-control's own "
-                        "(same results, slower; for comparison)")
+    p.add_argument('--backend', choices=('auto', 'compiled', 'scheduled',
+                                         'python-control'),
+                   default='auto',
+                   help="how loops are evaluated: 'auto' (default: compiled "
+                        "with numba when every block compiles, else "
+                        "scheduled), or one backend by name (same results "
+                        "to round-off; for comparison)")
     sub.add_parser('fmu', help='the bundled FMU (nfblocks fmu build --help)',
                    add_help=False)
     if argv[:1] == ['fmu']:
@@ -53,7 +55,7 @@ def main(argv=None):
     if args.command == 'paper':
         from .paper import main as paper_main
         paper_main(args.out, progress=not args.quiet,
-                   fast=args.evaluator == 'scheduled')
+                   backend=args.backend)
         return 0
     parser.print_help()
     return 2

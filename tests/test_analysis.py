@@ -21,7 +21,9 @@ import pytest
 import control as ct
 
 import nfblocks as nfb
-from nfblocks.analysis import linearize as an
+import nfblocks.analysis as an
+from nfblocks.engine.jacobian import _numerical_jacobian
+from nfblocks.blocks.nfn import nfn_model
 from nfblocks.blocks.disturbances import Sinusoid
 from nfblocks.blocks.nfn import nfn_estimator
 from nfblocks.blocks.nn import nn_estimator
@@ -43,7 +45,7 @@ def check_block(sys, t, x, u, rtol=1e-7):
     x, u = np.asarray(x, float), np.asarray(u, float)
     sys._update_params({})
     got = sys.jacobian(t, x, u)
-    want = an._numerical_jacobian(sys, t, x, u, an.FD_STEP)
+    want = _numerical_jacobian(sys, t, x, u, an.FD_STEP)
     for g, w in zip(got, want):
         close(g, w, rtol)
 
@@ -95,7 +97,7 @@ def test_nfn_jacobian(rng, mod, kw):
     W = rng.normal(0, 0.05, est.nstates)
     u = np.concatenate([rng.normal(0, 2, 10), rng.normal(0, 1, 2)])
     if mod == 'hopping':
-        assert est.model.hopping_active(W, u[:10], u[10:]).any()
+        assert nfn_model(est).hopping_active(W, u[:10], u[10:]).any()
     check_block(est, 0.0, W, u)
 
 
@@ -329,7 +331,7 @@ def test_tuple_response_and_errors(ctpd_run):
     assert np.allclose(lin.A, ref.A)
     with pytest.raises(ValueError, match='method'):
         an.linearize_along(loop, resp, method='exact')
-    with pytest.raises(ValueError, match='jacobian'):
+    with pytest.raises(ValueError, match='analytic Jacobian'):
         an.linearize_at(kitchen_sink(), np.zeros(106), [], 0.0,
                         method='analytic')
     with pytest.raises(TypeError):
@@ -381,7 +383,7 @@ def test_reference_fit(nfn_run):
     est = loop.syslist[3]
     assert fit.W_star.shape == (2, 10, 5)
     bt = an.block_trajectory(loop, resp, 'nfn')
-    S = est.model.terms(bt.inputs[:, :10])
+    S = nfn_model(est).terms(bt.inputs[:, :10])
     # least squares: the residual is orthogonal to the regressor
     assert np.abs(S.T @ fit.residual).max() < 1e-8 * np.abs(S.T @ fit.f).max()
     assert np.isclose(fit.mu_N, np.linalg.norm(fit.residual, axis=1).max())
@@ -402,7 +404,7 @@ def test_lyapunov_monitor(nfn_run):
     assert np.allclose(mon.r[k], r)
     assert np.isclose(mon.V_r[k], 0.5 * r @ arm.inertia(q) @ r)
     est = loop.syslist[3]
-    assert np.isclose(mon.V_w[k], est.model.weight_lyapunov(
+    assert np.isclose(mon.V_w[k], nfn_model(est).weight_lyapunov(
         resp.states[4:, k], mon.W_star))
     assert np.allclose(mon.V, mon.V_r + mon.V_w)
     assert mon.tau_B == 0.0 and mon.lambda_min_Kv == 20.0
@@ -448,18 +450,35 @@ def test_statespace_and_plain_nlsys(rng):
     assert np.isclose(lin.A[1, 0], -2.0 * np.cos(0.3), rtol=1e-9)
 
 
+def _gain_out(t, x, u, p, y):
+    y[0] = p.g * u[0]
+
+
+def _gain_jac(t, x, u, p):
+    return (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
+            np.array([[p.g]]))
+
+
+def _bad_jac(t, x, u, p):
+    return (np.zeros((0, 0)),) * 4
+
+
 def test_jacobian_with_params_and_bad_shape():
-    def out(t, x, u, params):
-        return params['g'] * u
-    blk = ct.nlsys(None, out, inputs=1, outputs=1, name='gain',
-                   params={'g': 3.0})
-    blk.jacobian = lambda t, x, u, params: (
-        np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)),
-        np.array([[params['g']]]))
-    assert an.linearize_at(blk, [], [1.0], params={'g': 5.0}).D[0, 0] == 5.0
-    blk.jacobian = lambda t, x, u: (np.zeros((0, 0)),) * 4
+    blk = nfb.Block(None, _gain_out, inputs=1, outputs=1, name='gain',
+                    params={'g': 3.0}, jacobian=_gain_jac)
+    lin = an.linearize_at(blk, [], [1.0], params={'g': 5.0})
+    assert lin.D[0, 0] == 5.0 and lin.method == 'analytic'
+    # a plain python-control system with a 'jacobian' attribute is not read:
+    # the contract is the Block's declaration
+    plain = ct.nlsys(None, lambda t, x, u, p: p['g'] * u, inputs=1,
+                     outputs=1, name='plain', params={'g': 3.0})
+    plain.jacobian = _gain_jac
+    lin = an.linearize_at(plain, [], [1.0], params={'g': 5.0})
+    assert lin.method == 'numerical' and np.isclose(lin.D[0, 0], 5.0)
+    bad = nfb.Block(None, _gain_out, inputs=1, outputs=1, name='bad',
+                    params={'g': 3.0}, jacobian=_bad_jac)
     with pytest.raises(ValueError, match='shapes'):
-        an.linearize_at(blk, [], [1.0])
+        an.linearize_at(bad, [], [1.0])
 
 
 # -- the examples run (short horizons) ----------------------------------------

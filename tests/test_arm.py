@@ -1,4 +1,4 @@
-"""Tests of the manipulator models (SPEC §1)."""
+"""Tests of the manipulator models (the paper's eq. 11, section 6)."""
 
 import numpy as np
 import pytest

@@ -81,9 +81,24 @@ def random_points(sys, n=5, seed=0):
                rng.normal(size=sys.ninputs))
 
 
+def scheduled_response(sys, *args, **kwargs):
+    """python-control's input_output_response through the scheduled
+    evaluator (the same solver call), or on ``sys`` itself when there is
+    no schedule (an algebraic loop)."""
+    fast = sys if isinstance(sys, fs.FastSystem) else \
+        fs.compile_interconnect(sys, warn=True)
+    target = sys if fast is None else fast
+    if fast is not None:
+        fast.rhs_count = 0
+    res = ct.input_output_response(target, *args, **kwargs)
+    res.nfev = fast.rhs_count if fast is not None else 1
+    res.sim_path = 'python-control' if fast is None else 'scheduled'
+    return res
+
+
 def compare_response(sys, *args, **kwargs):
     ref = ct.input_output_response(sys, *args, **kwargs)
-    res = fs.input_output_response(sys, *args, **kwargs)
+    res = scheduled_response(sys, *args, **kwargs)
     assert np.array_equal(ref.time, res.time)
     assert ref.output_labels == res.output_labels
     assert ref.input_labels == res.input_labels
@@ -162,7 +177,7 @@ def test_response_argument_forms():
     assert len(res.time) < len(T) * 5
     compare_response(loop, T, 0.1, 0.0, squeeze=False, transpose=True)
     with pytest.raises(TypeError, match='unrecognized'):
-        fs.input_output_response(loop, T, bogus=1)
+        scheduled_response(loop, T, bogus=1)
 
 
 def test_response_vector_input_and_gains():
@@ -356,7 +371,7 @@ def test_true_algebraic_loop_falls_back_to_python_control_error():
         ct.input_output_response(loop, T)
     with pytest.warns(fs.AlgebraicLoopWarning, match='half'):
         with pytest.raises(RuntimeError, match='algebraic loop'):
-            fs.input_output_response(loop, T)
+            scheduled_response(loop, T)
 
 
 def test_feedthrough_declarations():
@@ -387,12 +402,12 @@ def test_compile_params_are_defaults_for_later_calls():
     fast = fs.compile_interconnect(loop, params={'k': 6.0})
     ref = ct.input_output_response(loop, T, 0.0, [0.3, 0.0],
                                    params={'k': 6.0})
-    assert_close(fs.input_output_response(fast, T, 0.0, [0.3, 0.0]).outputs,
+    assert_close(scheduled_response(fast, T, 0.0, [0.3, 0.0]).outputs,
                  ref.outputs)
     ref2 = ct.input_output_response(loop, T, 0.0, [0.3, 0.0],
                                     params={'k': 6.0, 'c': 0.7})
-    assert_close(fs.input_output_response(fast, T, 0.0, [0.3, 0.0],
-                                          params={'c': 0.7}).outputs,
+    assert_close(scheduled_response(fast, T, 0.0, [0.3, 0.0],
+                                    params={'c': 0.7}).outputs,
                  ref2.outputs)
 
 
@@ -451,95 +466,25 @@ def test_bundled_loops_equal_python_control(bundled, which):
 def test_simulate_uses_the_schedule(bundled):
     loop = bundled['nfn']
     T = np.linspace(0, 0.4, 41)
-    res = nfb.simulate(loop, T)
-    assert res.evaluator == 'scheduled'
+    res = nfb.simulate(loop, T, backend='scheduled')
+    assert res.backend == 'scheduled'
+    # the same integration with python-control's own evaluation of the
+    # interconnect: equal to round-off
+    ref = nfb.simulate(loop, T, backend='python-control')
+    assert ref.backend == 'python-control' and ref.nfev == res.nfev
+    assert_close(res.states, ref.states)
 
 
-# --- the compiled path (optional extra) ----------------------------------------
-
-@pytest.fixture(scope='module')
-def compiled(bundled):
-    pytest.importorskip('numba')
-    from nfblocks.engine import compiled as _compiled
-    out = {k: _compiled.compile_loop(v) for k, v in bundled.items()}
-    assert all(c is not None for c in out.values())
-    return out
-
-
-@pytest.mark.parametrize('which', ['nfn', 'ctpd_nn_ss'])
-def test_compiled_rhs_out_equal(bundled, compiled, which):
-    loop, csys = bundled[which], compiled[which]
+def test_block_kernels_are_called_in_the_schedule():
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
     fast = fs.compile_interconnect(loop)
-    rng = np.random.default_rng(3)
-    for k in range(4):
-        x = rng.normal(size=loop.nstates) * (1.0 if k < 2 else 30.0)
-        u = rng.normal(size=loop.ninputs)
-        t = float(rng.uniform(0, 0.4))
-        assert_close(csys.rhs(t, x, u), fast.rhs(t, x, u), 1e-12)
-        assert_close(csys.out(t, x, u), fast.out(t, x, u), 1e-12)
-
-
-@pytest.mark.parametrize('which', ['nfn', 'ctpd_nn_ss'])
-def test_compiled_simulation_equal(bundled, compiled, which):
-    loop, csys = bundled[which], compiled[which]
-    T = np.linspace(0, 0.4, 41)
-    X0 = np.zeros(loop.nstates)
-    X0[:2] = [0.1, -0.2]
-    # (c) with nfblocks.simulate's restarts and step bound == (b)
-    res_b = nfb.simulate(loop, T, X0)
-    res_c = csys.simulate(T, X0)
-    assert res_c.nfev == res_b.nfev
-    assert_close(res_c.states, res_b.states)
-    assert_close(res_c.outputs, res_b.outputs)
-    # (c) as one RK45 run == (a) control.input_output_response
-    res_a = ct.input_output_response(
-        loop, T, 0.0, X0, return_x=True,
-        solve_ivp_kwargs={'rtol': 1e-7, 'atol': 1e-9})
-    res_c1 = csys.simulate(T, X0, use_hints=False)
-    assert_close(res_c1.states, res_a.states)
-    assert_close(res_c1.outputs, res_a.outputs)
-
-
-def test_compile_loop_refuses_foreign_blocks(bundled):
-    pytest.importorskip('numba')
-    from nfblocks.engine import compiled as _compiled
-    loop = make_loop()                  # generic nlsys blocks
-    with pytest.warns(_compiled.CompileWarning, match='not a bundled'):
-        assert _compiled.compile_loop(loop) is None
-    with pytest.warns(_compiled.CompileWarning, match='algebraic'):
-        assert _compiled.compile_loop(make_loop(declare=False)) is None
-
-
-def test_compiled_path_absent_without_numba(bundled, monkeypatch):
-    from nfblocks.engine import compiled as _compiled
-    monkeypatch.setattr(_compiled, 'numba', None)
-    assert not _compiled.available()
-    with pytest.warns(_compiled.CompileWarning, match='numba'):
-        assert _compiled.compile_loop(bundled['nfn']) is None
-    # everything else still works
-    T = np.linspace(0, 0.1, 11)
-    assert nfb.simulate(bundled['nfn'], T).evaluator == 'scheduled'
-
-
-def test_output_and_update_used_when_inputs_final():
-    adapt = make_adaptive()
-    calls = []
-
-    def both(t, x, u, p):
-        calls.append(1)
-        return adapt.outfcn(t, x, u, p), adapt.updfcn(t, x, u, p)
-    adapt.output_and_update = both
-    sumj = ct.summing_junction(inputs=['uc', 'ua', 'w'], output='tau',
-                               name='sum')
-    loop = ct.interconnect(
-        [make_plant(), make_ref(), make_err(), make_pi(), adapt, sumj],
-        inplist=['w'], inputs=['w'], outlist=['q', 'tau'], name='loop')
-    fast = fs.compile_interconnect(loop)
-    assert 'BOTH' in fast.source
-    fast.rhs(0.1, np.ones(loop.nstates), [0.0])
-    assert len(calls) == 1
-    T = np.linspace(0, 3, 61)
-    compare_response(loop, T, 0.1, [0.3, 0.0], return_x=True)
+    assert 'PT[' in fast.source and 'YB' in fast.source
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x = rng.normal(size=loop.nstates)
+        assert_close(fast.rhs(0.2, x, [0.0, 0.0]),
+                     loop._rhs(0.2, x, np.zeros(2)), 1e-12)
 
 
 def test_fmu_plant_loop_equal_python_control():

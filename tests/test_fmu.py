@@ -125,7 +125,7 @@ def test_default_signal_names_match_arm_plant(arm_fmu):
     assert plant.state_labels == ref.state_labels
     assert plant.name == 'plant'
     np.testing.assert_array_equal(plant.x0, np.zeros(4))
-    assert plant.feedthrough is False
+    assert not plant.feedthrough.any()
 
 
 def test_mapping_renames_and_hides(arm_fmu):
@@ -270,7 +270,8 @@ def test_create_free_cycles_leak_no_handles(arm_fmu):
     from nfblocks.fmu import _fmi
     nfmu.fmu_plant(arm_fmu).fmu.free()       # warm up (library loaded once)
     gc.collect()
-    fds, maps, logs = _open_fds(), _maps_of('nfblocks_arm2'), len(_fmi._logs)
+    fds, maps = _open_fds(), _maps_of('nfblocks_arm2')
+    logs = set(_fmi._logs)       # instances other tests keep alive
     lib = _fmi.load(arm_fmu)
     for i in range(1000):
         if i % 2:
@@ -286,7 +287,7 @@ def test_create_free_cycles_leak_no_handles(arm_fmu):
     gc.collect()
     assert _open_fds() == fds
     assert _maps_of('nfblocks_arm2') == maps
-    assert len(_fmi._logs) == logs
+    assert set(_fmi._logs) <= logs      # every instance made here is gone
 
 
 def test_top_level_exports():

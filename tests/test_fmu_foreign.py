@@ -185,7 +185,7 @@ def test_model_exchange_in_a_loop(msd_fmu):
     np.testing.assert_array_equal(plant.x0, [0.1, 0.0])
     loop = ct.interconnect([plant, _controller()], inputs=[], outputs=['y', 'u', 'acc'])
     resp = nfb.simulate(loop, 5.0, X0=plant.x0, rtol=1e-10, atol=1e-12)
-    assert resp.evaluator == 'scheduled'       # no algebraic loop: y does not feed through
+    assert resp.backend == 'scheduled'       # no algebraic loop: y does not feed through
     exact = _exact(5.0, c=0.6)(resp.time)
     np.testing.assert_allclose(resp.outputs[0], exact[0], atol=1e-7)
     # the feedthrough output: acc = (u - k x - c v) / m

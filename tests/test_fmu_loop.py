@@ -35,8 +35,8 @@ def test_scenario1_me_fmu_equals_python_plant(arm_fmu, scenario1, python_run):
     loop = nfmu.replace_subsystem(scenario1.system, nfmu.fmu_plant(arm_fmu))
     assert loop.state_labels == scenario1.system.state_labels
     assert loop.output_labels == scenario1.system.output_labels
-    resp = nfb.simulate(loop, scenario1.timepts, scenario1.X0, scenario1.U)
-    assert resp.evaluator == python_run.evaluator
+    resp = nfb.simulate(loop, scenario1.timepts, scenario1.U, scenario1.X0)
+    assert resp.backend == 'scheduled'       # an FMU block runs in Python
     np.testing.assert_allclose(resp.states, python_run.states, rtol=0, atol=1e-8)
     np.testing.assert_allclose(resp.outputs, python_run.outputs, rtol=0, atol=1e-8)
 
@@ -96,7 +96,7 @@ def test_cosimulation_start_values_and_parameters(arm_fmu):
     x0 = sc.X0.copy()
     d = ct.config.defaults['iosys.state_name_delim']
     x0[sc.system.state_labels.index(f'plant{d}q[1]')] = 0.3
-    ref = nfb.simulate(sc.system, sc.timepts, x0, sc.U)
+    ref = nfb.simulate(sc.system, sc.timepts, sc.U, x0)
     resp = nfmu.cosimulate(arm_fmu, sc.system, sc.T, 1e-3, X0=x0, timepts=sc.timepts,
                            parameters={'m2': 0.8})
     assert resp.states[sc.system.state_labels.index(f'plant{d}q[1]'), 0] == 0.3
@@ -125,7 +125,7 @@ def test_two_me_instances_in_one_loop_stay_independent(arm_fmu):
     both = ct.interconnect([pa, pb, _pd('a_', [1.0, 0.5], 'ca'), _pd('b_', [-0.5, 1.0], 'cb')],
                            inputs=['a_tau_d[0]', 'a_tau_d[1]', 'b_tau_d[0]', 'b_tau_d[1]'],
                            outputs=['a_q[0]', 'a_q[1]', 'b_q[0]', 'b_q[1]'])
-    r = nfb.simulate(both, 2.0, fast=False)
+    r = nfb.simulate(both, 2.0, backend='python-control')
     for prefix, arm, q0, rows in (('a_', nfb.TwoLinkArm(), [1.0, 0.5], slice(0, 2)),
                                   ('b_', nfb.TwoLinkArm(m2=0.5), [-0.5, 1.0], slice(2, 4))):
         single = ct.interconnect(
@@ -135,7 +135,7 @@ def test_two_me_instances_in_one_loop_stay_independent(arm_fmu):
              _pd(prefix, q0, 'c')],
             inputs=[prefix + 'tau_d[0]', prefix + 'tau_d[1]'],
             outputs=[prefix + 'q[0]', prefix + 'q[1]'])
-        rs = nfb.simulate(single, 2.0, fast=False)
+        rs = nfb.simulate(single, 2.0, backend='python-control')
         np.testing.assert_allclose(r.outputs[rows], rs.outputs, atol=1e-8)
 
 
@@ -192,7 +192,7 @@ def test_output_grid_off_the_communication_grid(arm_fmu):
     grid = np.array([0.0, 0.1234, 0.25, 0.5])
     resp = nfmu.cosimulate(arm_fmu, sc.system, sc.T, 1e-3, timepts=grid)
     np.testing.assert_array_equal(resp.time, grid)
-    ref = nfb.simulate(sc.system, grid, sc.X0, sc.U)
+    ref = nfb.simulate(sc.system, grid, sc.U, sc.X0)
     assert np.abs(_q(resp) - _q(ref)).max() < 1e-3
 
 

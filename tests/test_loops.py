@@ -157,12 +157,16 @@ def test_closed_loop_errors():
 def test_simulate_errors():
     arm = nfb.TwoLinkArm()
     loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
-    with pytest.raises(ValueError, match='T'):
+    with pytest.raises(ValueError, match='timepts must be a positive'):
         nfb.simulate(loop, -1.0)
-    with pytest.raises(ValueError, match='X0'):
+    with pytest.raises(ValueError, match='initial_state must have 4'):
         nfb.simulate(loop, 1.0, X0=[0, 0, 0])
-    with pytest.raises(ValueError, match='U'):
+    with pytest.raises(ValueError, match='inputs must be a scalar, 2 values'):
         nfb.simulate(loop, 1.0, U=[1, 2, 3])
+    with pytest.raises(ValueError, match='timepts must be .* strictly'):
+        nfb.simulate(loop, [0.0, np.nan, 1.0])
+    with pytest.raises(ValueError, match='backend must be one of'):
+        nfb.simulate(loop, 1.0, backend='gpu')
     with pytest.raises(TypeError, match='sys'):
         nfb.simulate('loop', 1.0)
 
@@ -208,8 +212,12 @@ def test_simulate_a_compiled_fastsystem_keeps_the_solver_hints():
                                nfb.Sinusoid(5.0, 18 * np.pi), 1.0, 2.0)))
     fs = compile_interconnect(loop)
     assert solver_hints(fs) == solver_hints(loop)
-    a, b = nfb.simulate(loop, 3.0), nfb.simulate(fs, 3.0)
-    assert b.evaluator == 'scheduled' and np.array_equal(a.states, b.states)
+    a = nfb.simulate(loop, 3.0, backend='scheduled')
+    b = nfb.simulate(fs, 3.0, backend='scheduled')
+    assert b.backend == 'scheduled' and np.array_equal(a.states, b.states)
+    c = nfb.simulate(fs, 3.0)                  # auto: the loop compiles
+    assert c.backend == 'compiled' and c.segments == b.segments
+    np.testing.assert_allclose(c.states, b.states, rtol=1e-9, atol=1e-11)
 
 
 def test_simulate_rejects_bad_tolerances():

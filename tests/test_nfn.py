@@ -9,7 +9,7 @@ import control as ct
 from scipy.optimize import brentq
 
 from nfblocks.blocks import nfn as nfn_module
-from nfblocks.blocks.nfn import NFN, nfn_estimator
+from nfblocks.blocks.nfn import NFN, nfn_estimator, nfn_model
 from nfblocks.blocks.regressors import SigmoidTerms
 
 XF = np.array([[-35, -15, 30, 75, 100], [10, 20, 75, 110, 170]], float)
@@ -109,8 +109,8 @@ def test_ports_states_and_initial_weights():
         nfn_estimator(XF, 1.0, modification=None, W0=W0.ravel()).x0,
         W0.ravel())
     assert np.all(nfn_estimator(XF, DF, modification=None).x0 == 0)
-    assert isinstance(est.model, NFN) and est.model.shape == (N, L, M)
-    np.testing.assert_array_equal(est.model.Df, [1.0, 1.0])
+    assert isinstance(nfn_model(est), NFN) and nfn_model(est).shape == (N, L, M)
+    np.testing.assert_array_equal(nfn_model(est).Df, [1.0, 1.0])
     ren = nfn_estimator(XF, DF, modification=None,
                         inputs=[f'u{k}' for k in range(12)],
                         outputs=['y0', 'y1'])
@@ -162,7 +162,7 @@ def test_theorem1_ideal_case_lyapunov_nonincreasing_and_r_to_zero():
     state E integrates r^T Kv r, so V(t) + E(t) must stay equal to V(0).
     """
     est = nfn_estimator(XF, DF, modification=None)
-    model = est.model
+    model = nfn_model(est)
     Wstar = 0.1 * np.random.default_rng(1).normal(size=model.shape)
     Mass = np.array([[2.5, 0.5], [0.5, 1.0]])
     Vm = 0.7 * np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -468,7 +468,7 @@ def test_block_jacobian_central_differences(mod):
     W, x, r, kw = _points(mod)
     est = nfn_estimator(XF, DF, modification=mod, **kw)
     if mod == 'hopping':
-        active = est.model.hopping_active(W, x, r)
+        active = nfn_model(est).hopping_active(W, x, r)
         assert 0 < active.sum() < N * L
     w, u = W.ravel(), np.concatenate([x, r])
     A, B, C, D = est.jacobian(0.0, w, u)
@@ -555,9 +555,271 @@ def test_three_joints_and_scalar_gain():
                         kappa=2.0, name='nfn3')
     assert (est.ninputs, est.noutputs, est.nstates) == (18, 3, 3 * 15 * 4)
     assert est.input_labels[15] == 'r[0]'
-    np.testing.assert_array_equal(est.model.bound, [5.0, 6.0, 7.0])
+    np.testing.assert_array_equal(nfn_model(est).bound, [5.0, 6.0, 7.0])
     rng = np.random.default_rng(3)
     x, r = rng.normal(size=15), rng.normal(size=3)
     expected = plain_loops(x, r, Xf=np.array(Xf3, float), Df=[2.0] * 3)
-    np.testing.assert_allclose(est.model.update(np.zeros((3, 15, 4)), x, r),
+    np.testing.assert_allclose(nfn_model(est).update(np.zeros((3, 15, 4)), x, r),
                                expected, rtol=1e-13)
+
+
+# ------------------------------------------------------- the Block contract
+import pickle  # noqa: E402
+
+from nfblocks.blocks._block import Block, jit_kernels  # noqa: E402
+
+MODS = [None, 'hopping', 'sigma', 'switching-sigma', 'e', 'deadzone']
+XF2 = np.array([[-30.0, -10.0, 25.0, 80.0, 110.0],
+                [5.0, 25.0, 70.0, 120.0, 160.0]])
+# run-time params changed from the defaults of _points(mod)
+CHANGED = {None: {}, 'hopping': dict(kappa=30.0, bound=[45.0, 55.0]),
+           'sigma': dict(sigma=0.9), 'e': dict(nu=0.45),
+           'switching-sigma': dict(sigma=1.1, threshold=[0.13, 0.17]),
+           'deadzone': dict(r0=0.2)}
+
+
+def ref_update(mod, W, x, r, Xf, Df, kw):
+    """Each law as an independent vectorized numpy formula (class Notes)."""
+    Xf, Df = np.asarray(Xf, float), np.asarray(Df, float)
+    s = np.array(s_loops(x))
+    P = np.einsum('i,l,ik->ilk', Df * r, s, Xf)
+    rn = np.linalg.norm(r)
+    D = Df[:, None, None]
+    if mod is None:
+        return P
+    if mod == 'sigma':
+        return P - kw['sigma'] * D * W
+    if mod == 'e':
+        return P - kw['nu'] * rn * D * W
+    if mod == 'deadzone':
+        return max(0.0, 1.0 - kw['r0'] / rn) * P if rn > 0 else 0 * P
+    if mod == 'switching-sigma':
+        ratio = np.linalg.norm(W, axis=-1) / np.asarray(kw['threshold'])[:,
+                                                                          None]
+        ss = kw['sigma'] * np.clip(ratio - 1.0, 0.0, 1.0)
+        return P - ss[:, :, None] * D * W
+    # hopping, eq. (31)
+    p = np.einsum('ilk,ik->il', W, Xf)
+    dp = np.einsum('ilk,ik->il', P, Xf)
+    M = np.broadcast_to(np.asarray(kw['bound'], float), (len(Xf),))
+    on = (np.abs(p) >= M[:, None]) & (np.sign(p) * dp > 0)
+    XX = (Xf ** 2).sum(1)
+    hop = np.where(on, kw['kappa'] * rn * p, 0.0) * (Df / XX)[:, None]
+    return P - hop[:, :, None] * Xf[:, None, :]
+
+
+def _mixed_point(mod, Xf, kw, seed=11):
+    """W, x, r where the modification acts on some blocks, not all."""
+    W, x, r, _ = _points(mod)
+    if mod == 'hopping':
+        rng = np.random.default_rng(seed)
+        c = rng.choice([-90.0, -10.0, 20.0, 75.0], size=(N, L))
+        W = rng.normal(size=(N, L, M)) * 1e-4 + c[:, :, None] * \
+            Xf[:, None, :] / (Xf ** 2).sum(1)[:, None, None]
+    return W, x, r
+
+
+@pytest.mark.parametrize('mod', MODS)
+def test_each_modification_against_numpy_formula(mod):
+    W, x, r, kw = _points(mod)
+    est = nfn_estimator(XF, DF, modification=mod, **kw)
+    kw_all = dict(dict(kappa=1.0), **kw)
+    expected = ref_update(mod, W, x, r, XF, DF, kw_all)
+    u = np.concatenate([x, r])
+    np.testing.assert_allclose(est.dynamics(0, W.ravel(), u),
+                               expected.ravel(), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(NFN(XF, DF, modification=mod, **kw).update(
+        W, x, r), expected, rtol=1e-12, atol=1e-15)
+    # and at run-time params, against the formula with those values
+    params = dict(CHANGED[mod], Df=[2.2, 0.9], Xf=XF2)
+    W, x, r = _mixed_point(mod, XF2, params)
+    kw_new = dict(kw_all, **CHANGED[mod])
+    expected = ref_update(mod, W, x, r, XF2, [2.2, 0.9], kw_new)
+    np.testing.assert_allclose(
+        est.dynamics(0, W.ravel(), np.concatenate([x, r]), params=params),
+        expected.ravel(), rtol=1e-12, atol=1e-15)
+    if mod == 'hopping':
+        on = nfn_model(est, params).hopping_active(W, x, r)
+        assert 0 < on.sum() < N * L
+
+
+@pytest.mark.parametrize('mod', MODS)
+def test_declared_params_constants_and_doc(mod):
+    _, _, _, kw = _points(mod)
+    est = nfn_estimator(XF, DF, modification=mod, **kw)
+    assert isinstance(est, Block)
+    expected = ['Df', 'Xf'] + {None: [], 'hopping': ['bound', 'kappa'],
+                               'sigma': ['sigma'],
+                               'switching-sigma': ['sigma', 'threshold'],
+                               'e': ['nu'], 'deadzone': ['r0']}[mod]
+    assert list(est.param_specs) == expected
+    assert sorted(est.params) == sorted(expected)
+    assert all(est.param_specs[k].doc for k in expected)
+    c = est.constants
+    assert c['mod'] == MODS.index(mod)
+    assert (c['n'], c['L'], c['m'], c['nx']) == (N, L, M, 10)
+    for value in c.values():               # numba-typable constants only
+        assert isinstance(value, (int, float, np.ndarray))
+    assert '(19)' in est.doc['equations'] and '(24)' in est.doc['equations']
+    assert est.doc['summary']
+    assert not hasattr(est, 'model')
+    assert not hasattr(est, 'output_and_update')
+    assert not hasattr(NFN(XF, DF, modification=None), 'kernels')
+    np.testing.assert_array_equal(
+        est.feedthrough, np.hstack([np.ones((N, 10), bool),
+                                    np.zeros((N, N), bool)]))
+
+
+def test_params_at_run_time_equal_a_block_built_with_them():
+    W, x, r = sample_point(12, scale=0.2)
+    w, u = W.ravel(), np.concatenate([x, r])
+    est = nfn_estimator(XF, DF, modification=None)
+    other = nfn_estimator(XF2, [3.0, 1.0], modification=None)
+    params = {'Df': [3, 1], 'Xf': XF2}
+    np.testing.assert_array_equal(est.dynamics(0, w, u, params=params),
+                                  other.dynamics(0, w, u))
+    np.testing.assert_array_equal(est.output(0, w, u, params=params),
+                                  other.output(0, w, u))
+    # only Df changed: the law scales per joint
+    dW = est.dynamics(0, w, u, params={'Df': [3, 1]}).reshape(N, L, M)
+    np.testing.assert_allclose(dW, plain_loops(x, r, Df=[3.0, 1.0]),
+                               rtol=1e-13, atol=1e-15)
+    # defaults are back on the next call
+    np.testing.assert_array_equal(est.dynamics(0, w, u).reshape(N, L, M),
+                                  NFN(XF, DF, modification=None).update(
+                                      W, x, r))
+    for a, b in zip(est.jacobian(0, w, u, params=params),
+                    other.jacobian(0, w, u)):
+        np.testing.assert_array_equal(a, b)
+    hop = nfn_estimator(XF, DF, bound=[40.0, 60.0], kappa=3.0)
+    hop2 = nfn_estimator(XF2, [2.2, 0.9], bound=[45.0, 55.0], kappa=30.0)
+    params = {'Df': [2.2, 0.9], 'Xf': XF2, 'bound': [45, 55], 'kappa': 30}
+    W, x, r = _mixed_point('hopping', XF2, params)
+    w, u = W.ravel(), np.concatenate([x, r])
+    np.testing.assert_array_equal(hop.dynamics(0, w, u, params=params),
+                                  hop2.dynamics(0, w, u))
+    # a param of another modification is not declared: ignored
+    np.testing.assert_array_equal(hop.dynamics(0, w, u, params={'nu': 5.0}),
+                                  hop.dynamics(0, w, u))
+
+
+@pytest.mark.parametrize('params, name', [
+    ({'Xf': [[1, 3, 2, 4, 5], [1, 2, 3, 4, 5]]}, 'Xf'),
+    ({'Xf': [[0, 0, 0, 0, 0], [1, 2, 3, 4, 5]]}, 'Xf'),
+    ({'Xf': [[1, 2, 3], [1, 2, 3]]}, 'Xf'),
+    ({'Df': [1.0, -1.0]}, 'Df'),
+    ({'kappa': 0.0}, 'kappa'),
+    ({'bound': [1.0, 2.0, 3.0]}, 'bound'),
+])
+def test_bad_run_time_params(params, name):
+    est = nfn_estimator(XF, DF, bound=[40.0, 60.0], kappa=3.0)
+    W, x, r = sample_point(1)
+    with pytest.raises(ValueError, match=rf'\b{name}\b'):
+        est.dynamics(0, W.ravel(), np.concatenate([x, r]), params=params)
+
+
+@pytest.mark.parametrize('mod', MODS)
+def test_jacobian_central_differences_with_changed_params(mod):
+    _, _, _, kw = _points(mod)
+    est = nfn_estimator(XF, DF, modification=mod, **kw)
+    params = dict(CHANGED[mod], Df=[2.2, 0.9], Xf=XF2)
+    W, x, r = _mixed_point(mod, XF2, params)
+    w, u = W.ravel(), np.concatenate([x, r])
+    if mod == 'hopping':
+        on = nfn_model(est, params).hopping_active(W, x, r)
+        assert 0 < on.sum() < N * L
+    jacs = est.jacobian(0.0, w, u, params=params)
+    fds = [fd_jacobian(lambda z: est.dynamics(0, z, u, params=params), w),
+           fd_jacobian(lambda z: est.dynamics(0, w, z, params=params), u),
+           fd_jacobian(lambda z: est.output(0, z, u, params=params), w),
+           fd_jacobian(lambda z: est.output(0, w, z, params=params), u)]
+    for jac, fd in zip(jacs, fds):
+        scale = max(np.max(np.abs(fd)), 1e-12)
+        assert np.max(np.abs(jac - fd)) <= 1e-6 * scale
+    # the params were used: the default-params Jacobian differs
+    # params={}: the defaults (None would mean the block's current params,
+    # those of its last call)
+    B0 = est.jacobian(0.0, w, u, params={})[1]
+    assert np.max(np.abs(B0 - jacs[1])) > 1e-3 * np.max(np.abs(jacs[1]))
+    # the model's Jacobians, with the same overrides
+    model = NFN(XF, DF, modification=mod, **kw)
+    A, Bx, Br = model.update_jacobian(W, x, r, params=params)
+    C, Dx = model.output_jacobian(W, x, params=params)
+    np.testing.assert_array_equal(A, jacs[0])
+    np.testing.assert_array_equal(np.hstack([Bx, Br]), jacs[1])
+    np.testing.assert_array_equal(C, jacs[2])
+    np.testing.assert_array_equal(Dx, jacs[3][:, :10])
+
+
+@pytest.mark.parametrize('mod', MODS)
+def test_block_pickles(mod):
+    _, _, _, kw = _points(mod)
+    est = nfn_estimator(XF, DF, modification=mod, name='est', **kw)
+    copy = pickle.loads(pickle.dumps(est))
+    W, x, r = _mixed_point(mod, XF, kw)
+    w, u = W.ravel(), np.concatenate([x, r])
+    params = dict(CHANGED[mod], Df=[2.2, 0.9])
+    for p in (None, params):
+        np.testing.assert_array_equal(copy.dynamics(0, w, u, params=p),
+                                      est.dynamics(0, w, u, params=p))
+        np.testing.assert_array_equal(copy.output(0, w, u, params=p),
+                                      est.output(0, w, u, params=p))
+    np.testing.assert_array_equal(copy.x0, est.x0)
+    assert copy.name == 'est' and list(copy.param_specs) == \
+        list(est.param_specs)
+    assert nfn_model(copy).terms == nfn_model(est).terms
+
+
+@pytest.mark.parametrize('terms', [None, SigmoidTerms.products(10, 2)])
+@pytest.mark.parametrize('mod', MODS)
+def test_jitted_kernels_compile_and_equal_python(mod, terms):
+    _, _, _, kw = _points(mod)
+    if terms is not None and mod == 'hopping':
+        kw = dict(kw, bound=[0.5, 0.8])
+    est = nfn_estimator(XF, DF, terms, modification=mod, **kw)
+    jit = jit_kernels(est)
+    assert jit.compiled, jit.reason
+    upd, out = est.kernels
+    rng = np.random.default_rng(21)
+    nhop = 0
+    for params in (None, dict(CHANGED[mod], Df=[2.2, 0.9], Xf=XF2)):
+        p = est.param_tuple(params)
+        for trial in range(4):
+            w = rng.normal(size=est.nstates) * [0.01, 0.3, 3.0, 0.5][trial]
+            u = np.concatenate([rng.normal(size=10) * 2,
+                                rng.normal(size=N) * 0.5])
+            if mod == 'hopping':
+                nhop += nfn_model(est, params).hopping_active(
+                    w, u[:10], u[10:]).sum()
+            for fn, jfn, size in ((upd, jit.update, est.nstates),
+                                  (out, jit.output, N)):
+                a, b = np.empty(size), np.empty(size)
+                fn(0.0, w, u, p, a)
+                jfn(0.0, w, u, p, b)
+                scale = max(np.max(np.abs(a)), 1e-300)
+                assert np.max(np.abs(a - b)) <= 1e-12 * scale
+    if mod == 'hopping':
+        assert nhop > 0
+
+
+def test_model_calls_the_kernels_and_nfn_model():
+    est = nfn_estimator(XF, DF, bound=[40.0, 60.0], kappa=3.0)
+    W, x, r = _mixed_point('hopping', XF, {})
+    w, u = W.ravel(), np.concatenate([x, r])
+    model = nfn_model(est)
+    np.testing.assert_array_equal(model.update(W, x, r).ravel(),
+                                  est.dynamics(0, w, u))
+    np.testing.assert_array_equal(model.output(W, x), est.output(0, w, u))
+    m2 = nfn_model(est, {'Df': [3.0, 1.0], 'kappa': 30.0, 'Xf': XF2,
+                         'unrelated': 1})
+    np.testing.assert_array_equal(m2.Df, [3.0, 1.0])
+    np.testing.assert_array_equal(m2.centres, XF2)
+    assert m2.kappa == 30.0 and m2.terms == model.terms
+    assert m2.params['kappa'] == 30.0 and model.params['kappa'] == 3.0
+    with pytest.raises(TypeError):
+        nfn_model(ct.rss(2, 1, 1))
+    from nfblocks.blocks.nn import nn_estimator
+    with pytest.raises(TypeError):
+        nfn_model(nn_estimator())
+    assert model.with_params(None) is model
+    assert model.with_params({'nu': 3.0}) is model

@@ -201,3 +201,80 @@ def test_bad_arguments(call, argname):
 def test_docstring_examples_run():
     result = doctest.testmod(regressors, optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+# ------------------------------------------------- the loop-style kernel
+KERNEL_TERMS = [
+    SigmoidTerms.first_order(10, 0.5, 0.4, 0.3),
+    SigmoidTerms(4, [[2], [0], [3], [0]]),                  # a gather
+    SigmoidTerms(3, [[0, 2], [1]], [[1, 0], [1]]),          # exponent 0
+    SigmoidTerms.products(6, 3, 0.6, 0.5, 0.4),
+    SigmoidTerms.products(5, 2, 1.0, -0.7, 0.1, distinct=True),
+    SigmoidTerms(4, [[0, 1, 2, 3], [2], [1, 3], [], [3, 0]],
+                 [[1, 2, 3, 1], [4], [0, 2], [], [1, 1]]),
+]
+
+
+def _kernel_values(terms, x, fn=regressors.sigmoid_terms):
+    c = regressors.terms_constants(terms)
+    s = np.empty(terms.nterms)
+    fn(np.asarray(x, float), c['terms_first'], c['terms_gather'],
+       c['terms_ptr'], c['terms_idx'], c['terms_exp'], c['terms_ninputs'],
+       c['terms_a'], c['terms_beta'], c['terms_gamma'], s)
+    return s
+
+
+@pytest.mark.parametrize('terms', KERNEL_TERMS)
+def test_kernel_equals_vectorized_evaluation(terms):
+    rng = np.random.default_rng(4)
+    kern = terms.kernel()
+    for scale in (0.1, 2.0, 30.0):
+        x = rng.normal(size=terms.ninputs) * scale
+        s = _kernel_values(terms, x)
+        np.testing.assert_allclose(s, terms(x), rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(s, kern(x.copy()), rtol=1e-13, atol=1e-15)
+        # the kernel reads only x[:ninputs] (an estimator passes [x, r])
+        np.testing.assert_array_equal(
+            _kernel_values(terms, np.concatenate([x, [1e3, -7.0]])), s)
+    assert terms.is_first_order == bool(
+        regressors.terms_constants(terms)['terms_first'])
+
+
+@pytest.mark.parametrize('terms', KERNEL_TERMS)
+def test_kernel_jitted_equals_python(terms):
+    numba = pytest.importorskip('numba')
+
+    @numba.njit
+    def call(x, first, gather, ptr, idx, exp, ninputs, a, beta, gamma, s):
+        regressors.sigmoid_terms(x, first, gather, ptr, idx, exp, ninputs, a,
+                                 beta, gamma, s)
+
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x = rng.normal(size=terms.ninputs) * 3
+        a, b = _kernel_values(terms, x), _kernel_values(terms, x, call)
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15)
+
+
+def test_kernel_saturates_without_overflow():
+    t = SigmoidTerms.first_order(2, 0.6, 0.5, 0.4)
+    s = _kernel_values(t, [-1e6, 1e6])
+    np.testing.assert_allclose(s, [-0.4, 0.2])
+    neg = SigmoidTerms.products(2, 2, 0.6, -0.5, 0.4)
+    np.testing.assert_allclose(_kernel_values(neg, [-1e6, 1e6]),
+                               neg(np.array([-1e6, 1e6])), atol=1e-15)
+
+
+@pytest.mark.parametrize('terms', KERNEL_TERMS)
+def test_constants_round_trip(terms):
+    c = regressors.terms_constants(terms)
+    for key, value in c.items():
+        assert key.startswith('terms_')
+        assert isinstance(value, (int, float, np.ndarray))
+        if isinstance(value, np.ndarray):
+            assert value.dtype == np.int64
+    back = regressors.terms_from_constants(c)
+    assert back == terms and back.is_first_order == terms.is_first_order
+    assert regressors.terms_from_constants(c) is back        # cached
+    with pytest.raises(TypeError):
+        regressors.terms_constants('first')

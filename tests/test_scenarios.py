@@ -9,6 +9,10 @@ import pytest
 
 import nfblocks as nfb
 import nfblocks.paper.scenarios as sc
+from nfblocks.blocks.ctpd import ctpd_model
+from nfblocks.blocks.nfn import nfn_model
+from nfblocks.blocks.nn import nn_model
+from nfblocks.blocks.plant import plant_model
 from nfblocks.paper import report as paper
 from nfblocks.cli import main as cli_main
 
@@ -68,36 +72,39 @@ def test_scenario_settings_are_the_papers():
         for c in ctrls:
             b = blocks_of(k, c)
             plant = b['plant']
-            assert {p: getattr(plant.model, p) for p in arm_values} == \
-                arm_values and plant.model.friction_model is None
-            assert np.allclose(b['error'].Lambda, 5 * np.eye(2))
+            model_at = plant_model(plant)
+            assert {p: getattr(model_at(0.0), p) for p in arm_values} == \
+                arm_values and model_at(0.0).friction_model is None
+            assert np.allclose(plant.params['masses'], [1.0, 1.0])
+            assert np.allclose(b['error'].params['Lambda'], 5 * np.eye(2))
             assert np.allclose(b['reference'].output(0.7, [], [])[:2],
                                [np.sin(0.7), np.cos(0.7)])
             if c.startswith('nfn'):
-                nfn = b['nfn'].model
+                nfn = nfn_model(b['nfn'])
                 assert np.allclose(nfn.centres, [[-35, -15, 30, 75, 100],
                                                  [10, 20, 75, 110, 170]])
                 assert np.allclose(nfn.Df, [1.8, 1.5])
                 assert nfn.terms.is_first_order and nfn.terms.nterms == 10
                 assert np.allclose(nfn.terms.sigmoid, (0.5, 0.4, 0.3))
-                assert np.allclose(b['torque'].Kv, 20 * np.eye(2))
+                assert np.allclose(b['torque'].params['Kv'], 20 * np.eye(2))
                 # v = 300 e in scenarios 2-4 (restoring sign), none in 1
                 if k == 1:
                     assert 'robust' not in b
                 else:
-                    assert b['robust'].kind == 'linear'
-                    assert np.allclose(b['robust'].gain, 300 * np.eye(2))
+                    assert b['robust'].input_labels == ['e[0]', 'e[1]']
+                    assert np.allclose(b['robust'].params['robust_gain'],
+                                       300 * np.eye(2))
             elif c == 'nn':
-                nn = b['nn'].model
+                nn = nn_model(b['nn'])
                 assert np.allclose(nn.F, 50.0)
                 assert np.allclose(nn.terms.sigmoid, (0.6, 0.5, 0.4))
                 assert nn.terms.nterms == 10 and 'robust' not in b
             else:
                 ctpd = b['ctpd']
                 Kp = 400.0 if c == 'ctpd_kp400' else 100.0
-                assert np.allclose(ctpd.Kp, Kp * np.eye(2))
-                assert np.allclose(ctpd.Kv, 20 * np.eye(2))
-                assert ctpd.model == nfb.TwoLinkArm()    # nominal model
+                assert np.allclose(ctpd.params['Kp'], Kp * np.eye(2))
+                assert np.allclose(ctpd.params['Kv'], 20 * np.eye(2))
+                assert ctpd_model(ctpd) == nfb.TwoLinkArm()  # nominal model
             dist = b.get('disturbance')
             if k == 2 and not c.endswith('no_disturbance'):
                 assert np.allclose(dist.output(3.0, [], []), [20.0, 20.0])
@@ -111,8 +118,9 @@ def test_scenario_settings_are_the_papers():
             else:
                 assert dist is None
             if k == 3:
-                assert plant.model_at(4.9).m2 == 1.0
-                assert plant.model_at(5.0).m2 == 0.8
+                assert model_at(4.9).m2 == 1.0
+                assert model_at(5.0).m2 == 0.8
+                assert plant.breakpoints == (5.0,)
             else:
                 assert plant.breakpoints == ()
 

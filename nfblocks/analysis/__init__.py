@@ -1,5 +1,16 @@
-"""Analysis of runs: linearization along trajectories and the Lyapunov
-monitor of eq. (25)."""
+"""Analysis of runs: linearization along trajectories
+(:mod:`.linearize`) and the Lyapunov monitor of eq. (25)
+(:mod:`.lyapunov`)."""
 
-from .linearize import *  # noqa: F401,F403
-from .linearize import __all__  # noqa: F401
+from .linearize import (FD_STEP, TrajectoryLinearization, linearize_along,
+                        linearize_at, plot_frozen_poles, BlockTrajectory,
+                        block_trajectory)
+from .lyapunov import (robot_function, ReferenceWeights,
+                       fit_reference_weights, LyapunovMonitor,
+                       lyapunov_monitor, plot_lyapunov)
+
+__all__ = ['FD_STEP', 'TrajectoryLinearization', 'linearize_along',
+           'linearize_at', 'plot_frozen_poles', 'BlockTrajectory',
+           'block_trajectory', 'robot_function', 'ReferenceWeights',
+           'fit_reference_weights', 'LyapunovMonitor', 'lyapunov_monitor',
+           'plot_lyapunov']

@@ -168,18 +168,40 @@ def _check_feedthrough(value, noutputs, ninputs, name):
     return arr.astype(bool)
 
 
-_TUPLE_TYPES = {}
+def _tuple_name(fields):
+    """A reversible, identifier-safe class name for a field list."""
+    return 'BlockParams_' + '_'.join(f'{len(f)}{f}' for f in fields)
+
+
+def _fields_of(name):
+    body = name[len('BlockParams_'):]
+    fields = []
+    while body:
+        k = 0
+        while body[k].isdigit():
+            k += 1
+        size = int(body[:k])
+        fields.append(body[k:k + size])
+        body = body[k + size + 1:]
+    return tuple(fields)
 
 
 def _tuple_type(fields):
-    """One named-tuple class per field list (so equal blocks share it and
-    numba compiles one specialization)."""
-    key = tuple(fields)
-    cls = _TUPLE_TYPES.get(key)
+    """One named-tuple class per field list, importable as
+    ``nfblocks.blocks._block.<name>`` in any process (so numba's disk cache,
+    which pickles the argument types, finds it again)."""
+    name = _tuple_name(fields)
+    cls = globals().get(name)
     if cls is None:
-        cls = collections.namedtuple('BlockParams', key)
-        _TUPLE_TYPES[key] = cls
+        cls = collections.namedtuple(name, tuple(fields), module=__name__)
+        globals()[name] = cls
     return cls
+
+
+def __getattr__(name):
+    if name.startswith('BlockParams_'):
+        return _tuple_type(_fields_of(name))
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _rebuild_tuple(fields, values):
@@ -320,8 +342,10 @@ class Block(ct.NonlinearIOSystem):
 
     @property
     def has_jacobian(self):
-        """Whether the block declares an analytic Jacobian."""
-        return self._kernel_jacobian is not None
+        """Whether the block has an analytic Jacobian: declared, or trivial
+        (a source: no states and no inputs)."""
+        return self._kernel_jacobian is not None or (
+            self.nstates == 0 and self.ninputs == 0)
 
     # ---------------------------------------------------------------- params
     def param_values(self, params=None):
@@ -372,20 +396,24 @@ class Block(ct.NonlinearIOSystem):
 
     def _updfcn(self, t, x, u, params=None):
         dx = np.empty(self.nstates)
-        self._kernel_update(float(t), _vec(x), _vec(u), self._tuple_for(
-            params), dx)
+        self._jitted().update(float(t), _vec(x), _vec(u),
+                              self._tuple_for(params), dx)
         return dx
 
     def _outfcn(self, t, x, u, params=None):
         y = np.empty(self.noutputs)
-        self._kernel_output(float(t), _vec(x), _vec(u), self._tuple_for(
-            params), y)
+        self._jitted().output(float(t), _vec(x), _vec(u),
+                              self._tuple_for(params), y)
         return y
 
     def jacobian(self, t, x, u, params=None):
         """Analytic ``(A, B, C, D)`` at ``(t, x, u)`` with ``params`` (the
-        current params when None); AttributeError-free: raises
-        NotImplementedError when the block declares none."""
+        current params when None).  A source block (no states, no inputs)
+        has the trivial one; otherwise NotImplementedError when the block
+        declares none (see :attr:`has_jacobian`)."""
+        if self._kernel_jacobian is None and self.has_jacobian:
+            return (np.zeros((0, 0)), np.zeros((0, 0)),
+                    np.zeros((self.noutputs, 0)), np.zeros((self.noutputs, 0)))
         if self._kernel_jacobian is None:
             raise NotImplementedError(f"block {self.name!r} declares no "
                                       f"analytic Jacobian")
@@ -524,3 +552,27 @@ def as_real(name, value, *, positive=False, nonnegative=False):
     if nonnegative and v < 0:
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return v
+
+
+def leaves(sys):
+    """The leaf systems of ``sys`` (through nested interconnects), in state
+    order."""
+    inner = getattr(sys, 'system', None)       # the scheduled wrapper
+    if isinstance(inner, ct.InputOutputSystem) and inner is not sys:
+        yield from leaves(inner)
+    elif isinstance(sys, ct.InterconnectedSystem):
+        for s in sys.syslist:
+            yield from leaves(s)
+    else:
+        yield sys
+
+
+def initial_state(sys):
+    """The initial state of ``sys`` from its blocks' declared ``x0`` (zero
+    for leaves that are not :class:`Block`)."""
+    parts = [leaf.x0 if isinstance(leaf, Block) else np.zeros(leaf.nstates)
+             for leaf in leaves(sys)]
+    x0 = np.concatenate(parts) if parts else np.zeros(0)
+    if x0.size != sys.nstates:          # not a plain interconnect of leaves
+        return np.zeros(sys.nstates)
+    return x0

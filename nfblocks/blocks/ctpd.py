@@ -1,14 +1,78 @@
-"""Computed-torque PD controller, the paper's baseline (SPEC §6, [7])."""
+"""Computed-torque PD controller, the paper's baseline (section 6, [7])."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..models.arm import check_model
-from ._util import central_difference, gain_matrix, make_block, names, \
-    signals
+from ..models.arm import PlanarArm, check_model
+from ..models import kernels as _k
+from ..models.kernels import inverse_dynamics
+from ._block import Block, param
+from ._util import GainConvert, central_difference, names, signals
+from .plant import Frozen, _model_from, planar_params
 
-__all__ = ['ctpd_controller']
+__all__ = ['ctpd_controller', 'ctpd_model']
+
+
+def _planar_output(t, x, u, p, y):
+    n = y.size
+    a = np.empty(n)
+    for i in range(n):
+        s = u[4 * n + i]
+        for j in range(n):
+            s += p.Kv[i, j] * (u[3 * n + j] - u[n + j]) \
+                + p.Kp[i, j] * (u[2 * n + j] - u[j])
+        a[i] = s
+    inverse_dynamics(u[:n], u[n:2 * n], a, p.masses_hat, p.lengths_hat,
+                     p.g_hat, p.viscous_hat, p.coulomb_hat, p.smoothing_hat,
+                     y)
+
+
+def _jacobian_from(n, u, Kp, Kv, M, dM, dNdq, dNddq):
+    """``D = d tau/d(q, dq, qd, dqd, ddqd)`` from the nominal model's terms
+    at ``q, dq`` (``dM`` index k first)."""
+    q, dq = u[:n], u[n:2 * n]
+    qd, dqd, ddqd = u[2 * n:3 * n], u[3 * n:4 * n], u[4 * n:]
+    a = ddqd + Kv @ (dqd - dq) + Kp @ (qd - q)
+    dMa = np.einsum('kij,j->ik', dM, a)
+    D = np.hstack((dMa - M @ Kp + dNdq, -M @ Kv + dNddq, M @ Kp, M @ Kv, M))
+    return (np.zeros((0, 0)), np.zeros((0, 5 * n)), np.zeros((n, 0)), D)
+
+
+def _planar_jacobian(t, x, u, p):
+    n = p.masses_hat.size
+    q, dq = u[:n], u[n:2 * n]
+    M, dNdq, dNddq = np.empty((3, n, n))
+    dM = np.empty((n, n, n))
+    _k.inertia(q, p.masses_hat, p.lengths_hat, M)
+    _k.inertia_derivative(q, p.masses_hat, p.lengths_hat, dM)
+    _k.bias_jacobians(q, dq, p.masses_hat, p.lengths_hat, p.g_hat,
+                      p.viscous_hat, p.coulomb_hat, p.smoothing_hat, dNdq,
+                      dNddq)
+    return _jacobian_from(n, u, p.Kp, p.Kv, M, dM, dNdq, dNddq)
+
+
+def _model_law(u, p):
+    n = p.model.n
+    a = u[4 * n:] + p.Kv @ (u[3 * n:4 * n] - u[n:2 * n]) \
+        + p.Kp @ (u[2 * n:3 * n] - u[:n])
+    return p.model.inverse_dynamics(u[:n], u[n:2 * n], a)
+
+
+def _model_output(t, x, u, p, y):
+    """Python-only: calls the model object's ``inverse_dynamics``."""
+    y[:] = _model_law(u, p)
+
+
+def _model_jacobian(t, x, u, p):
+    m, n = p.model, p.model.n
+    if hasattr(m, 'inertia_derivative') and hasattr(m, 'bias_jacobians'):
+        q, dq = u[:n], u[n:2 * n]
+        return _jacobian_from(n, u, p.Kp, p.Kv, m.inertia(q),
+                              m.inertia_derivative(q),
+                              *m.bias_jacobians(q, dq))
+    D = central_difference(lambda z: _model_law(z, p), u)
+    return (np.zeros((0, 0)), np.zeros((0, 5 * n)), np.zeros((n, 0)), D)
 
 
 def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
@@ -19,12 +83,19 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
     ----------
     model : Manipulator
         The controller's *nominal* model (``M^``, ``N^ = Vm^ dq + G^ + F^``).
-        It is fixed at construction: a payload change in the plant (see
-        :func:`~nfblocks.arm_plant`'s ``schedule``) is not seen, as in the
-        paper's scenario 3.
+        A payload change in the plant (see :func:`~nfblocks.arm_plant`'s
+        ``schedule``) is not seen, as in the paper's scenario 3.  A
+        :class:`~nfblocks.PlanarArm` runs the planar inverse-dynamics
+        kernel (jitted by numba) with its numbers as the params
+        ``masses_hat``, ``lengths_hat``, ``g_hat``, ``viscous_hat``,
+        ``coulomb_hat``, ``smoothing_hat`` (suffixed, so they never collide
+        with the plant's ``masses``, ... in one loop); any other
+        :class:`~nfblocks.Manipulator` is called through its
+        ``inverse_dynamics`` (a Python kernel, not jitted).
     Kp, Kv : float, array_like or (n, n) array, optional
         Proportional and derivative gains (defaults 100 and 20, section 6.2;
-        the paper also runs Kp = 400).  Positive definite.
+        the paper also runs Kp = 400): a scalar means ``s I``, a vector the
+        diagonal.  Positive definite.  Params of the block.
     name : str, optional
         System name (default ``'ctpd'``).
     inputs, outputs : list of str, optional
@@ -32,8 +103,8 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
-        A static block.
+    sys : Block
+        A static block with its analytic Jacobian (the D matrix).
 
     Notes
     -----
@@ -42,6 +113,7 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
     =======  =========================================================
     inputs   ``q[i]``, ``dq[i]``, ``qd[i]``, ``dqd[i]``, ``ddqd[i]``
     outputs  ``tau[i]`` (N m)
+    params   ``Kp``, ``Kv`` ((n, n)), the nominal model's ``*_hat``
     =======  =========================================================
 
     With the exact model and no disturbance the error obeys
@@ -55,42 +127,48 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
     >>> u = np.zeros(10)              # q = dq = qd = dqd = ddqd = 0
     >>> np.allclose(ctpd.output(0, [], u), arm.gravity(np.zeros(2)))
     True
+    >>> light = {'masses_hat': [1.0, 0.8]}
+    >>> np.allclose(ctpd.output(0, [], u, params=light),
+    ...             arm.replace(m2=0.8).gravity(np.zeros(2)))
+    True
     """
     n = check_model(model)
-    Kp_ = gain_matrix(Kp, n, 'Kp', positive_definite=True)
-    Kv_ = gain_matrix(Kv, n, 'Kv', positive_definite=True)
-
-    def law(u):
-        q, dq = u[:n], u[n:2 * n]
-        qd, dqd, ddqd = u[2 * n:3 * n], u[3 * n:4 * n], u[4 * n:]
-        a = ddqd + Kv_ @ (dqd - dq) + Kp_ @ (qd - q)
-        return model.inverse_dynamics(q, dq, a)
-
-    def outfcn(t, x, u, params=None):
-        return law(u)
-
-    analytic = hasattr(model, 'inertia_derivative') and \
-        hasattr(model, 'bias_jacobians')
-
-    def jacobian(t, x, u):
-        u = np.asarray(u, dtype=float)
-        if analytic:
-            q, dq = u[:n], u[n:2 * n]
-            qd, dqd, ddqd = u[2 * n:3 * n], u[3 * n:4 * n], u[4 * n:]
-            a = ddqd + Kv_ @ (dqd - dq) + Kp_ @ (qd - q)
-            M = model.inertia(q)
-            dNdq, dNddq = model.bias_jacobians(q, dq)
-            dMa = np.einsum('kij,j->ik', model.inertia_derivative(q), a)
-            D = np.hstack((dMa - M @ Kp_ + dNdq, -M @ Kv_ + dNddq,
-                           M @ Kp_, M @ Kv_, M))
-        else:
-            D = central_difference(law, u)
-        return (np.zeros((0, 0)), np.zeros((0, 5 * n)), np.zeros((n, 0)), D)
-
+    params = {
+        'Kp': param(Kp, Frozen(GainConvert('Kp', n, positive_definite=True)),
+                    doc='proportional gain of CT-PD, 1/s^2 (positive '
+                        'definite)'),
+        'Kv': param(Kv, Frozen(GainConvert('Kv', n, positive_definite=True)),
+                    doc='derivative gain of CT-PD, 1/s (positive definite)')}
+    if isinstance(model, PlanarArm):
+        params.update(planar_params(model, '_hat', 'the nominal model'))
+        output, jacobian, constants = _planar_output, _planar_jacobian, {}
+    else:
+        output, jacobian = _model_output, _model_jacobian
+        constants = {'model': model}
     default_in = (signals('q', n) + signals('dq', n) + signals('qd', n)
                   + signals('dqd', n) + signals('ddqd', n))
-    return make_block(
-        None, outfcn, inputs=names(inputs, default_in, 'input', 'inputs'),
+    return Block(
+        None, output, inputs=names(inputs, default_in, 'input', 'inputs'),
         outputs=names(outputs, signals('tau', n), 'output', 'outputs'),
-        states=0, name=name, jacobian=jacobian, feedthrough=True,
-        model=model, Kp=Kp_, Kv=Kv_)
+        params=params, constants=constants, feedthrough=True,
+        jacobian=jacobian, name=name,
+        doc={'summary': 'computed-torque PD controller',
+             'equations': 'tau = M^(q) (ddqd + Kv de + Kp e) + N^(q, dq)'})
+
+
+def ctpd_model(sys, params=None):
+    """The nominal model of a CT-PD block with ``params`` (its current
+    params when None): a new :class:`~nfblocks.PlanarArm` (a
+    :class:`~nfblocks.TwoLinkArm` for two links) from the ``*_hat``
+    params, or the user's model object.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> ctpd_model(nfb.ctpd_controller(nfb.TwoLinkArm())) == nfb.TwoLinkArm()
+    True
+    """
+    p = sys.p if params is None else sys.param_tuple(params)
+    if hasattr(p, 'model'):
+        return p.model
+    return _model_from(p._asdict(), p.masses_hat.size, '_hat')

@@ -19,7 +19,8 @@ import math
 
 import numpy as np
 
-from ._util import _floats, make_block, names, signals
+from ._block import Block
+from ._util import _floats, names, signals
 
 __all__ = ['Constant', 'Sinusoid', 'Window', 'SignalSum', 'FunctionSignal',
            'disturbance', 'constant_disturbance']
@@ -38,6 +39,13 @@ class Signal:
 
     def __call__(self, t, n):       # pragma: no cover - abstract
         raise NotImplementedError
+
+    def table(self, n):
+        """The signal as rows ``[t_on, t_off, A (n), omega (n), phase (n),
+        offset (n)]``: the sum over rows with ``t_on <= t < t_off`` of
+        ``A sin(omega t + phase) + offset``; None when the signal is not of
+        that form (a :class:`FunctionSignal`)."""
+        return None
 
 
 def _value(name, value):
@@ -64,6 +72,11 @@ class Constant(Signal):
 
     def __call__(self, t, n):
         return np.broadcast_to(self.value, (n,)).astype(float)
+
+    def table(self, n):
+        zero = np.zeros(n)
+        return [np.concatenate(([-math.inf, math.inf], zero, zero, zero,
+                                np.broadcast_to(self.value, (n,))))]
 
     def __repr__(self):
         return f'Constant({self.value.tolist()})'
@@ -92,6 +105,11 @@ class Sinusoid(Signal):
         return np.broadcast_to(
             self.amplitude * np.sin(self.omega * t + self.phase)
             + self.offset, (n,)).astype(float)
+
+    def table(self, n):
+        b = [np.broadcast_to(v, (n,)) for v in
+             (self.amplitude, self.omega, self.phase, self.offset)]
+        return [np.concatenate([[-math.inf, math.inf]] + b)]
 
     def __repr__(self):
         return (f'Sinusoid({self.amplitude.tolist()}, {self.omega.tolist()},'
@@ -128,6 +146,19 @@ class Window(Signal):
             return self.inner(t, n)
         return np.zeros(n)
 
+    def table(self, n):
+        rows = self.inner.table(n)
+        if rows is None:
+            return None
+        out = []
+        for row in rows:
+            row = row.copy()
+            row[0] = max(row[0], self.t_on)
+            row[1] = min(row[1], self.t_off)
+            if row[1] > row[0]:
+                out.append(row)
+        return out
+
     def __repr__(self):
         return f'Window({self.inner!r}, {self.t_on}, {self.t_off})'
 
@@ -152,6 +183,15 @@ class SignalSum(Signal):
         for term in self.terms:
             out = out + term(t, n)
         return out
+
+    def table(self, n):
+        rows = []
+        for term in self.terms:
+            part = term.table(n)
+            if part is None:
+                return None
+            rows.extend(part)
+        return rows
 
     def __repr__(self):
         return ' + '.join(repr(t) for t in self.terms)
@@ -237,19 +277,46 @@ def disturbance(signal, n=2, *, name='disturbance', outputs=None):
         raise ValueError(
             f"signal does not give {n} values: {exc}") from None
 
-    def outfcn(t, x, u, params=None):
-        return signal(t, n)
+    rows = signal.table(n)
+    outs = names(outputs, signals('tau_d', n), 'output', 'outputs')
+    doc = {'summary': f'disturbance torque {signal!r}',
+           'equations': 'tau_d of eq. (11)'}
+    common = dict(inputs=0, outputs=outs, feedthrough=False,
+                  breakpoints=signal.breakpoints,
+                  max_step=signal.max_step, name=name, doc=doc)
+    if rows is None:
+        return Block(None, _function_output,
+                     constants={'signal': _Sampled(signal, n)}, **common)
+    table = np.array(rows, dtype=float).reshape(len(rows), 2 + 4 * n)
+    return Block(None, _table_output, constants={'table': table}, **common)
 
-    def jacobian(t, x, u):
-        return (np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((n, 0)),
-                np.zeros((n, 0)))
 
-    return make_block(
-        None, outfcn, inputs=0,
-        outputs=names(outputs, signals('tau_d', n), 'output', 'outputs'),
-        states=0, name=name, jacobian=jacobian,
-        feedthrough=np.zeros((n, 0), bool), signal=signal,
-        breakpoints=signal.breakpoints, max_step=signal.max_step)
+class _Sampled:
+    """``signal(t, n)`` as a function of t (a class, so the block pickles
+    when the signal does)."""
+
+    def __init__(self, signal, n):
+        self.signal, self.n = signal, n
+
+    def __call__(self, t):
+        return self.signal(t, self.n)
+
+
+def _table_output(t, x, u, p, y):
+    n = y.size
+    T = p.table
+    for i in range(n):
+        y[i] = 0.0
+    for k in range(T.shape[0]):
+        if T[k, 0] <= t < T[k, 1]:
+            for i in range(n):
+                y[i] += (T[k, 2 + i] * math.sin(T[k, 2 + n + i] * t
+                                                + T[k, 2 + 2 * n + i])
+                         + T[k, 2 + 3 * n + i])
+
+
+def _function_output(t, x, u, p, y):
+    y[:] = p.signal(t)
 
 
 def constant_disturbance(value, n=2, **kwargs):

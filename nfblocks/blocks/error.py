@@ -1,10 +1,13 @@
-"""Filtered tracking error and the NFN input vector (SPEC §2, eqs. 12–17)."""
+"""Filtered tracking error and the NFN input vector (eqs. 12–17)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._util import gain_matrix, make_block, names, signals
+import math
+
+from ._block import Block, param
+from ._util import GainConvert, gain_matrix, names, signals
 
 __all__ = ['filtered_error']
 
@@ -56,21 +59,48 @@ def filtered_error(Lambda=5.0, n=2, *, name='error', inputs=None,
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
     L = gain_matrix(Lambda, n, 'Lambda', positive_definite=True)
+    default_in = (signals('q', n) + signals('dq', n) + signals('qd', n)
+                  + signals('dqd', n) + signals('ddqd', n))
+    default_out = (signals('e', n) + signals('de', n) + signals('r', n)
+                   + signals('x', 5 * n))
+    return Block(
+        None, _error_output,
+        inputs=names(inputs, default_in, 'input', 'inputs'),
+        outputs=names(outputs, default_out, 'output', 'outputs'),
+        params={'Lambda': param(L, GainConvert('Lambda', n,
+                                               positive_definite=True),
+                                'filter gain of eq. (14), (n, n)')},
+        feedthrough=_error_feedthrough(n), jacobian=_error_jacobian,
+        name=name, doc={'summary': 'tracking errors, filtered error r and '
+                        'the estimator input x', 'equations': '(12)-(17)'})
 
-    def outfcn(t, x, u, params=None):
-        # every output but sin q, cos q is linear in u: one matmul with the
-        # constant D0 (built below; its sin/cos rows are zero), then the
-        # two trigonometric rows
-        y = D0 @ u
-        q = u[:n]
-        y[5 * n:6 * n] = np.sin(q)
-        y[6 * n:7 * n] = np.cos(q)
-        return y
 
+def _error_output(t, x, u, p, y):
+    n = u.size // 5
+    L = p.Lambda
+    for i in range(n):
+        e = u[2 * n + i] - u[i]
+        de = u[3 * n + i] - u[n + i]
+        Le = 0.0
+        Lde = 0.0
+        for j in range(n):
+            Le += L[i, j] * (u[2 * n + j] - u[j])
+            Lde += L[i, j] * (u[3 * n + j] - u[n + j])
+        y[i] = e
+        y[n + i] = de
+        y[2 * n + i] = de + Le                      # r, eq. (14)
+        y[3 * n + i] = u[4 * n + i] + Lde           # z1 = ddqd + L de
+        y[4 * n + i] = u[3 * n + i] + Le            # z2 = dqd + L e
+        y[5 * n + i] = math.sin(u[i])
+        y[6 * n + i] = math.cos(u[i])
+        y[7 * n + i] = u[n + i]
+
+
+def _error_linear_part(n, L):
+    """The outputs' derivative except the sin q / cos q rows' q columns."""
     I = np.eye(n)
     Z = np.zeros((n, n))
-    # Constant part of D (everything but the sin/cos rows' q columns)
-    D0 = np.block([
+    return np.block([
         [-I, Z, I, Z, Z],            # e
         [Z, -I, Z, I, Z],            # de
         [-L, -I, L, I, Z],           # r
@@ -81,21 +111,20 @@ def filtered_error(Lambda=5.0, n=2, *, name='error', inputs=None,
         [Z, I, Z, Z, Z],             # dq
     ])
 
-    def jacobian(t, x, u):
-        D = D0.copy()
-        q = u[:n]
-        D[5 * n:6 * n, :n] = np.diag(np.cos(q))
-        D[6 * n:7 * n, :n] = -np.diag(np.sin(q))
-        return (np.zeros((0, 0)), np.zeros((0, 5 * n)),
-                np.zeros((8 * n, 0)), D)
 
-    default_in = (signals('q', n) + signals('dq', n) + signals('qd', n)
-                  + signals('dqd', n) + signals('ddqd', n))
-    default_out = (signals('e', n) + signals('de', n) + signals('r', n)
-                   + signals('x', 5 * n))
-    feedthrough = D0 != 0
-    feedthrough[5 * n:7 * n, :n] = np.eye(n, dtype=bool)[[*range(n)] * 2]
-    return make_block(
-        None, outfcn, inputs=names(inputs, default_in, 'input', 'inputs'),
-        outputs=names(outputs, default_out, 'output', 'outputs'), states=0,
-        name=name, jacobian=jacobian, feedthrough=feedthrough, Lambda=L)
+def _error_jacobian(t, x, u, p):
+    n = u.size // 5
+    D = _error_linear_part(n, p.Lambda)
+    q = u[:n]
+    D[5 * n:6 * n, :n] = np.diag(np.cos(q))
+    D[6 * n:7 * n, :n] = -np.diag(np.sin(q))
+    return (np.zeros((0, 0)), np.zeros((0, 5 * n)),
+            np.zeros((8 * n, 0)), D)
+
+
+def _error_feedthrough(n):
+    # any Lambda (a run-time param) couples every joint: the pattern of a
+    # full Lambda, plus sin q and cos q on their own joint
+    ft = _error_linear_part(n, np.ones((n, n))) != 0
+    ft[5 * n:7 * n, :n] = np.eye(n, dtype=bool)[[*range(n)] * 2]
+    return ft

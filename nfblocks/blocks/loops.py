@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import control as ct
 
-from ._util import gain_matrix, make_block, names, signals
+from ._block import Block, initial_state, param
+from ._util import GainConvert, gain_matrix, names, signals
 from .error import filtered_error
 from .reference import sinusoid_reference
 
@@ -54,23 +55,40 @@ def torque_sum(Kv=20.0, n=2, *, robust=True, name='torque', inputs=None,
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
     K = gain_matrix(Kv, n, 'Kv', positive_definite=True)
-    nin = 3 * n if robust else 2 * n
-
-    D = np.hstack([np.eye(n), K] + ([-np.eye(n)] if robust else []))
-
-    def outfcn(t, x, u, params=None):
-        return D @ u                    # fhat + Kv r (- v): linear, eq. 18
-
-    def jacobian(t, x, u):
-        return (np.zeros((0, 0)), np.zeros((0, nin)), np.zeros((n, 0)),
-                D.copy())
 
     default_in = signals('fhat', n) + signals('r', n) + (
         signals('v', n) if robust else [])
-    return make_block(
-        None, outfcn, inputs=names(inputs, default_in, 'input', 'inputs'),
+    ft = np.hstack([np.eye(n, dtype=bool), np.ones((n, n), bool)]
+                   + ([np.eye(n, dtype=bool)] if robust else []))
+    return Block(
+        None, _torque_output,
+        inputs=names(inputs, default_in, 'input', 'inputs'),
         outputs=names(outputs, signals('tau', n), 'output', 'outputs'),
-        states=0, name=name, jacobian=jacobian, feedthrough=D != 0, Kv=K)
+        params={'Kv': param(K, GainConvert('Kv', n, positive_definite=True),
+                            'outer PD gain of eq. (18), (n, n)')},
+        constants={'robust': bool(robust)}, feedthrough=ft,
+        jacobian=_torque_jacobian, name=name,
+        doc={'summary': 'control law tau = fhat + Kv r - v',
+             'equations': '(18)'})
+
+
+def _torque_output(t, x, u, p, y):
+    n = y.size
+    K = p.Kv
+    for i in range(n):
+        acc = u[i]
+        for j in range(n):
+            acc += K[i, j] * u[n + j]
+        if p.robust:
+            acc -= u[2 * n + i]
+        y[i] = acc
+
+
+def _torque_jacobian(t, x, u, p):
+    n = p.Kv.shape[0]
+    D = np.hstack([np.eye(n), p.Kv] + ([-np.eye(n)] if p.robust else []))
+    return (np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((n, 0)),
+            D)
 
 
 def _joints(plant):
@@ -128,9 +146,11 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
     disturbance : control.InputOutputSystem, optional
         Outputs ``tau_d[i]``.  Without one, ``tau_d[i]`` become the loop's
         external inputs (zero unless driven).
-    robust : control.InputOutputSystem, optional
+    robust : control.InputOutputSystem, str or (str, gain), optional
         Robustifying term with outputs ``v[i]`` (estimator loops only);
-        none by default (``v = 0``).
+        none by default (``v = 0``).  A kind (``'linear'``, ``'tanh'``,
+        ``'sign'``) or a pair ``(kind, gain)`` builds
+        :func:`~nfblocks.robust_term` with the plant's joint count.
     Kv : float, array_like or (n, n) array, optional
         Outer PD gain of the torque sum (default 20; estimator loops only).
     Lambda : float, array_like or (n, n) array, optional
@@ -148,7 +168,8 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
     -------
     sys : control.InterconnectedSystem
         With ``sys.x0``, the initial state gathered from the blocks'
-        ``x0`` attributes (zero where a block has none).
+        declared ``x0`` (zero for blocks that are not
+        :class:`~nfblocks.Block`).
 
     Examples
     --------
@@ -176,6 +197,24 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
     if error is None:
         error = filtered_error(Lambda, n)
     _check_block(error, 'error')
+    if isinstance(robust, str) or (isinstance(robust, tuple)
+                                   and len(robust) == 2):
+        from .robust import robust_term
+        kind, gain = (robust, 300.0) if isinstance(robust, str) else robust
+        robust = robust_term(kind, gain, n)
+    for arg, blk, base in (('reference', reference, 'qd'),
+                           ('robust', robust, 'v'),
+                           ('disturbance', disturbance, 'tau_d'),
+                           ('controller', controller,
+                            'fhat' if estimator else 'tau')):
+        if blk is None:
+            continue
+        _check_block(blk, arg)
+        m = sum(1 for s in blk.output_labels if s.startswith(base + '['))
+        if m and m != n:
+            raise ValueError(
+                f"{arg} has {m} joints (outputs {base}[0..{m - 1}]) but the "
+                f"plant has {n}: build it with n={n}")
     if robust is not None and not estimator:
         raise ValueError(
             "robust is only used with an estimator (a controller with "
@@ -223,7 +262,5 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
             "some block inputs are not connected to any signal: "
             + ', '.join(f'{syslist[i].name}.{syslist[i].input_labels[j]}'
                         for i, j in sorted(unused_in)))
-    loop.x0 = np.concatenate([
-        np.asarray(getattr(s, 'x0', np.zeros(s.nstates)), dtype=float)
-        .reshape(-1) for s in syslist]) if loop.nstates else np.zeros(0)
+    loop.x0 = initial_state(loop)
     return loop

@@ -6,57 +6,454 @@ switch of Remark 2, and the alternative weight modifications the paper names
 (sigma, switching sigma, e-modification, dead zone; its reference [29],
 Ioannou & Fidan, *Adaptive Control Tutorial*, SIAM 2006).
 
-Two layers:
+The law is written once, as loop-style kernels over plain arrays
+(:func:`nfn_output`, eq. 19, and one update law for eq. 24 and every
+modification, selected by the integer constant ``mod``), which run in
+Python and, compiled by numba, in the fast backends.  Two layers use them:
 
-* :class:`NFN` -- the immutable model: pure functions of ``(W, x, r)``
-  (output, update law, their analytic Jacobians).  A compiled path or the
-  linearization along trajectories can reuse it directly.
-* :func:`nfn_estimator` -- a factory wrapping an :class:`NFN` as a
-  ``control.NonlinearIOSystem`` with the package's signal names.
+* :func:`nfn_estimator` -- the :class:`nfblocks.Block`: inputs ``x[k]``,
+  ``r[i]``, outputs ``fhat[i]``, states ``W[i,l,k]``; run-time params
+  ``Df``, ``Xf`` and the scale/gain of the chosen modification.
+* :class:`NFN` -- the immutable model: functions of ``(W, x, r)`` (output,
+  update law -- both calling the kernels --, their analytic Jacobians,
+  projections, the weight part of the Lyapunov function).
+  :func:`nfn_model` gives a block's model for a params dict.
 
 Indices are 0-based: joint ``i`` in ``0..n-1``, term ``l`` in ``0..L-1``,
 output partition ``k`` in ``0..m-1``.
 """
 
+import math
+
 import numpy as np
-import control as ct
 
+from ._block import Block, param, _tuple_type
+from ._util import ScalarConvert, VectorConvert
 from .regressors import (_check_real, _default_terms, _gains,
-                         _initial_weights, _signal_names)
+                         _initial_weights, _jitable, _signal_names,
+                         _terms_values, sigmoid_terms, terms_constants,
+                         terms_from_constants)
 
-__all__ = ['NFN', 'nfn_estimator', 'MODIFICATIONS']
+__all__ = ['NFN', 'nfn_estimator', 'nfn_model',
+           'MODIFICATIONS', 'CentresConvert', 'nfn_output', 'nfn_update',
+           'hop_switch', 'switching_sigma', 'deadzone_gain']
 
 #: Accepted values of the ``modification`` argument.
 MODIFICATIONS = (None, 'hopping', 'sigma', 'switching-sigma', 'e',
                  'deadzone')
+
+# Integer codes of the modifications (the block constant ``mod``).
+_NONE, _HOPPING, _SIGMA, _SWITCHING, _EMOD, _DEADZONE = range(6)
+_CODES = dict(zip(MODIFICATIONS, range(6)))
+
+# The run-time params each modification uses (besides Df and Xf).
+_MOD_PARAMS = {None: (), 'hopping': ('bound', 'kappa'), 'sigma': ('sigma',),
+               'switching-sigma': ('sigma', 'threshold'), 'e': ('nu',),
+               'deadzone': ('r0',)}
 
 # Parameters whose value sets a scale of the problem: required by the
 # modification that uses them, refused by the others.
 _SCALE_PARAMS = {'hopping': 'bound', 'switching-sigma': 'threshold',
                  'deadzone': 'r0'}
 
+_PARAM_DOCS = {
+    'Df': 'adaptation gains d_fi > 0 per joint, eqs. (24), (25)',
+    'Xf': 'output-partition centres Xf_i (rows strictly increasing, '
+          'non-zero), eq. (19)',
+    'bound': 'hopping bound M_fi > 0 per joint on |Xf_i . W_il|, eq. (31)',
+    'kappa': 'hopping gain kappa > 0, eq. (31)',
+    'sigma': 'leakage sigma > 0 (sigma_0 of switching sigma) [29]',
+    'threshold': 'switching-sigma threshold M_0 > 0 per joint on ||W_il||',
+    'nu': 'e-modification gain nu > 0 [29]',
+    'r0': 'dead-zone width r0 > 0 on ||r|| [29]',
+}
 
-def _check_centres(centres):
+
+def _check_centres(centres, name='centres'):
     try:
         Xf = np.array(centres, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError("centres must be an n x m array of output-partition "
+        raise ValueError(f"{name} must be an n x m array of output-partition "
                          f"centres (one row per joint), got {centres!r}"
                          ) from None
     if Xf.ndim != 2 or Xf.shape[0] < 1 or Xf.shape[1] < 1:
-        raise ValueError("centres must be an n x m array of output-partition "
+        raise ValueError(f"{name} must be an n x m array of output-partition "
                          f"centres (one row per joint), got shape {Xf.shape}")
     if not np.all(np.isfinite(Xf)):
-        raise ValueError(f"centres must be finite, got {centres!r}")
+        raise ValueError(f"{name} must be finite, got {centres!r}")
     if np.any(np.diff(Xf, axis=1) <= 0):
-        raise ValueError("centres must be strictly increasing along each row "
+        raise ValueError(f"{name} must be strictly increasing along each row "
                          f"(the output partitions of one joint), got "
                          f"{Xf.tolist()!r}")
     if np.any(np.all(Xf == 0, axis=1)):
-        raise ValueError("centres must have a non-zero row for every joint "
+        raise ValueError(f"{name} must have a non-zero row for every joint "
                          f"(Xf_i Xf_i^T > 0), got {Xf.tolist()!r}")
+    Xf = np.ascontiguousarray(Xf)
     Xf.flags.writeable = False
     return Xf
+
+
+class CentresConvert:
+    """Param conversion for the NFN centres ``Xf`` (shape (n, m)): finite,
+    strictly increasing along each row, no zero row.  A class, so blocks
+    pickle.
+
+    Examples
+    --------
+    >>> from nfblocks.blocks.nfn import CentresConvert
+    >>> CentresConvert('Xf', 1, 3)([[1, 2, 3]]).tolist()
+    [[1.0, 2.0, 3.0]]
+    >>> CentresConvert('Xf', 1, 3)([[1, 3, 2]])
+    Traceback (most recent call last):
+    ...
+    ValueError: Xf must be strictly increasing along each row (the output partitions of one joint), got [[1.0, 3.0, 2.0]]
+    """
+
+    __slots__ = ('name', 'n', 'm')
+
+    def __init__(self, name, n, m):
+        self.name, self.n, self.m = name, int(n), int(m)
+
+    def __call__(self, value):
+        if isinstance(value, (bool, np.bool_, str, bytes)):
+            raise TypeError(f"{self.name} must be an ({self.n}, {self.m}) "
+                            f"array of numbers, got {value!r}")
+        Xf = _check_centres(value, self.name)
+        if Xf.shape != (self.n, self.m):
+            raise ValueError(f"{self.name} must have shape ({self.n}, "
+                             f"{self.m}), got shape {Xf.shape}")
+        return Xf
+
+    def __getstate__(self):
+        return (self.name, self.n, self.m)
+
+    def __setstate__(self, state):
+        self.name, self.n, self.m = state
+
+
+# ---------------------------------------------------------------------------
+# The kernels (loop style, numba-compatible).  The switches are small
+# scalar functions used by the law and by the Jacobian/diagnostics alike.
+
+@_jitable
+def hop_switch(proj, dproj, bound):
+    """The hopping switch of eq. (31), Remark 2 ("elegant version").
+
+    True iff ``|proj| >= bound`` and the plain update of the projection
+    ``dproj`` points out of ``|proj| <= bound`` (``sign(proj) dproj > 0``).
+
+    Examples
+    --------
+    >>> from nfblocks.blocks.nfn import hop_switch
+    >>> hop_switch(5.0, 1.0, 5.0), hop_switch(5.0, -1.0, 5.0)
+    (True, False)
+    >>> hop_switch(-6.0, -1.0, 5.0), hop_switch(4.0, 1.0, 5.0)
+    (True, False)
+    """
+    if proj >= bound:
+        return dproj > 0.0
+    if proj <= -bound:
+        return dproj < 0.0
+    return False
+
+
+@_jitable
+def switching_sigma(wn, threshold, sigma):
+    """The continuous switching sigma of [29]: ``0`` for ``wn <= M_0``,
+    ``sigma (wn/M_0 - 1)`` up to ``2 M_0``, then ``sigma``.
+
+    Examples
+    --------
+    >>> from nfblocks.blocks.nfn import switching_sigma
+    >>> [switching_sigma(w, 1.0, 0.8) for w in (0.5, 1.5, 3.0)]
+    [0.0, 0.4, 0.8]
+    """
+    q = wn / threshold
+    if q <= 1.0:
+        return 0.0
+    if q <= 2.0:
+        return sigma * (q - 1.0)
+    return sigma
+
+
+@_jitable
+def deadzone_gain(rn, r0):
+    """The continuous radial dead zone: ``max(0, 1 - r0/||r||)``.
+
+    Examples
+    --------
+    >>> from nfblocks.blocks.nfn import deadzone_gain
+    >>> deadzone_gain(0.05, 0.1), deadzone_gain(0.5, 0.1)
+    (0.0, 0.8)
+    """
+    if rn > r0:
+        return 1.0 - r0 / rn
+    return 0.0
+
+
+def nfn_output(t, x, u, p, y):
+    """Output kernel, eq. (19): ``y_i = sum_l (Xf_i . W_il) s_l(u[:5n])``.
+
+    ``x`` is the flat weight vector (C order of ``(n, L, m)``), ``u`` the
+    input ``[x, r]`` (or just ``x``), ``p`` the block's kernel tuple.
+    """
+    n, L, m = p.n, p.L, p.m
+    Xf = p.Xf
+    s = np.empty(L)
+    sigmoid_terms(u, p.terms_first, p.terms_gather, p.terms_ptr, p.terms_idx,
+                  p.terms_exp, p.terms_ninputs, p.terms_a, p.terms_beta,
+                  p.terms_gamma, s)
+    for i in range(n):
+        f = 0.0
+        for l in range(L):
+            base = (i * L + l) * m
+            proj = 0.0
+            for k in range(m):
+                proj += x[base + k] * Xf[i, k]
+            f += proj * s[l]
+        y[i] = f
+
+
+@_jitable(inline=True)
+def _nfn_law(w, u, p, vec, scal, dw):
+    """``dW/dt``: eq. (24) and every modification, once; ``p.mod`` selects.
+
+    ``vec`` (per joint) and ``scal`` are the modification's data: hopping
+    ``(bound, kappa)``, sigma ``(-, sigma)``, switching sigma ``(threshold,
+    sigma)``, e-modification ``(-, nu)``, dead zone ``(-, r0)``.
+    """
+    n, L, m, nx, mod = p.n, p.L, p.m, p.nx, p.mod
+    Xf, Df = p.Xf, p.Df
+    s = np.empty(L)
+    sigmoid_terms(u, p.terms_first, p.terms_gather, p.terms_ptr, p.terms_idx,
+                  p.terms_exp, p.terms_ninputs, p.terms_a, p.terms_beta,
+                  p.terms_gamma, s)
+    rn2 = 0.0
+    for i in range(n):
+        rn2 += u[nx + i] * u[nx + i]
+    rn = math.sqrt(rn2)
+    c = 1.0
+    if mod == _DEADZONE:
+        c = deadzone_gain(rn, scal)
+    for i in range(n):
+        d = Df[i]
+        g = c * d * u[nx + i]
+        XX = 0.0
+        for k in range(m):
+            XX += Xf[i, k] * Xf[i, k]
+        for l in range(L):
+            base = (i * L + l) * m
+            gs = g * s[l]                     # eq. (24): Xf_i^T d_fi r_i s_l
+            for k in range(m):
+                dw[base + k] = gs * Xf[i, k]
+            if mod == _HOPPING:               # eq. (31)
+                proj = 0.0
+                for k in range(m):
+                    proj += w[base + k] * Xf[i, k]
+                # Xf_i . P_il = XX gs, so its sign is that of gs
+                if hop_switch(proj, gs, vec[i]):
+                    h = scal * d * rn * proj / XX
+                    for k in range(m):
+                        dw[base + k] -= h * Xf[i, k]
+            elif mod == _SIGMA:
+                lk = scal * d
+                for k in range(m):
+                    dw[base + k] -= lk * w[base + k]
+            elif mod == _SWITCHING:
+                wn2 = 0.0
+                for k in range(m):
+                    wn2 += w[base + k] * w[base + k]
+                lk = switching_sigma(math.sqrt(wn2), vec[i], scal) * d
+                if lk != 0.0:
+                    for k in range(m):
+                        dw[base + k] -= lk * w[base + k]
+            elif mod == _EMOD:
+                lk = scal * d * rn
+                for k in range(m):
+                    dw[base + k] -= lk * w[base + k]
+
+
+# One update kernel per modification: each passes the law its own params
+# (a kernel can only read the fields its block's tuple has).
+def nfn_update(t, x, u, p, dx):
+    """Update kernel, ideal law (24): ``dW_il/dt = Xf_i^T d_fi r_i s_l``.
+    (:func:`_nfn_law` with ``mod = 0``; the other modifications' kernels
+    call the same law.)"""
+    _nfn_law(x, u, p, p.Df, 0.0, dx)
+
+
+def _nfn_update_hopping(t, x, u, p, dx):
+    _nfn_law(x, u, p, p.bound, p.kappa, dx)
+
+
+def _nfn_update_sigma(t, x, u, p, dx):
+    _nfn_law(x, u, p, p.Df, p.sigma, dx)
+
+
+def _nfn_update_switching(t, x, u, p, dx):
+    _nfn_law(x, u, p, p.threshold, p.sigma, dx)
+
+
+def _nfn_update_e(t, x, u, p, dx):
+    _nfn_law(x, u, p, p.Df, p.nu, dx)
+
+
+def _nfn_update_deadzone(t, x, u, p, dx):
+    _nfn_law(x, u, p, p.Df, p.r0, dx)
+
+
+_UPDATES = {None: nfn_update, 'hopping': _nfn_update_hopping,
+            'sigma': _nfn_update_sigma,
+            'switching-sigma': _nfn_update_switching, 'e': _nfn_update_e,
+            'deadzone': _nfn_update_deadzone}
+
+
+# ---------------------------------------------------------------------------
+# Analytic Jacobians and diagnostics (numpy; they read the same p).
+
+def _proj_flat(w, p):
+    """Projections ``p_il`` with the kernel's summation order, (n, L)."""
+    n, L, m = p.n, p.L, p.m
+    W = np.asarray(w, dtype=float).reshape(n, L, m)
+    out = np.zeros((n, L))
+    for k in range(m):
+        out += W[:, :, k] * p.Xf[:, k][:, None]
+    return out
+
+
+def _hop_mask(w, u, p):
+    """Where the hop of eq. (31) is on, boolean (n, L), with the kernel's
+    arithmetic and :func:`hop_switch`."""
+    n, L, nx = p.n, p.L, p.nx
+    s = _terms_values(u, p)
+    proj = _proj_flat(w, p)
+    active = np.zeros((n, L), dtype=bool)
+    for i in range(n):
+        g = 1.0 * p.Df[i] * u[nx + i]
+        for l in range(L):
+            active[i, l] = hop_switch(proj[i, l], g * s[l], p.bound[i])
+    return active
+
+
+def _block_diag(blocks, N):
+    # blocks (n, L, m, m) -> dense (N, N) block-diagonal matrix
+    n, L, m = blocks.shape[:3]
+    nL = n * L
+    A = np.zeros((nL, m, nL, m))
+    idx = np.arange(nL)
+    A[idx, :, idx, :] = blocks.reshape(nL, m, m)
+    return A.reshape(N, N)
+
+
+def _output_jac(w, x, p, terms):
+    n, L, m = p.n, p.L, p.m
+    Xf = np.asarray(p.Xf)
+    s = _terms_values(x, p)
+    C = np.eye(n)[:, :, None, None] * (s[None, :, None] * Xf[:, None, :])[
+        None]
+    Dx = _proj_flat(w, p) @ terms.jacobian(np.asarray(x[:p.nx]))
+    return C.reshape(n, n * L * m), Dx
+
+
+def _update_jac(w, u, p, terms):
+    """``(A, Bx, Br)`` of the update law at flat weights ``w`` and input
+    ``u = [x, r]`` (Jacobian of the active branch)."""
+    n, L, m, nx, mod = p.n, p.L, p.m, p.nx, p.mod
+    N = n * L * m
+    Xf, Df = np.asarray(p.Xf), np.asarray(p.Df)
+    W = np.asarray(w, dtype=float).reshape(n, L, m)
+    xin, r = np.asarray(u[:nx]), np.asarray(u[nx:nx + n])
+    XX = np.einsum('ik,ik->i', Xf, Xf)
+    Xf3 = Xf[:, None, :]
+    Dfw = np.repeat(Df, L * m)
+    s = _terms_values(u, p)
+    J = terms.jacobian(xin)                                  # (L, nx)
+    g = Df * r
+    Bx = (g[:, None, None, None] * Xf3[..., None]
+          * J[None, :, None, :]).reshape(N, nx)
+    base = Df[:, None, None] * s[None, :, None] * Xf3
+    Br = (base[..., None] * np.eye(n)[:, None, None, :]).reshape(N, n)
+    A = np.zeros((N, N))
+    rn = math.sqrt(float(r @ r))
+    rhat = r / rn if rn > 0 else np.zeros(n)
+    if mod == _SIGMA:
+        A = np.diag(-p.sigma * Dfw)
+    elif mod == _SWITCHING:
+        thr = np.asarray(p.threshold)
+        wn = np.sqrt(np.einsum('ilk,ilk->il', W, W))
+        sig = np.array([[switching_sigma(wn[i, l], thr[i], p.sigma)
+                         for l in range(L)] for i in range(n)])
+        ratio = wn / thr[:, None]
+        slope = np.where((ratio > 1.0) & (ratio < 2.0),
+                         p.sigma / thr[:, None], 0.0)
+        safe = np.where(wn > 0, wn, 1.0)
+        blocks = (sig[:, :, None, None] * np.eye(m)
+                  + (slope / safe)[:, :, None, None]
+                  * W[..., :, None] * W[..., None, :])
+        A = _block_diag(-Df[:, None, None, None] * blocks, N)
+    elif mod == _EMOD:
+        A = np.diag(-p.nu * rn * Dfw)
+        Br = Br - p.nu * np.outer(Dfw * W.ravel(), rhat)
+    elif mod == _DEADZONE:
+        c = deadzone_gain(rn, p.r0)
+        if c > 0.0:
+            P = (g[:, None, None] * s[None, :, None] * Xf3).ravel()
+            Br = c * Br + np.outer(P, (p.r0 / rn) * rhat / rn)
+            Bx = c * Bx
+        else:
+            Bx = np.zeros_like(Bx)
+            Br = np.zeros_like(Br)
+    elif mod == _HOPPING:
+        active = _hop_mask(w, u, p)
+        if np.any(active):
+            proj = _proj_flat(w, p)
+            coef = np.where(active, p.kappa, 0.0) * (Df / XX)[:, None]
+            outer = Xf[:, :, None] * Xf[:, None, :]
+            blocks = (coef * rn)[:, :, None, None] * outer[:, None]
+            A = _block_diag(-blocks, N)
+            H = (coef * proj)[:, :, None] * Xf3                # (n, L, m)
+            Br = Br - np.outer(H.ravel(), rhat)
+    return A, Bx, Br
+
+
+def _nfn_jacobian(t, x, u, p):
+    """Block Jacobian ``(A, B, C, D)`` at ``(x, u)`` with the params of
+    ``p`` (active branch where the law switches)."""
+    terms = terms_from_constants(p)
+    n, nx = p.n, p.nx
+    A, Bx, Br = _update_jac(x, u, p, terms)
+    C, Dx = _output_jac(x, u, p, terms)
+    return A, np.hstack([Bx, Br]), C, np.hstack([Dx, np.zeros((n, n))])
+
+
+# ---------------------------------------------------------------------------
+
+def _specs_and_constants(Xf, Df, terms, modification, values):
+    """The block declaration of an NFN: ``({name: ParamSpec}, constants)``.
+    ``values`` holds the modification's params (bound, kappa, ...)."""
+    n, m = Xf.shape
+    conv = {'Df': VectorConvert('Df', n, positive=True),
+            'Xf': CentresConvert('Xf', n, m),
+            'bound': VectorConvert('bound', n, positive=True),
+            'kappa': ScalarConvert('kappa', positive=True),
+            'sigma': ScalarConvert('sigma', positive=True),
+            'threshold': VectorConvert('threshold', n, positive=True),
+            'nu': ScalarConvert('nu', positive=True),
+            'r0': ScalarConvert('r0', positive=True)}
+    data = dict(values, Df=Df, Xf=Xf)
+    names = ('Df', 'Xf') + _MOD_PARAMS[modification]
+    specs = {k: param(data[k], conv[k], _PARAM_DOCS[k]) for k in names}
+    constants = dict(terms_constants(terms), mod=_CODES[modification],
+                     n=int(n), L=int(terms.nterms), m=int(m),
+                     nx=int(terms.ninputs))
+    return specs, constants
+
+
+def _freeze(value):
+    if isinstance(value, np.ndarray):
+        value = np.ascontiguousarray(value)
+        value.flags.writeable = False
+    return value
 
 
 class NFN:
@@ -68,7 +465,7 @@ class NFN:
         Row ``i`` is ``Xf_i``, the ``m`` strictly increasing centres of the
         output fuzzy partitions of ``f_i`` (the diagonal blocks of ``Xf``,
         eq. 19).  Section 6: ``[[-35, -15, 30, 75, 100],
-        [10, 20, 75, 110, 170]]``.
+        [10, 20, 75, 110, 170]]``.  The block param ``Xf``.
     Df : float or array_like, shape (n,)
         Adaptation gains ``d_fi > 0`` (``Df = diag{d_f1, ..., d_fn}``,
         eqs. 24, 25).  Section 6: ``[1.8, 1.5]``.
@@ -110,9 +507,13 @@ class NFN:
     shape : tuple
         ``(n, L, m)``, the shape of the weight array ``W``.
     centres, Df, bound, threshold : ndarray (read-only) or None
+        (``Xf`` is an alias of ``centres``.)
     terms : SigmoidTerms
     modification : str or None
     kappa, sigma, nu, r0 : float or None
+    params : dict
+        The run-time params of the block this model describes:
+        ``Df``, ``Xf`` and those of the modification.
 
     Notes
     -----
@@ -141,14 +542,19 @@ class NFN:
                                   ``c = max(0, 1 - r0/||r||)``
     ============================  =====================================
 
-    with the hopping switch (Remark 2, "elegant version")
-    ``h_il = 1`` iff ``|p_il| >= M_fi`` and
+    with the hopping switch (Remark 2, "elegant version",
+    :func:`hop_switch`) ``h_il = 1`` iff ``|p_il| >= M_fi`` and
     ``sign(p_il) (Xf_i . P_il) > 0`` (the plain update points out of
     ``P_f``), else 0; and the continuous switching sigma of Ioannou & Fidan
+    (:func:`switching_sigma`)
 
         ``sigma_s(w) = 0`` for ``w <= M_0``,
         ``sigma (w/M_0 - 1)`` for ``M_0 < w <= 2 M_0``,
         ``sigma`` for ``w > 2 M_0``.
+
+    :meth:`output` and :meth:`update` call the block's kernels
+    (:func:`nfn_output` and the update law), so the model and the block
+    cannot disagree.
 
     **Invariance of the hopping bound.**  On the hyperplane
     ``p_il = M_fi`` with the hop active,
@@ -161,7 +567,7 @@ class NFN:
 
     Readings
     --------
-    Choices beyond the paper and SPEC.md:
+    Choices where the paper leaves room:
 
     * ``d_fi`` is a positive scalar per joint: the paper allows an
       ``m x m`` matrix and suggests "diagonal with equal elements".
@@ -190,11 +596,28 @@ class NFN:
       the evaluation point: the hopping switch, the switching-sigma corners
       and the dead-zone edge are not differentiable; at ``r = 0`` the
       derivative of ``||r||`` is taken as 0.
+    * Initial weights default to zero (the paper gives none).
+    * `bound`, `threshold` and `r0` have no defaults: the paper gives no
+      values and they set the problem's scale.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from nfblocks.blocks.nfn import NFN
+    >>> model = NFN([[-1.0, 1.0, 2.0]], 2.0, modification=None)
+    >>> model.shape, sorted(model.params)
+    ((1, 5, 3), ['Df', 'Xf'])
+    >>> x, r = np.zeros(5), np.array([0.5])
+    >>> model.update(np.zeros(model.shape), x, r)[0, 0].round(12).tolist()
+    ... # Xf_i d r s(0), s(0) = 0.5/2 - 0.3
+    [0.05, -0.05, -0.1]
+    >>> model.with_params({'Df': 4.0}).Df.tolist()
+    [4.0]
     """
 
     __slots__ = ('_centres', '_Df', '_terms', '_modification', '_bound',
                  '_kappa', '_sigma', '_threshold', '_nu', '_r0', '_n', '_m',
-                 '_L', '_XX', '_Xf3', '_Xcol', '_Dfw', '_kmin')
+                 '_L', '_kmin', '_specs', '_constants', '_p', '_update')
 
     def __init__(self, centres, Df, terms=None, *, sigmoid=None,
                  modification='hopping', bound=None, kappa=1.0, sigma=0.1,
@@ -227,18 +650,20 @@ class NFN:
             threshold = _gains('threshold', threshold, n)
         if r0 is not None:
             r0 = _check_real('r0', r0, positive=True)
-
-        XX = np.einsum('ik,ik->i', Xf, Xf)
-        Xf3 = Xf[:, None, :]
-        Xcol = np.ascontiguousarray(Xf[:, :, None])
-        Xcol.flags.writeable = False
-        Dfw = np.repeat(Df, terms.nterms * m)
         kmin = None
         if bound is not None:
+            XX = np.einsum('ik,ik->i', Xf, Xf)
             kmin = XX * float(np.max(terms.bound)) / bound
             kmin.flags.writeable = False
-        for arr in (XX, Dfw):
-            arr.flags.writeable = False
+
+        values = {'bound': bound, 'kappa': kappa, 'sigma': sigma,
+                  'threshold': threshold, 'nu': nu, 'r0': r0}
+        specs, constants = _specs_and_constants(Xf, Df, terms, modification,
+                                                values)
+        fields = tuple(specs) + tuple(constants)
+        p = _tuple_type(fields)(
+            *[_freeze(s.convert(s.default)) for s in specs.values()],
+            *[_freeze(c) for c in constants.values()])
 
         s = object.__setattr__
         for key, val in (('_centres', Xf), ('_Df', Df), ('_terms', terms),
@@ -246,13 +671,16 @@ class NFN:
                          ('_kappa', kappa), ('_sigma', sigma),
                          ('_threshold', threshold), ('_nu', nu), ('_r0', r0),
                          ('_n', n), ('_m', m), ('_L', terms.nterms),
-                         ('_XX', XX), ('_Xf3', Xf3), ('_Xcol', Xcol),
-                         ('_Dfw', Dfw), ('_kmin', kmin)):
+                         ('_kmin', kmin), ('_specs', specs),
+                         ('_constants', constants), ('_p', p),
+                         ('_update', _UPDATES[modification])):
             s(self, key, val)
 
     # --------------------------------------------------------------- basics
     centres = property(lambda self: self._centres,
                        doc="Xf_i rows, shape (n, m).")
+    Xf = property(lambda self: self._centres,
+                  doc="Alias of centres (the block param's name).")
     Df = property(lambda self: self._Df, doc="Adaptation gains d_fi, (n,).")
     terms = property(lambda self: self._terms, doc="The SigmoidTerms sf.")
     modification = property(lambda self: self._modification)
@@ -270,6 +698,13 @@ class NFN:
     shape = property(lambda self: (self._n, self._L, self._m))
 
     @property
+    def params(self):
+        """``{name: value}``: the block params (``Df``, ``Xf`` and the
+        modification's ``bound``/``kappa``, ``sigma``/``threshold``,
+        ``nu`` or ``r0``)."""
+        return {k: getattr(self._p, k) for k in self._specs}
+
+    @property
     def kappa_min(self):
         """Per joint, the smallest ``kappa`` making ``|p_il| <= M_fi``
         forward invariant (see Notes); None without a bound."""
@@ -281,6 +716,31 @@ class NFN:
         return [f'W[{i},{l},{k}]' for i in range(self._n)
                 for l in range(self._L) for k in range(self._m)]
 
+    def with_params(self, params=None):
+        """This model with some block params replaced: ``params`` maps
+        ``Df``, ``Xf`` (or ``centres``), ``bound``, ``kappa``, ``sigma``,
+        ``threshold``, ``nu``, ``r0`` to new values (unknown names are
+        ignored, as in a loop's params dict).  Returns ``self`` when
+        nothing applies."""
+        if not params:
+            return self
+        kw = self._kwargs()
+        changed = False
+        for key, value in params.items():
+            key = 'centres' if key == 'Xf' else key
+            if key == 'centres' or key == 'Df' or (
+                    key in _MOD_PARAMS[self._modification]):
+                kw[key] = value
+                changed = True
+        return NFN(**kw) if changed else self
+
+    def _kwargs(self):
+        return dict(centres=np.array(self._centres), Df=np.array(self._Df),
+                    terms=self._terms, modification=self._modification,
+                    bound=self._bound, kappa=self._kappa,
+                    sigma=self._sigma, threshold=self._threshold,
+                    nu=self._nu, r0=self._r0)
+
     def __setattr__(self, name, value):
         raise AttributeError("NFN is immutable")
 
@@ -288,12 +748,7 @@ class NFN:
         raise AttributeError("NFN is immutable")
 
     def __reduce__(self):
-        kwargs = dict(centres=np.array(self._centres), Df=np.array(self._Df),
-                      terms=self._terms, modification=self._modification,
-                      bound=self._bound, kappa=self._kappa,
-                      sigma=self._sigma, threshold=self._threshold,
-                      nu=self._nu, r0=self._r0)
-        return (_rebuild_nfn, (kwargs,))
+        return (_rebuild_nfn, (self._kwargs(),))
 
     def __repr__(self):
         return (f"<NFN n={self._n} m={self._m} L={self._L} "
@@ -312,7 +767,7 @@ class NFN:
 
     def projections(self, W):
         """``p_il = Xf_i . W_il``, shape (n, L)."""
-        return (self.weights(W) @ self._Xcol)[..., 0]
+        return np.einsum('ilk,ik->il', self.weights(W), self._centres)
 
     def weight_lyapunov(self, W, W_star):
         """Weight part of eq. (25): ``1/2 tr(W~^T Df^-1 W~)``, ``W~ = W -
@@ -321,131 +776,51 @@ class NFN:
         Wt = self.weights(W) - self.weights(W_star)
         return 0.5 * float(np.sum(np.sum(Wt * Wt, axis=(1, 2)) / self._Df))
 
+    def _vec(self, v, size, name):
+        v = np.ascontiguousarray(v, dtype=float).reshape(-1)
+        if v.size != size:
+            raise ValueError(f"{name} must have {size} entries, got "
+                             f"{v.size}")
+        return v
+
+    def _u(self, x, r):
+        return np.concatenate([self._vec(x, self.nx, 'x'),
+                               self._vec(r, self._n, 'r')])
+
+    def _w(self, W):
+        return np.ascontiguousarray(self.weights(W)).reshape(-1)
+
     # ----------------------------------------------------------- the model
     def output(self, W, x):
-        """``f_hat`` of eq. (19), shape (n,)."""
-        s = self._terms(x)
-        return self.projections(W) @ s
-
-    def _plain(self, s, r):
-        # eq. (24): P[i, l, :] = Xf_i^T d_fi r_i s_l, one broadcast product.
-        return (self._Df * r)[:, None, None] * s[None, :, None] * self._Xf3
-
-    def hopping_active(self, W, x, r):
-        """Boolean (n, L): where the hop of eq. (31) is switched on."""
-        r = np.asarray(r, dtype=float)
-        if self._bound is None:
-            return np.zeros((self._n, self._L), dtype=bool)
-        p = self.projections(W)
-        s = self._terms(x)
-        dp = (self._XX * self._Df * r)[:, None] * s[None, :]
-        return (np.abs(p) >= self._bound[:, None]) & (np.sign(p) * dp > 0)
-
-    def _switching_sigma(self, W):
-        wn = np.sqrt(np.einsum('ilk,ilk->il', W, W))
-        ratio = wn / self._threshold[:, None]
-        return self._sigma * np.clip(ratio - 1.0, 0.0, 1.0), wn, ratio
+        """``f_hat`` of eq. (19), shape (n,) (calls :func:`nfn_output`)."""
+        y = np.empty(self._n)
+        nfn_output(0.0, self._w(W), self._vec(x, self.nx, 'x'), self._p, y)
+        return y
 
     def update(self, W, x, r):
         """Right-hand side ``dW/dt``, shape (n, L, m), for the configured
-        modification (see class Notes)."""
-        W = self.weights(W)
-        r = np.asarray(r, dtype=float)
-        s = self._terms(x)
-        P = self._plain(s, r)
-        mod = self._modification
-        if mod is None:
-            return P
-        D3 = self._Df[:, None, None]
-        if mod == 'sigma':
-            return P - self._sigma * D3 * W
-        if mod == 'switching-sigma':
-            sig, _, _ = self._switching_sigma(W)
-            return P - D3 * sig[:, :, None] * W
-        rn = float(np.sqrt(r @ r))
-        if mod == 'e':
-            return P - (self._nu * rn) * D3 * W
-        if mod == 'deadzone':
-            if rn > self._r0:
-                return P * (1.0 - self._r0 / rn)
-            return np.zeros_like(P)
-        # hopping, eq. (31)
-        p = (W @ self._Xcol)[..., 0]
-        dp = (self._XX * self._Df * r)[:, None] * s[None, :]
-        active = (np.abs(p) >= self._bound[:, None]) & (np.sign(p) * dp > 0)
-        hop = np.where(active, (self._kappa * rn) * p, 0.0) * \
-            (self._Df / self._XX)[:, None]
-        return P - hop[:, :, None] * self._Xf3
+        modification (see class Notes; calls the block's update kernel)."""
+        dw = np.empty(self.nstates)
+        self._update(0.0, self._w(W), self._u(x, r), self._p, dw)
+        return dw.reshape(self.shape)
 
-    # ------------------------------------------------------- hot path
-    def kernels(self):
-        """Check-free ``(output(w, x), update(w, x, r), both(w, x, r))``
-        for the block.
-
-        ``w`` is the flat weight vector (C order of :attr:`shape`), ``x``
-        and ``r`` 1-D float arrays; ``update`` returns the flat ``dW/dt``
-        and ``both`` the pair ``(output, update)`` with the regressor and
-        the projections formed once.  Same values as :meth:`output` and
-        :meth:`update`; the ideal law and hopping are specialised,
-        the other modifications call :meth:`update`.
-        """
-        n, L, m = self._n, self._L, self._m
-        shape, nL = (n, L, m), (n, L)
-        terms = self._terms.kernel()
-        XfT = self._Xcol                                        # (n, m, 1)
-        Xf3, Df, XXDf = self._Xf3, self._Df, self._XX * self._Df
-        mod, kappa = self._modification, self._kappa
-        matmul, outer = np.matmul, np.multiply.outer
-
-        def output(w, x):
-            return matmul(w.reshape(shape), XfT).reshape(nL) @ terms(x)
-
-        if mod is None:
-            def update(w, x, r):
-                return (outer(Df * r, terms(x))[:, :, None] * Xf3).reshape(-1)
-
-            def both(w, x, r):
-                s = terms(x)
-                y = matmul(w.reshape(shape), XfT).reshape(nL) @ s
-                return y, (outer(Df * r, s)[:, :, None] * Xf3).reshape(-1)
-        elif mod == 'hopping':
-            bound = self._bound[:, None]
-            bmin = float(self._bound.min())
-            scale = (self._Df / self._XX)[:, None]
-
-            def law(p, s, r):
-                P = outer(Df * r, s)[:, :, None] * Xf3
-                if np.abs(p).max() < bmin:          # no hop possible
-                    return P.reshape(-1)
-                dp = (XXDf * r)[:, None] * s[None, :]
-                active = (np.abs(p) >= bound) & (np.sign(p) * dp > 0)
-                if not active.any():
-                    return P.reshape(-1)
-                rn = float(np.sqrt(r @ r))
-                hop = np.where(active, (kappa * rn) * p, 0.0) * scale
-                return (P - hop[:, :, None] * Xf3).reshape(-1)
-
-            def update(w, x, r):
-                return law(matmul(w.reshape(shape), XfT).reshape(nL),
-                           terms(x), r)
-
-            def both(w, x, r):
-                s = terms(x)
-                p = matmul(w.reshape(shape), XfT).reshape(nL)
-                return p @ s, law(p, s, r)
-        else:
-            slow = self.update
-
-            def update(w, x, r):
-                return slow(w.reshape(shape), x, r).reshape(-1)
-
-            def both(w, x, r):
-                return output(w, x), update(w, x, r)
-        return output, update, both
+    def hopping_active(self, W, x, r):
+        """Boolean (n, L): where the hop of eq. (31) is switched on
+        (:func:`hop_switch`; all False without hopping)."""
+        if self._modification != 'hopping':
+            return np.zeros((self._n, self._L), dtype=bool)
+        return _hop_mask(self._w(W), self._u(x, r), self._p)
 
     # ------------------------------------------------------------ Jacobians
-    def output_jacobian(self, W, x):
+    def output_jacobian(self, W, x, params=None):
         """Analytic Jacobians of :meth:`output`.
+
+        Parameters
+        ----------
+        W, x : array_like
+            Weights and regressor input.
+        params : dict, optional
+            Block params to override (``Xf``, ...; see :meth:`with_params`).
 
         Returns
         -------
@@ -454,24 +829,20 @@ class NFN:
         Dx : ndarray, shape (n, nx)
             ``d f_hat / d x = p J_s`` (``J_s`` = ``terms.jacobian(x)``).
         """
-        W = self.weights(W)
-        s = self._terms(x)
-        n = self._n
-        C = np.eye(n)[:, :, None, None] * (s[None, :, None] * self._Xf3)[None]
-        Dx = (W @ self._Xcol)[..., 0] @ \
-            self._terms.jacobian(x)
-        return C.reshape(n, self.nstates), Dx
+        model = self.with_params(params)
+        return _output_jac(model._w(W), model._vec(x, model.nx, 'x'),
+                           model._p, model._terms)
 
-    def _block_diag(self, blocks):
-        # blocks (n, L, m, m) -> dense (N, N) block-diagonal matrix
-        nL, m = self._n * self._L, self._m
-        A = np.zeros((nL, m, nL, m))
-        idx = np.arange(nL)
-        A[idx, :, idx, :] = blocks.reshape(nL, m, m)
-        return A.reshape(self.nstates, self.nstates)
-
-    def update_jacobian(self, W, x, r):
+    def update_jacobian(self, W, x, r, params=None):
         """Analytic Jacobians of :meth:`update` (of the active branch).
+
+        Parameters
+        ----------
+        W, x, r : array_like
+            Weights, regressor input, filtered error.
+        params : dict, optional
+            Block params to override (``Df``, ``Xf``, ``kappa``, ...; see
+            :meth:`with_params`).
 
         Returns
         -------
@@ -482,57 +853,9 @@ class NFN:
         Br : ndarray, shape (nstates, n)
             ``d (dW/dt) / d r``.
         """
-        W = self.weights(W)
-        r = np.asarray(r, dtype=float)
-        n, m, N = self._n, self._m, self.nstates
-        s = self._terms(x)
-        J = self._terms.jacobian(x)                        # (L, nx)
-        g = self._Df * r
-        Bx = (g[:, None, None, None] * self._Xf3[..., None]
-              * J[None, :, None, :]).reshape(N, self.nx)
-        base = self._Df[:, None, None] * s[None, :, None] * self._Xf3
-        Br = (base[..., None] * np.eye(n)[:, None, None, :]).reshape(N, n)
-        A = np.zeros((N, N))
-        mod = self._modification
-        rn = float(np.sqrt(r @ r))
-        rhat = r / rn if rn > 0 else np.zeros(n)
-        if mod == 'sigma':
-            A = np.diag(-self._sigma * self._Dfw)
-        elif mod == 'switching-sigma':
-            sig, wn, ratio = self._switching_sigma(W)
-            slope = np.where((ratio > 1.0) & (ratio < 2.0),
-                             self._sigma / self._threshold[:, None], 0.0)
-            safe = np.where(wn > 0, wn, 1.0)
-            blocks = (sig[:, :, None, None] * np.eye(m)
-                      + (slope / safe)[:, :, None, None]
-                      * W[..., :, None] * W[..., None, :])
-            A = self._block_diag(-self._Df[:, None, None, None] * blocks)
-        elif mod == 'e':
-            A = np.diag(-self._nu * rn * self._Dfw)
-            Br = Br - self._nu * np.outer(self._Dfw * W.ravel(), rhat)
-        elif mod == 'deadzone':
-            if rn > self._r0:
-                c = 1.0 - self._r0 / rn
-                P = self._plain(s, r).ravel()
-                Br = c * Br + np.outer(P, (self._r0 / rn) * rhat / rn)
-                Bx = c * Bx
-            else:
-                Bx = np.zeros_like(Bx)
-                Br = np.zeros_like(Br)
-        elif mod == 'hopping':
-            p = (W @ self._Xcol)[..., 0]
-            dp = (self._XX * g)[:, None] * s[None, :]
-            active = (np.abs(p) >= self._bound[:, None]) & \
-                (np.sign(p) * dp > 0)
-            if np.any(active):
-                coef = np.where(active, self._kappa, 0.0) * \
-                    (self._Df / self._XX)[:, None]          # (n, L)
-                outer = self._centres[:, :, None] * self._centres[:, None, :]
-                blocks = (coef * rn)[:, :, None, None] * outer[:, None]
-                A = self._block_diag(-blocks)
-                H = (coef * p)[:, :, None] * self._Xf3      # (n, L, m)
-                Br = Br - np.outer(H.ravel(), rhat)
-        return A, Bx, Br
+        model = self.with_params(params)
+        return _update_jac(model._w(W), model._u(x, r), model._p,
+                           model._terms)
 
 
 def _rebuild_nfn(kwargs):
@@ -543,12 +866,12 @@ def nfn_estimator(centres, Df, terms=None, *, sigmoid=None,
                   modification='hopping', bound=None, kappa=1.0, sigma=0.1,
                   threshold=None, nu=0.1, r0=None, W0=None, name='nfn',
                   inputs=None, outputs=None):
-    r"""Neuro-fuzzy estimator block (eqs. 19, 24, 31) as a NonlinearIOSystem.
+    r"""Neuro-fuzzy estimator block (eqs. 19, 24, 31) as a :class:`Block`.
 
     ``f_hat_i = sum_l (Xf_i . W_il) s_l(x)`` with the weights ``W`` as
-    states, adapted by the ideal law (24) or one of its modifications.  The
-    mathematics lives in :class:`NFN` (``sys.model``); this factory only
-    wires it to python-control.
+    states, adapted by the ideal law (24) or one of its modifications.
+    The law is written once, in the block's kernels; :func:`nfn_model`
+    gives the matching :class:`NFN` for any params.
 
     Parameters
     ----------
@@ -559,8 +882,8 @@ def nfn_estimator(centres, Df, terms=None, *, sigmoid=None,
         default ``modification='hopping'`` requires `bound`; pass
         ``modification=None`` for the ideal law of Theorem 1.
     W0 : array_like, shape (n, L, m) or (n*L*m,), optional
-        Initial weights; default zeros (SPEC section 7).  Available as
-        ``sys.x0`` (flat, state order) for building ``X0``.
+        Initial weights; default zeros (the paper gives none).  Available
+        as ``sys.x0`` (flat, state order) for building ``X0``.
     name : str, optional
         System name, default ``'nfn'``.
     inputs, outputs : list of str, optional
@@ -568,10 +891,9 @@ def nfn_estimator(centres, Df, terms=None, *, sigmoid=None,
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
-        With extra attributes ``sys.model`` (the :class:`NFN`),
-        ``sys.x0`` (flat initial state) and
-        ``sys.jacobian(t, x, u) -> (A, B, C, D)``.
+    sys : nfblocks.Block
+        With ``sys.x0`` (flat initial state) and the analytic
+        ``sys.jacobian(t, x, u, params=None) -> (A, B, C, D)``.
 
     Notes
     -----
@@ -586,24 +908,37 @@ def nfn_estimator(centres, Df, terms=None, *, sigmoid=None,
     state       ``W[i,l,k]``          ``W_f,il`` entry k, C order of
                                       ``(n, L, m)``; ``dW/dt`` eq. (24) /
                                       (31) / modification
-    parameter   `centres`             ``Xf_i`` rows, eq. (19)
-    parameter   `Df`                  ``d_fi``, eqs. (24), (25)
-    parameter   `terms`               ``sf``, eqs. (5)-(8)
-    parameter   `bound`, `kappa`      ``M_fi``, ``kappa``, eq. (31)
-    parameter   `sigma`, `threshold`  sigma / switching-sigma [29]
-    parameter   `nu`, `r0`            e-modification, dead zone [29]
+    param       ``Df``                ``d_fi``, (n,), eqs. (24), (25)
+    param       ``Xf``                centres ``Xf_i``, (n, m), eq. (19)
+    param       ``bound``, ``kappa``  ``M_fi`` (n,), ``kappa``, eq. (31);
+                                      hopping only
+    param       ``sigma``             sigma / switching sigma only [29]
+    param       ``threshold``         ``M_0`` (n,), switching sigma only
+    param       ``nu``                e-modification only [29]
+    param       ``r0``                dead zone only [29]
+    constant    ``terms_*``           the terms ``sf``, eqs. (5)-(8)
+                                      (``regressors.terms_constants``)
+    constant    ``mod``               modification code 0..5 (order of
+                                      :data:`MODIFICATIONS`)
+    constant    ``n, L, m, nx``       sizes
     ==========  ====================  =====================================
 
-    ``sys.jacobian(t, x, u)`` returns the analytic Jacobians of the update
-    and output functions with respect to state and input
-    (``A: N x N, B: N x 6n, C: n x N, D: n x 6n``, ``N = n L m``).  Where
-    the law switches (hopping, switching sigma, dead zone) it is the
-    Jacobian of the branch active at ``(x, u)``.  The block has no
-    ``params``: all design data is fixed at construction.
+    The params are run-time tunable through python-control's ``params=``
+    (one dict for a whole loop, so their names are the NFN's own: the NN
+    estimator's gain is ``F``).  A param of another modification is not
+    declared, so it is ignored like any unknown name.
+
+    ``fhat`` depends directly on ``x`` (through ``s(x)``), not on ``r``
+    (the declared ``feedthrough``).  ``sys.jacobian(t, x, u, params)``
+    returns the analytic Jacobians of the update and output functions
+    with respect to state and input (``A: N x N, B: N x 6n, C: n x N, D:
+    n x 6n``, ``N = n L m``) at those params.  Where the law switches
+    (hopping, switching sigma, dead zone) it is the Jacobian of the branch
+    active at ``(x, u)``.
 
     Readings
     --------
-    Choices beyond the paper and SPEC.md (details in :class:`NFN`):
+    Choices where the paper leaves room (details in :class:`NFN`):
     ``d_fi`` scalar per joint; ``||r||`` is the 2-norm of the whole ``r``;
     the hop is a rate term of the vector field, switched on for
     ``|p_il| >= M_fi`` with a strictly outward plain update, and is read as
@@ -612,8 +947,8 @@ def nfn_estimator(centres, Df, terms=None, *, sigmoid=None,
     ``||W_il||`` with ``sigma_0 = sigma`` and a per-joint threshold;
     e-modification ``-nu d_fi ||r|| W_il``; continuous radial dead zone on
     ``||r||``; Jacobians of the active branch, ``d||r||/dr = 0`` at
-    ``r = 0``.  `bound`, `threshold` and `r0` have no defaults (the paper
-    gives no values; they set the problem's scale).
+    ``r = 0``; zero initial weights.  `bound`, `threshold` and `r0` have
+    no defaults (the paper gives no values; they set the problem's scale).
 
     The hopping switch is discontinuous: once a block reaches its bound
     while the plain law keeps pushing outward, the solution slides along
@@ -624,80 +959,89 @@ def nfn_estimator(centres, Df, terms=None, *, sigmoid=None,
     Examples
     --------
     >>> import numpy as np
-    >>> import control as ct
-    >>> from nfblocks.blocks.nfn import nfn_estimator
+    >>> from nfblocks.blocks.nfn import nfn_estimator, nfn_model
     >>> Xf = [[-35, -15, 30, 75, 100], [10, 20, 75, 110, 170]]
     >>> est = nfn_estimator(Xf, [1.8, 1.5], bound=50.0, kappa=200.0)
     >>> est.nstates, est.ninputs, est.noutputs
     (100, 12, 2)
     >>> est.input_labels[10], est.output_labels
     ('r[0]', ['fhat[0]', 'fhat[1]'])
+    >>> sorted(est.param_specs)
+    ['Df', 'Xf', 'bound', 'kappa']
     >>> u = np.concatenate([np.ones(10), [0.1, -0.2]])
     >>> est.output(0, est.x0, u)          # zero weights: zero estimate
     array([0., 0.])
+    >>> dW = est.dynamics(0, est.x0, u, params={'Df': [3.6, 3.0]})
+    >>> bool(np.allclose(dW, 2 * est.dynamics(0, est.x0, u)))
+    True
     >>> A, B, C, D = est.jacobian(0, est.x0, u)
     >>> A.shape, B.shape, C.shape, D.shape
     ((100, 100), (100, 12), (2, 100), (2, 12))
+    >>> nfn_model(est, {'kappa': 300.0}).kappa
+    300.0
     """
     model = NFN(centres, Df, terms, sigmoid=sigmoid,
                 modification=modification, bound=bound, kappa=kappa,
                 sigma=sigma, threshold=threshold, nu=nu, r0=r0)
-    return _wrap(model, W0, name, inputs, outputs,
-                 model.state_names)
-
-
-def _wrap(model, W0, name, inputs, outputs, state_names):
-    """Wrap a model with output/update/jacobian methods as an IO system.
-
-    Shared by the NFN and NN factories: `model` has ``n``, ``nx``,
-    ``shape``, ``output(W, x)``, ``update(W, x, r)``,
-    ``output_jacobian(W, x)`` and ``update_jacobian(W, x, r)``.
-    """
     if not isinstance(name, str) or not name:
         raise ValueError(f"name must be a non-empty string, got {name!r}")
-    n, nx, shape = model.n, model.nx, model.shape
+    n, nx = model.n, model.nx
     in_names = _signal_names(
         'inputs', inputs,
         [f'x[{k}]' for k in range(nx)] + [f'r[{i}]' for i in range(n)])
     out_names = _signal_names('outputs', outputs,
                               [f'fhat[{i}]' for i in range(n)])
-    x0 = _initial_weights(W0, shape)
-    x0.flags.writeable = False
-    output, update, both = model.kernels()
+    x0 = _initial_weights(W0, model.shape)
+    mod = model.modification
+    eqs = {None: '(24)', 'hopping': '(31) with the switch of Remark 2',
+           'sigma': 'sigma-modification [29]',
+           'switching-sigma': 'switching sigma [29]',
+           'e': 'e-modification [29]', 'deadzone': 'dead zone [29]'}[mod]
+    doc = {'summary': 'Neuro-fuzzy estimator of the robot function: '
+                      'fhat_i = sum_l (Xf_i . W_il) s_l(x), weights '
+                      f'adapted by {"the ideal law" if mod is None else mod}',
+           'equations': f'output (19); ideal law (24) (= (28)); update {eqs};'
+                        ' regressor (17); terms (5)-(8); Lyapunov (25)'}
+    return Block(model._update, nfn_output, inputs=in_names,
+                 outputs=out_names, states=model.state_names,
+                 params=model._specs, constants=model._constants, x0=x0,
+                 feedthrough=np.hstack([np.ones((n, nx), bool),
+                                        np.zeros((n, n), bool)]),
+                 jacobian=_nfn_jacobian, name=name, doc=doc)
 
-    def updfcn(t, w, u, params=None):
-        return update(w, u[:nx], u[nx:])
 
-    def outfcn(t, w, u, params=None):
-        return output(w, u[:nx])
+def nfn_model(block, params=None):
+    """The :class:`NFN` of an :func:`nfn_estimator` block for some params.
 
-    def output_and_update(t, w, u, params=None):
-        return both(w, u[:nx], u[nx:])
+    Parameters
+    ----------
+    block : nfblocks.Block
+        Made by :func:`nfn_estimator`.
+    params : dict, optional
+        Run-time params (as given to ``params=`` of a simulation; unknown
+        names are ignored); default: the block's defaults.
 
-    sys = ct.NonlinearIOSystem(updfcn, outfcn, inputs=in_names,
-                               outputs=out_names, states=list(state_names),
-                               name=name)
-    # (outfcn, updfcn) in one call, for nfblocks.engine.scheduled's evaluator
-    sys.output_and_update = output_and_update
+    Returns
+    -------
+    NFN
+        With the block's terms, modification and the params' ``Df``,
+        ``Xf``, ``bound``, ... (for analysis: ``projections``,
+        ``weights``, ``terms``, ``weight_lyapunov``, ...).
 
-    def jacobian(t, x, u):
-        W = np.asarray(x, dtype=float).reshape(shape)
-        u = np.asarray(u, dtype=float)
-        xin, r = u[:nx], u[nx:]
-        A, Bx, Br = model.update_jacobian(W, xin, r)
-        C, Dx = model.output_jacobian(W, xin)
-        B = np.hstack([Bx, Br])
-        D = np.hstack([Dx, np.zeros((n, n))])
-        return A, B, C, D
+    Examples
+    --------
+    >>> from nfblocks.blocks.nfn import nfn_estimator, nfn_model
+    >>> est = nfn_estimator([[-1.0, 2.0]], 1.0, modification=None)
+    >>> nfn_model(est, {'Df': 3.0, 'Xf': [[1.0, 4.0]]}).centres.tolist()
+    [[1.0, 4.0]]
+    """
+    if not isinstance(block, Block) or block.kernels[1] is not nfn_output:
+        raise TypeError(f"nfn_model needs a block made by nfn_estimator, got "
+                        f"{block!r}")
+    vals = block.param_values(params)
+    c = block.constants
+    mod = MODIFICATIONS[int(c['mod'])]
+    kw = {k: vals[k] for k in _MOD_PARAMS[mod]}
+    return NFN(vals['Xf'], vals['Df'], terms_from_constants(c),
+               modification=mod, **kw)
 
-    jacobian.__doc__ = (
-        "Analytic (A, B, C, D) of this block at (t, x, u): A = d updfcn/d "
-        "state, B = d updfcn/d input, C = d outfcn/d state, D = d outfcn/d "
-        "input (active branch where the law switches).")
-    sys.jacobian = jacobian
-    # fhat depends directly on x (through s(x)) but not on r
-    sys.feedthrough = np.hstack([np.ones((n, nx), bool),
-                                 np.zeros((n, n), bool)])
-    sys.model = model
-    sys.x0 = x0
-    return sys

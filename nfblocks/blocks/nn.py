@@ -4,20 +4,26 @@
 Jagannathan & Yesildirek 1999, the paper's [13]), ``phi`` first-order
 sigmoids of the ``5 n`` inputs ``x`` of eq. (17).
 
-* :class:`OneLayerNN` -- the immutable model (pure functions of
-  ``(W, x, r)`` and their analytic Jacobians);
-* :func:`nn_estimator` -- the ``control.NonlinearIOSystem`` factory, with
-  the same ports as the NFN estimator.
+* :func:`nn_estimator` -- the :class:`nfblocks.Block`, with the same ports
+  as the NFN estimator and the run-time param ``F``; its kernels
+  (:func:`nn_output`, :func:`nn_update`) are the law, written once;
+* :class:`OneLayerNN` -- the immutable model (output and update calling
+  the kernels, their analytic Jacobians); :func:`nn_model` gives a
+  block's model for a params dict.
 """
 
 import numbers
 
 import numpy as np
 
-from .regressors import _default_terms, _gains
-from .nfn import _wrap
+from ._block import Block, param, _tuple_type
+from ._util import VectorConvert
+from .regressors import (_default_terms, _gains, _initial_weights,
+                         _signal_names, _terms_values, sigmoid_terms,
+                         terms_constants, terms_from_constants)
 
-__all__ = ['OneLayerNN', 'nn_estimator']
+__all__ = ['OneLayerNN', 'nn_estimator', 'nn_model', 'nn_output',
+           'nn_update']
 
 
 def _check_n(n):
@@ -25,6 +31,69 @@ def _check_n(n):
         raise ValueError(f"n must be a positive integer (number of joints), "
                          f"got {n!r}")
     return int(n)
+
+
+def nn_output(t, x, u, p, y):
+    """Output kernel, eq. (2): ``y_i = sum_l W[l, i] phi_l(u[:5n])``
+    (``x`` the flat weights, C order of ``(L, n)``)."""
+    n, L = p.n, p.L
+    s = np.empty(L)
+    sigmoid_terms(u, p.terms_first, p.terms_gather, p.terms_ptr, p.terms_idx,
+                  p.terms_exp, p.terms_ninputs, p.terms_a, p.terms_beta,
+                  p.terms_gamma, s)
+    for i in range(n):
+        y[i] = 0.0
+    for l in range(L):
+        sl = s[l]
+        for i in range(n):
+            y[i] += x[l * n + i] * sl
+
+
+def nn_update(t, x, u, p, dx):
+    """Update kernel, eq. (38) with diagonal ``F``: ``dW[l, i]/dt = F_i
+    phi_l r_i`` (``u = [x, r]``)."""
+    n, L, nx = p.n, p.L, p.nx
+    F = p.F
+    s = np.empty(L)
+    sigmoid_terms(u, p.terms_first, p.terms_gather, p.terms_ptr, p.terms_idx,
+                  p.terms_exp, p.terms_ninputs, p.terms_a, p.terms_beta,
+                  p.terms_gamma, s)
+    for l in range(L):
+        sl = s[l]
+        for i in range(n):
+            dx[l * n + i] = sl * (F[i] * u[nx + i])
+
+
+def _output_jac(w, x, p, terms):
+    n, L = p.n, p.L
+    W = np.asarray(w, dtype=float).reshape(L, n)
+    phi = _terms_values(x, p)
+    C = phi[None, :, None] * np.eye(n)[:, None, :]       # [i, l, j]
+    return C.reshape(n, L * n), W.T @ terms.jacobian(np.asarray(x[:p.nx]))
+
+
+def _update_jac(w, u, p, terms):
+    n, L, nx = p.n, p.L, p.nx
+    F = np.asarray(p.F)
+    r = np.asarray(u[nx:nx + n])
+    phi = _terms_values(u, p)
+    J = terms.jacobian(np.asarray(u[:nx]))
+    N = L * n
+    Bx = (J[:, None, :] * (F * r)[None, :, None]).reshape(N, nx)
+    Br = (phi[:, None, None] * (F[:, None] * np.eye(n))[None]).reshape(N, n)
+    return np.zeros((N, N)), Bx, Br
+
+
+def _nn_jacobian(t, x, u, p):
+    """Block Jacobian ``(A, B, C, D)`` with the params of ``p``."""
+    terms = terms_from_constants(p)
+    n = p.n
+    A, Bx, Br = _update_jac(x, u, p, terms)
+    C, Dx = _output_jac(x, u, p, terms)
+    return A, np.hstack([Bx, Br]), C, np.hstack([Dx, np.zeros((n, n))])
+
+
+_F_DOC = 'adaptation gain F_i > 0 per joint (F = diag{F_i}), eq. (38)'
 
 
 class OneLayerNN:
@@ -63,15 +132,24 @@ class OneLayerNN:
     ``dW[l, i]/dt = F_i phi_l r_i``, i.e. ``phi r^T F``.
     """
 
-    __slots__ = ('_n', '_F', '_terms')
+    __slots__ = ('_n', '_F', '_terms', '_specs', '_constants', '_p')
 
     def __init__(self, n=2, F=50.0, terms=None, *, sigmoid=None):
         n = _check_n(n)
         F = _gains('F', F, n)
         terms = _default_terms(terms, sigmoid, 5 * n, (0.6, 0.5, 0.4))
-        object.__setattr__(self, '_n', n)
-        object.__setattr__(self, '_F', F)
-        object.__setattr__(self, '_terms', terms)
+        specs = {'F': param(F, VectorConvert('F', n, positive=True), _F_DOC)}
+        constants = dict(terms_constants(terms), n=n, L=int(terms.nterms),
+                         nx=5 * n)
+        fields = tuple(specs) + tuple(constants)
+        vals = [F] + [_freeze(c) for c in constants.values()]
+        s = object.__setattr__
+        s(self, '_n', n)
+        s(self, '_F', F)
+        s(self, '_terms', terms)
+        s(self, '_specs', specs)
+        s(self, '_constants', constants)
+        s(self, '_p', _tuple_type(fields)(*vals))
 
     n = property(lambda self: self._n)
     F = property(lambda self: self._F)
@@ -82,9 +160,21 @@ class OneLayerNN:
     shape = property(lambda self: (self._terms.nterms, self._n))
 
     @property
+    def params(self):
+        """``{'F': F}``: the block params."""
+        return {'F': self._F}
+
+    @property
     def state_names(self):
         """``['W[0,0]', 'W[0,1]', ...]``: ``W[l,i]`` in C order."""
         return [f'W[{l},{i}]' for l in range(self.L) for i in range(self._n)]
+
+    def with_params(self, params=None):
+        """This model with ``F`` replaced when ``params`` has it (other
+        names are ignored); ``self`` otherwise."""
+        if not params or 'F' not in params:
+            return self
+        return OneLayerNN(self._n, params['F'], self._terms)
 
     def __setattr__(self, name, value):
         raise AttributeError("OneLayerNN is immutable")
@@ -108,57 +198,60 @@ class OneLayerNN:
             W = W.reshape(self.shape)
         return W
 
+    def _vec(self, v, size, name):
+        v = np.ascontiguousarray(v, dtype=float).reshape(-1)
+        if v.size != size:
+            raise ValueError(f"{name} must have {size} entries, got "
+                             f"{v.size}")
+        return v
+
+    def _w(self, W):
+        return np.ascontiguousarray(self.weights(W)).reshape(-1)
+
+    def _u(self, x, r):
+        return np.concatenate([self._vec(x, self.nx, 'x'),
+                               self._vec(r, self._n, 'r')])
+
     def output(self, W, x):
-        """``f_hat = W^T phi(x)`` (eq. 2), shape (n,)."""
-        return self._terms(x) @ self.weights(W)
+        """``f_hat = W^T phi(x)`` (eq. 2), shape (n,) (calls
+        :func:`nn_output`)."""
+        y = np.empty(self._n)
+        nn_output(0.0, self._w(W), self._vec(x, self.nx, 'x'), self._p, y)
+        return y
 
     def update(self, W, x, r):
-        """``dW/dt = F phi(x) r^T`` (eq. 38), shape (L, n)."""
-        r = np.asarray(r, dtype=float)
-        return self._terms(x)[:, None] * (self._F * r)[None, :]
+        """``dW/dt = F phi(x) r^T`` (eq. 38), shape (L, n) (calls
+        :func:`nn_update`)."""
+        dw = np.empty(self.nstates)
+        nn_update(0.0, self._w(W), self._u(x, r), self._p, dw)
+        return dw.reshape(self.shape)
 
-    def kernels(self):
-        """Check-free ``(output(w, x), update(w, x, r), both(w, x, r))``
-        on flat weights (the block's hot path; same values as
-        :meth:`output` and :meth:`update`; ``both`` gives the pair with
-        the regressor formed once)."""
-        terms, F, shape = self._terms.kernel(), self._F, self.shape
+    def output_jacobian(self, W, x, params=None):
+        """``C = d f_hat/d W`` (n, L n) and ``Dx = d f_hat/d x`` (n, nx).
+        ``params``: block params to override (``F``; C and Dx do not depend
+        on it)."""
+        model = self.with_params(params)
+        return _output_jac(model._w(W), model._vec(x, model.nx, 'x'),
+                           model._p, model._terms)
 
-        def output(w, x):
-            return terms(x) @ w.reshape(shape)
+    def update_jacobian(self, W, x, r, params=None):
+        """``A`` (zero), ``Bx = d dW/d x`` and ``Br = d dW/d r``, with
+        ``params`` overriding ``F``."""
+        model = self.with_params(params)
+        return _update_jac(model._w(W), model._u(x, r), model._p,
+                           model._terms)
 
-        def update(w, x, r):
-            return (terms(x)[:, None] * (F * r)[None, :]).reshape(-1)
 
-        def both(w, x, r):
-            s = terms(x)
-            return (s @ w.reshape(shape),
-                    (s[:, None] * (F * r)[None, :]).reshape(-1))
-        return output, update, both
-
-    def output_jacobian(self, W, x):
-        """``C = d f_hat/d W`` (n, L n) and ``Dx = d f_hat/d x`` (n, nx)."""
-        W = self.weights(W)
-        phi = self._terms(x)
-        n = self._n
-        C = phi[None, :, None] * np.eye(n)[:, None, :]       # [i, l, j]
-        return C.reshape(n, self.nstates), W.T @ self._terms.jacobian(x)
-
-    def update_jacobian(self, W, x, r):
-        """``A`` (zero), ``Bx = d dW/d x`` and ``Br = d dW/d r``."""
-        r = np.asarray(r, dtype=float)
-        phi = self._terms(x)
-        J = self._terms.jacobian(x)
-        n, N = self._n, self.nstates
-        Bx = (J[:, None, :] * (self._F * r)[None, :, None]).reshape(N, self.nx)
-        Br = (phi[:, None, None] * (self._F[:, None] * np.eye(n))[None]
-              ).reshape(N, n)
-        return np.zeros((N, N)), Bx, Br
+def _freeze(value):
+    if isinstance(value, np.ndarray):
+        value = np.ascontiguousarray(value)
+        value.flags.writeable = False
+    return value
 
 
 def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
                  name='nn', inputs=None, outputs=None):
-    r"""Lewis's one-layer NN estimator block (eqs. 2, 38).
+    r"""Lewis's one-layer NN estimator block (eqs. 2, 38), a :class:`Block`.
 
     Same ports as :func:`nfblocks.blocks.nfn.nfn_estimator`, so the two are
     interchangeable in a loop.
@@ -177,9 +270,10 @@ def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
-        With ``sys.model`` (the :class:`OneLayerNN`), ``sys.x0`` and
-        ``sys.jacobian(t, x, u) -> (A, B, C, D)``.
+    sys : nfblocks.Block
+        With ``sys.x0`` and the analytic
+        ``sys.jacobian(t, x, u, params=None) -> (A, B, C, D)``;
+        :func:`nn_model` gives its :class:`OneLayerNN`.
 
     Notes
     -----
@@ -190,14 +284,24 @@ def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
     input       ``r[i]``             filtered error, eq. (14)
     output      ``fhat[i]``          ``sum_l W[l,i] phi_l(x)``, eq. (2)
     state       ``W[l,i]``           ``dW/dt = F phi r^T``, eq. (38)
-    parameter   `F`                  adaptation gain, eq. (38)
-    parameter   `terms`, `sigmoid`   basis ``phi``, eqs. (6), (7)
+    param       ``F``                adaptation gain per joint, (n,),
+                                     eq. (38)
+    constant    ``terms_*``          basis ``phi``, eqs. (6), (7)
+    constant    ``n, L, nx``         sizes
     ==========  ===================  ======================================
+
+    ``F`` is tunable at run time through python-control's ``params=``;
+    ``fhat`` depends directly on ``x`` only (the declared feedthrough).
+
+    Readings
+    --------
+    ``F`` is diagonal, one gain per joint: ``dW[l, i]/dt = F_i phi_l r_i``
+    (see :class:`OneLayerNN`); zero initial weights.
 
     Examples
     --------
     >>> import numpy as np
-    >>> from nfblocks.blocks.nn import nn_estimator
+    >>> from nfblocks.blocks.nn import nn_estimator, nn_model
     >>> est = nn_estimator()
     >>> est.nstates, est.ninputs, est.noutputs, est.state_labels[1]
     (20, 12, 2, 'W[0,1]')
@@ -205,6 +309,47 @@ def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
     >>> dW = est.dynamics(0, est.x0, u).reshape(10, 2)
     >>> dW[0].round(12)  # F phi_0(0) r^T, phi_0(0) = 0.6/2 - 0.4 = -0.1
     array([ -5., -10.])
+    >>> est.dynamics(0, est.x0, u, params={'F': [10, 20]})[:2].round(12)
+    array([-1., -4.])
+    >>> nn_model(est, {'F': 5.0}).F.tolist()
+    [5.0, 5.0]
     """
     model = OneLayerNN(n, F, terms, sigmoid=sigmoid)
-    return _wrap(model, W0, name, inputs, outputs, model.state_names)
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name must be a non-empty string, got {name!r}")
+    n, nx = model.n, model.nx
+    in_names = _signal_names(
+        'inputs', inputs,
+        [f'x[{k}]' for k in range(nx)] + [f'r[{i}]' for i in range(n)])
+    out_names = _signal_names('outputs', outputs,
+                              [f'fhat[{i}]' for i in range(n)])
+    x0 = _initial_weights(W0, model.shape)
+    doc = {'summary': "Lewis's one-layer NN estimator of the robot "
+                      "function: fhat = W^T phi(x), dW/dt = F phi r^T",
+           'equations': 'output (2); update (38); regressor (17); '
+                        'sigmoid (6), (7)'}
+    return Block(nn_update, nn_output, inputs=in_names, outputs=out_names,
+                 states=model.state_names, params=model._specs,
+                 constants=model._constants, x0=x0,
+                 feedthrough=np.hstack([np.ones((n, nx), bool),
+                                        np.zeros((n, n), bool)]),
+                 jacobian=_nn_jacobian, name=name, doc=doc)
+
+
+def nn_model(block, params=None):
+    """The :class:`OneLayerNN` of an :func:`nn_estimator` block for some
+    params (default: the block's; unknown names ignored).
+
+    Examples
+    --------
+    >>> from nfblocks.blocks.nn import nn_estimator, nn_model
+    >>> model = nn_model(nn_estimator(F=[5.0, 7.0]))
+    >>> model.F.tolist(), model.terms.sigmoid
+    ([5.0, 7.0], (0.6, 0.5, 0.4))
+    """
+    if not isinstance(block, Block) or block.kernels[1] is not nn_output:
+        raise TypeError(f"nn_model needs a block made by nn_estimator, got "
+                        f"{block!r}")
+    c = block.constants
+    return OneLayerNN(int(c['n']), block.param_values(params)['F'],
+                      terms_from_constants(c))

@@ -1,15 +1,99 @@
-"""The manipulator plant as a python-control block (SPEC §1, eq. 11)."""
+"""The manipulator plant as a :class:`~nfblocks.Block` (the paper's eq. 11)."""
 
 from __future__ import annotations
 
-import bisect
+import math
 
 import numpy as np
 
-from ..models.arm import check_model
-from ._util import make_block, names, signals
+from ..models.arm import PlanarArm, TwoLinkArm, Friction, check_model, \
+    numerical_jacobians
+from ..models.kernels import forward_dynamics, forward_jacobians
+from ._block import Block, param
+from ._util import ScalarConvert, VectorConvert, names, signals
 
-__all__ = ['arm_plant']
+__all__ = ['arm_plant', 'planar_params', 'plant_model']
+
+#: The kernel parameters of a planar arm, in the kernels' argument order.
+KERNEL_PARAMS = ('masses', 'lengths', 'g', 'viscous', 'coulomb', 'smoothing')
+
+
+class Frozen:
+    """A param converter whose arrays come out read-only (as the defaults
+    are), so the jitted kernels see one array type whether a param is its
+    default or given at run time.  A class, so blocks pickle."""
+
+    __slots__ = ('convert',)
+
+    def __init__(self, convert):
+        self.convert = convert
+
+    def __call__(self, value):
+        value = self.convert(value)
+        if isinstance(value, np.ndarray):
+            value = np.array(value)
+            value.setflags(write=False)
+        return value
+
+    def __getstate__(self):
+        return self.convert
+
+    def __setstate__(self, state):
+        self.convert = state
+
+
+def planar_params(model, suffix='', what='the arm'):
+    """The params of a block that runs the planar kernels on ``model``.
+
+    Parameters
+    ----------
+    model : PlanarArm
+    suffix : str, optional
+        Appended to every name (``'_hat'`` for a controller's nominal model,
+        so that it never collides with the plant's in one loop).
+    what : str, optional
+        Whose parameters they are, for the catalogue lines.
+
+    Returns
+    -------
+    dict
+        ``{name: ParamSpec}`` for ``masses``, ``lengths``, ``g``,
+        ``viscous``, ``coulomb``, ``smoothing`` (each with ``suffix``).
+    """
+    n = model.n
+    kp = model.kernel_params()
+    doc = {'masses': f'tip masses of {what}, kg (> 0)',
+           'lengths': f'link lengths of {what}, m (> 0)',
+           'g': f'gravity of {what}, m/s^2 (>= 0)',
+           'viscous': f'viscous friction of {what}, N m s/rad (>= 0)',
+           'coulomb': f'Coulomb friction of {what}, N m (>= 0)',
+           'smoothing': f'Coulomb smoothing rate of {what}, rad/s (> 0)'}
+    conv = {'masses': lambda k: VectorConvert(k, n, positive=True),
+            'lengths': lambda k: VectorConvert(k, n, positive=True),
+            'g': lambda k: ScalarConvert(k, nonnegative=True),
+            'viscous': lambda k: VectorConvert(k, n, nonnegative=True),
+            'coulomb': lambda k: VectorConvert(k, n, nonnegative=True),
+            'smoothing': lambda k: ScalarConvert(k, positive=True)}
+    return {key + suffix: param(kp[key], Frozen(conv[key](key + suffix)),
+                                doc=doc[key])
+            for key in KERNEL_PARAMS}
+
+
+def _model_from(values, n, suffix=''):
+    """A :class:`PlanarArm` (a :class:`TwoLinkArm` for two links) from
+    kernel-parameter values."""
+    v = {k: values[k + suffix] for k in KERNEL_PARAMS}
+    vis, cou = np.asarray(v['viscous']), np.asarray(v['coulomb'])
+    friction = None
+    if np.any(vis != 0) or np.any(cou != 0) or v['smoothing'] != 1e-2:
+        friction = Friction(tuple(vis.tolist()), tuple(cou.tolist()),
+                            float(v['smoothing']))
+    masses = np.asarray(v['masses']).tolist()
+    lengths = np.asarray(v['lengths']).tolist()
+    if n == 2:
+        return TwoLinkArm(masses[0], masses[1], lengths[0], lengths[1],
+                          v['g'], friction)
+    return PlanarArm(masses, lengths, v['g'], friction)
 
 
 def _check_schedule(schedule, model):
@@ -35,6 +119,93 @@ def _check_schedule(schedule, model):
     return tuple(times), tuple(m for _, m in items)
 
 
+# ---------------------------------------------------------------------------
+# kernels
+# ---------------------------------------------------------------------------
+
+def _segment(t, switch_times):
+    """How many switch times are <= t (0: before the first switch)."""
+    k = 0
+    while k < switch_times.size and t >= switch_times[k]:
+        k += 1
+    return k
+
+
+try:                                # the plant kernel calls it when jitted
+    import numba as _numba
+    _segment = _numba.njit(cache=True, nogil=True)(_segment)
+except ImportError:                 # pragma: no cover - no numba
+    pass
+
+
+def _planar_update(t, x, u, p, dx):
+    n = x.size // 2
+    for i in range(n):
+        dx[i] = x[n + i]
+    k = _segment(t, p.switch_times)
+    if k == 0:
+        forward_dynamics(x[:n], x[n:], u[:n], u[n:], p.masses, p.lengths,
+                         p.g, p.viscous, p.coulomb, p.smoothing, dx[n:])
+    else:
+        j = k - 1
+        forward_dynamics(x[:n], x[n:], u[:n], u[n:], p.seg_masses[j],
+                         p.seg_lengths[j], p.seg_g[j], p.seg_viscous[j],
+                         p.seg_coulomb[j], p.seg_smoothing[j], dx[n:])
+
+
+def _states_output(t, x, u, p, y):
+    for i in range(x.size):
+        y[i] = x[i]
+
+
+def _linear_parts(n, Jq, Jdq, Jtau):
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    A[n:, :n] = Jq
+    A[n:, n:] = Jdq
+    B = np.zeros((2 * n, 2 * n))
+    B[n:, :n] = Jtau
+    B[n:, n:] = -Jtau
+    return A, B, np.eye(2 * n), np.zeros((2 * n, 2 * n))
+
+
+def _planar_jacobian(t, x, u, p):
+    n = x.size // 2
+    k = _segment(t, p.switch_times)
+    if k == 0:
+        args = (p.masses, p.lengths, p.g, p.viscous, p.coulomb, p.smoothing)
+    else:
+        j = k - 1
+        args = (p.seg_masses[j], p.seg_lengths[j], p.seg_g[j],
+                p.seg_viscous[j], p.seg_coulomb[j], p.seg_smoothing[j])
+    J = np.empty((3, n, n))
+    forward_jacobians(x[:n], x[n:], u[:n], u[n:], *args, J[0], J[1], J[2])
+    return _linear_parts(n, J[0], J[1], J[2])
+
+
+def _model_update(t, x, u, p, dx):
+    """Python-only: calls the model object's ``forward_dynamics``."""
+    n = x.size // 2
+    m = p.models[_segment(t, p.switch_times)]
+    dx[:n] = x[n:]
+    dx[n:] = m.forward_dynamics(x[:n], x[n:], u[:n], u[n:])
+
+
+def _model_jacobian(t, x, u, p):
+    n = x.size // 2
+    m = p.models[_segment(t, p.switch_times)]
+    jac = getattr(m, 'jacobians', None)
+    if jac is None:
+        Jq, Jdq, Jtau = numerical_jacobians(m, x[:n], x[n:], u[:n], u[n:])
+    else:
+        Jq, Jdq, Jtau = jac(x[:n], x[n:], u[:n], u[n:])
+    return _linear_parts(n, Jq, Jdq, Jtau)
+
+
+# ---------------------------------------------------------------------------
+# the factory
+# ---------------------------------------------------------------------------
+
 def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
               inputs=None, outputs=None, states=None):
     """Manipulator plant block: ``M ddq + Vm dq + G + F + tau_d = tau``.
@@ -42,14 +213,24 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
     Parameters
     ----------
     model : Manipulator
-        The true arm (e.g. :class:`~nfblocks.TwoLinkArm`).
+        The true arm (e.g. :class:`~nfblocks.TwoLinkArm`).  A
+        :class:`~nfblocks.PlanarArm` (any bundled model) runs the planar
+        kernels, jitted by numba, with its numbers as run-time params; any
+        other object meeting the :class:`~nfblocks.Manipulator` protocol is
+        called through its ``forward_dynamics`` (a Python kernel that numba
+        does not compile, and no params).
     schedule : sequence of (float, Manipulator), optional
         Piecewise-constant parameter schedule: from each time on (s), the
         plant follows that model.  Scenario 3 of the paper (the load is
         dropped at 5 s) is ``schedule=[(5.0, model.replace(m2=0.8))]``.
-        Controllers that carry their own nominal model (CT-PD) do not see
-        it.  The switch times are exposed as ``sys.breakpoints`` so that
-        :func:`~nfblocks.simulate` restarts the integrator there.
+        For planar models the switch times and each segment's parameters
+        are constants of the block (``switch_times``, ``seg_masses``, ...):
+        before the first switch the block's params apply (so
+        ``params={'masses': ...}`` changes them), from a switch on that
+        segment's fixed values.  Controllers that carry their own nominal
+        model (CT-PD) do not see it.  The switch times are the block's
+        ``breakpoints``, so that :func:`~nfblocks.simulate` restarts the
+        integrator there.
     q0, dq0 : array_like, optional
         Initial joint angles and rates (default zero), stored as ``sys.x0``.
     name : str, optional
@@ -59,7 +240,9 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
+    sys : Block
+        With the analytic linearization ``sys.jacobian(t, x, u,
+        params=None)``; no feedthrough.
 
     Notes
     -----
@@ -70,11 +253,15 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
     inputs    ``tau[i]``             applied torque, N m (eq. 11)
     inputs    ``tau_d[i]``           disturbance torque, N m (eq. 11)
     outputs   ``q[i]``, ``dq[i]``    the states
+    params    ``masses``,            the true arm's tip masses (kg), link
+              ``lengths``, ``g``,    lengths (m), gravity (m/s^2) and
+              ``viscous``,           friction (planar models only; see
+              ``coulomb``,           :meth:`PlanarArm.kernel_params
+              ``smoothing``          <nfblocks.PlanarArm.kernel_params>`)
     ========  =====================  ===================================
 
-    Dynamics: ``ddq = M^-1 (tau - Vm dq - G - F - tau_d)`` (SPEC §1: the
-    sign printed in the paper is a typo).  The block carries its analytic
-    linearisation as ``sys.jacobian(t, x, u)``.
+    Dynamics (eq. 11): ``ddq = M^-1 (tau - Vm dq - G - F - tau_d)``.  The
+    paper prints ``[dx3 dx4]^T = -M^-1 (N + tau)``; that sign is a typo.
 
     Examples
     --------
@@ -84,6 +271,8 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
     ['tau[0]', 'tau[1]', 'tau_d[0]', 'tau_d[1]']
     >>> plant.output_labels
     ['q[0]', 'q[1]', 'dq[0]', 'dq[1]']
+    >>> sorted(plant.params)
+    ['coulomb', 'g', 'lengths', 'masses', 'smoothing', 'viscous']
     """
     n = check_model(model)
     times, models = _check_schedule(schedule, model)
@@ -91,59 +280,86 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
     for arg, value, sl in (('q0', q0, slice(0, n)),
                            ('dq0', dq0, slice(n, 2 * n))):
         if value is not None:
-            v = np.asarray(value, dtype=float)
+            try:
+                v = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise TypeError(f"{arg} must be {n} numbers, got "
+                                f"{value!r}") from None
             if v.shape != (n,) or not np.all(np.isfinite(v)):
                 raise ValueError(
                     f"{arg} must be a finite array of shape ({n},), got "
                     f"{value!r}")
             x0[sl] = v
-
-    def model_at(t):
-        if not times:
-            return model
-        k = bisect.bisect_right(times, t)
-        return model if k == 0 else models[k - 1]
-
-    kernels = [getattr(m, 'accel_kernel', lambda: None)()
-               for m in (model,) + models]
-    if n == 2 and all(k is not None for k in kernels):
-        # hot path of the two-link arm: scalar closed form, no checks
-        def updfcn(t, x, u, params=None):
-            accel = kernels[bisect.bisect_right(times, t)] if times \
-                else kernels[0]
-            q1, q2, dq1, dq2 = x.tolist()
-            t1, t2, d1, d2 = u.tolist()
-            a1, a2 = accel(q1, q2, dq1, dq2, t1 - d1, t2 - d2)
-            return np.array((dq1, dq2, a1, a2))
+    switch_times = np.array(times, dtype=float)
+    if all(isinstance(m, PlanarArm) for m in (model,) + models):
+        segs = [m.kernel_params() for m in models]
+        constants = {'switch_times': switch_times}
+        for key in KERNEL_PARAMS:
+            if key in ('g', 'smoothing'):
+                table = np.array([s[key] for s in segs], dtype=float)
+            else:
+                table = np.array([s[key] for s in segs],
+                                 dtype=float).reshape(len(segs), n)
+            constants['seg_' + key] = table
+        update, jacobian = _planar_update, _planar_jacobian
+        params = planar_params(model, what='the true arm')
     else:
-        def updfcn(t, x, u, params=None):
-            m = model_at(t)
-            return np.concatenate(
-                (x[n:], m.forward_dynamics(x[:n], x[n:], u[:n], u[n:])))
-
-    def outfcn(t, x, u, params=None):
-        return x
-
-    def jacobian(t, x, u):
-        m = model_at(t)
-        Jq, Jdq, Jtau = m.jacobians(x[:n], x[n:], u[:n], u[n:])
-        A = np.zeros((2 * n, 2 * n))
-        A[:n, n:] = np.eye(n)
-        A[n:, :n] = Jq
-        A[n:, n:] = Jdq
-        B = np.zeros((2 * n, 2 * n))
-        B[n:, :n] = Jtau
-        B[n:, n:] = -Jtau
-        return A, B, np.eye(2 * n), np.zeros((2 * n, 2 * n))
-
-    state_names = names(states, signals('q', n) + signals('dq', n),
-                        'state', 'states')
-    return make_block(
-        updfcn, outfcn,
+        constants = {'switch_times': switch_times,
+                     'models': (model,) + models}
+        update, jacobian = _model_update, _model_jacobian
+        params = {}
+    return Block(
+        update, _states_output,
         inputs=names(inputs, signals('tau', n) + signals('tau_d', n),
                      'input', 'inputs'),
         outputs=names(outputs, signals('q', n) + signals('dq', n),
                       'output', 'outputs'),
-        states=state_names, name=name, jacobian=jacobian,
-        feedthrough=False, x0=x0, breakpoints=times, model=model,
-        model_at=model_at)
+        states=names(states, signals('q', n) + signals('dq', n), 'state',
+                     'states'),
+        params=params, constants=constants, x0=x0, feedthrough=False,
+        jacobian=jacobian, breakpoints=times, name=name,
+        doc={'summary': 'manipulator plant',
+             'equations': 'ddq = M^-1 (tau - Vm dq - G - F - tau_d) '
+                          '(eq. 11)'})
+
+
+def plant_model(sys, params=None):
+    """The arm a plant block from :func:`arm_plant` follows, as a function
+    of time.
+
+    Parameters
+    ----------
+    sys : Block
+        A plant from :func:`arm_plant`.
+    params : dict, optional
+        Run-time params (as given to a simulation; unknown names ignored);
+        the block's current params when None.
+
+    Returns
+    -------
+    model_at : callable
+        ``model_at(t) -> Manipulator``: for a planar plant a new
+        :class:`~nfblocks.PlanarArm` (a :class:`~nfblocks.TwoLinkArm` for
+        two links) with the numbers of the segment that holds at ``t``;
+        for a plant around a user's model, that model object.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> arm = nfb.TwoLinkArm()
+    >>> plant = nfb.arm_plant(arm, schedule=[(5.0, arm.replace(m2=0.8))])
+    >>> model_at = plant_model(plant)
+    >>> model_at(4.9).m2, model_at(5.0).m2
+    (1.0, 0.8)
+    >>> plant_model(plant, {'masses': [1.0, 0.5]})(0.0).m2
+    0.5
+    """
+    p = sys.p if params is None else sys.param_tuple(params)
+    if hasattr(p, 'models'):
+        return lambda t: p.models[_segment(float(t), p.switch_times)]
+    n = sys.nstates // 2
+    models = [_model_from(p._asdict(), n)] + [
+        _model_from({key: getattr(p, 'seg_' + key)[j]
+                     for key in KERNEL_PARAMS}, n)
+        for j in range(p.switch_times.size)]
+    return lambda t: models[_segment(float(t), p.switch_times)]

@@ -10,7 +10,8 @@ import math
 
 import numpy as np
 
-from ._util import _floats, make_block, names, signals
+from ._block import Block, param
+from ._util import VectorConvert, _floats, names, signals
 
 __all__ = ['sinusoid_reference', 'quintic_reference', 'function_reference']
 
@@ -20,28 +21,43 @@ def _outputs(outputs, n):
                  + signals('ddqd', n), 'output', 'outputs')
 
 
-def _source(fun, n, name, outputs, **attrs):
-    def outfcn(t, x, u, params=None):
-        return fun(t)
-
-    def jacobian(t, x, u):
-        return (np.zeros((0, 0)), np.zeros((0, 0)),
-                np.zeros((3 * n, 0)), np.zeros((3 * n, 0)))
-
-    return make_block(None, outfcn, inputs=0, outputs=_outputs(outputs, n),
-                      states=0, name=name, jacobian=jacobian,
-                      feedthrough=np.zeros((3 * n, 0), bool), **attrs)
+def _source(output, n, name, outputs, *, params=None, constants=None,
+            breakpoints=(), doc=None):
+    return Block(None, output, inputs=0, outputs=_outputs(outputs, n),
+                 params=params, constants=constants, feedthrough=False,
+                 breakpoints=breakpoints, name=name,
+                 doc=doc)
 
 
-def _vec(name, value, n):
-    v = _floats(value, name)
-    if v.ndim == 0:
-        v = np.full(n, float(v))
-    if v.shape != (n,) or not np.all(np.isfinite(v)):
-        raise ValueError(
-            f"{name} must be a finite scalar or have shape ({n},), got "
-            f"{value!r}")
-    return v
+def _sinusoid_output(t, x, u, p, y):
+    n = p.qd_amplitude.size
+    for j in range(n):
+        ph = p.qd_omega[j] * t + p.qd_phase[j]
+        s = math.sin(ph)
+        A, w = p.qd_amplitude[j], p.qd_omega[j]
+        y[j] = A * s + p.qd_offset[j]
+        y[n + j] = A * w * math.cos(ph)
+        y[2 * n + j] = -A * w * w * s
+
+
+def _quintic_output(t, x, u, p, y):
+    n = p.q0.size
+    T = p.tf - p.t0
+    s = min(max((t - p.t0) / T, 0.0), 1.0)
+    s2 = s * s
+    s3 = s2 * s
+    pos = 10 * s3 - 15 * s3 * s + 6 * s3 * s2
+    vel = (30 * s2 - 60 * s3 + 30 * s3 * s) / T
+    acc = (60 * s - 180 * s2 + 120 * s3) / (T * T)
+    for j in range(n):
+        d = p.qf[j] - p.q0[j]
+        y[j] = p.q0[j] + d * pos
+        y[n + j] = d * vel
+        y[2 * n + j] = d * acc
+
+
+def _function_output(t, x, u, p, y):
+    y[:] = p.fun(t)
 
 
 def sinusoid_reference(amplitude=1.0, omega=1.0, phase=None,
@@ -88,37 +104,22 @@ def sinusoid_reference(amplitude=1.0, omega=1.0, phase=None,
         n = sizes.pop() if sizes else 2
     if phase is None:           # sin t on even joints, cos t on odd ones
         phase = np.pi / 2 * (np.arange(n) % 2)
-    A, w, p, c = (_vec(k, v, n) for k, v in (
+    A, w, p, c = (VectorConvert(k, n)(v) for k, v in (
         ('amplitude', amplitude), ('omega', omega), ('phase', phase),
         ('offset', offset)))
 
-    Aw, mAww = A * w, -A * w * w          # hoisted (same rounding)
-    if n <= 8:
-        # few joints: Python floats beat numpy's per-call overhead
-        Al, wl, pl, cl, Awl, mAwwl = (v.tolist() for v in
-                                      (A, w, p, c, Aw, mAww))
-        joints, msin, mcos, array = range(n), math.sin, math.cos, np.array
-
-        def fun(t):
-            out = [0.0] * (3 * n)
-            for j in joints:
-                ph = wl[j] * t + pl[j]
-                s = msin(ph)
-                out[j] = Al[j] * s + cl[j]
-                out[n + j] = Awl[j] * mcos(ph)
-                out[2 * n + j] = mAwwl[j] * s
-            return array(out)
-    else:
-        sin, cos, concatenate = np.sin, np.cos, np.concatenate
-
-        def fun(t):
-            ph = w * t + p
-            s = sin(ph)
-            return concatenate((A * s + c, Aw * cos(ph), mAww * s))
-
-    return _source(fun, n, name, outputs, trajectory=fun,
-                   sinusoid={'amplitude': A, 'omega': w, 'phase': p,
-                             'offset': c})
+    params = {
+        'qd_amplitude': param(A, VectorConvert('qd_amplitude', n),
+                              'amplitudes A_i (rad)'),
+        'qd_omega': param(w, VectorConvert('qd_omega', n),
+                          'angular frequencies omega_i (rad/s)'),
+        'qd_phase': param(p, VectorConvert('qd_phase', n), 'phases (rad)'),
+        'qd_offset': param(c, VectorConvert('qd_offset', n),
+                           'offsets c_i (rad)')}
+    return _source(_sinusoid_output, n, name, outputs, params=params,
+                   doc={'summary': 'sinusoidal reference '
+                        'qd_i = A_i sin(omega_i t + phase_i) + c_i',
+                        'equations': 'section 6: q_d = [sin t, cos t]'})
 
 
 def quintic_reference(q0, qf, t0=0.0, tf=1.0, *, name='reference',
@@ -145,23 +146,38 @@ def quintic_reference(q0, qf, t0=0.0, tf=1.0, *, name='reference',
     """
     q0 = np.atleast_1d(_floats(q0, 'q0'))
     n = q0.size
-    q0 = _vec('q0', q0, n)
-    qf = _vec('qf', qf, n)
+    q0 = VectorConvert('q0', n)(q0)
+    qf = VectorConvert('qf', n)(qf)
     t0, tf = float(t0), float(tf)
     if not (np.isfinite(t0) and np.isfinite(tf) and tf > t0):
         raise ValueError(f"tf must be greater than t0, got t0={t0}, tf={tf}")
-    T = tf - t0
-    d = qf - q0
+    return _source(_quintic_output, n, name, outputs,
+                   constants={'q0': q0, 'qf': qf, 't0': t0, 'tf': tf},
+                   breakpoints=(t0, tf),
+                   doc={'summary': 'rest-to-rest quintic reference'})
 
-    def fun(t):
-        s = min(max((t - t0) / T, 0.0), 1.0)
-        p = 10 * s**3 - 15 * s**4 + 6 * s**5
-        dp = (30 * s**2 - 60 * s**3 + 30 * s**4) / T
-        ddp = (60 * s - 180 * s**2 + 120 * s**3) / T**2
-        return np.concatenate((q0 + d * p, d * dp, d * ddp))
 
-    return _source(fun, n, name, outputs, trajectory=fun,
-                   breakpoints=(t0, tf))
+class _RefFunction:
+    """``fun(t) -> (qd, dqd, ddqd)`` checked and flattened (a class, so the
+    block pickles when ``fun`` does)."""
+
+    def __init__(self, fun, n):
+        self.fun, self.n = fun, n
+
+    def __call__(self, t):
+        n = self.n
+        try:
+            qd, dqd, ddqd = self.fun(t)
+        except (TypeError, ValueError):
+            raise ValueError(
+                "fun must return three arrays (qd, dqd, ddqd)") from None
+        out = np.concatenate([np.asarray(a, dtype=float).reshape(-1)
+                              for a in (qd, dqd, ddqd)])
+        if out.shape != (3 * n,):
+            raise ValueError(
+                f"fun must return three arrays of shape ({n},), got "
+                f"{[np.shape(a) for a in (qd, dqd, ddqd)]}")
+        return out
 
 
 def function_reference(fun, n, *, name='reference', outputs=None,
@@ -192,20 +208,8 @@ def function_reference(fun, n, *, name='reference', outputs=None,
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}")
 
-    def wrapped(t):
-        try:
-            parts = fun(t)
-            qd, dqd, ddqd = parts
-        except (TypeError, ValueError):
-            raise ValueError(
-                "fun must return three arrays (qd, dqd, ddqd)") from None
-        out = np.concatenate([np.asarray(a, dtype=float).reshape(-1)
-                              for a in (qd, dqd, ddqd)])
-        if out.shape != (3 * n,):
-            raise ValueError(
-                f"fun must return three arrays of shape ({n},), got "
-                f"{[np.shape(a) for a in (qd, dqd, ddqd)]}")
-        return out
-
-    return _source(wrapped, int(n), name, outputs, trajectory=wrapped,
-                   breakpoints=tuple(float(b) for b in breakpoints))
+    return _source(_function_output, int(n), name, outputs,
+                   constants={'fun': _RefFunction(fun, int(n))},
+                   breakpoints=tuple(float(b) for b in breakpoints),
+                   doc={'summary': 'reference from a user function (runs '
+                        'in Python only: numba cannot compile it)'})

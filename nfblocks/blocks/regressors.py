@@ -8,17 +8,59 @@ functions.  This module provides
   ``s(x) = a / (1 + exp(-beta x)) - gamma`` (eq. 7) and its derivative;
 * :class:`SigmoidTerms` -- an immutable description of the high-order terms
   ``s_l(x) = prod_{j in I_l} s(x_j)^{d_j(l)}`` of Definition 2 (eqs. 5, 6, 8),
-  evaluated (and differentiated) with vectorised numpy.
+  evaluated (and differentiated) with vectorised numpy, for batches;
+* :func:`sigmoid_terms` -- the same terms as a loop-style kernel over
+  plain arrays (the one the estimator blocks' kernels call, in Python and
+  compiled by numba), with the terms' data from :func:`terms_constants`;
+  :func:`terms_from_constants` rebuilds the :class:`SigmoidTerms`.
 
 Indices are 0-based throughout (the paper's are 1-based).
+
+Examples
+--------
+>>> import numpy as np
+>>> from nfblocks.blocks.regressors import (SigmoidTerms, sigmoid_terms,
+...                                         terms_constants)
+>>> t = SigmoidTerms.products(3, 2)
+>>> c = terms_constants(t)
+>>> x = np.array([0.5, -1.0, 2.0])
+>>> s = np.empty(t.nterms)
+>>> sigmoid_terms(x, c['terms_first'], c['terms_gather'], c['terms_ptr'],
+...               c['terms_idx'], c['terms_exp'], c['terms_ninputs'],
+...               c['terms_a'], c['terms_beta'], c['terms_gamma'], s)
+>>> bool(np.allclose(s, t(x), rtol=1e-14, atol=0))
+True
 """
 
+import functools
 import itertools
+import math
 import numbers
 
 import numpy as np
 
-__all__ = ['sigmoid', 'sigmoid_derivative', 'SigmoidTerms']
+__all__ = ['sigmoid', 'sigmoid_derivative', 'SigmoidTerms', 'sigmoid_terms',
+           'terms_constants', 'terms_from_constants']
+
+try:                                    # numba is a default dependency
+    from numba.extending import register_jitable as _register_jitable
+except ImportError:                     # pragma: no cover - no numba
+    _register_jitable = None
+
+
+def _jitable(fn=None, *, inline=False):
+    """Mark a kernel helper: plain Python when called from Python, compiled
+    inside numba-jitted kernels.  ``inline=True`` (for helpers taking
+    arrays) inlines it in the caller's numba IR, which saves the reference
+    counting of the array arguments at each call (a third of the NFN
+    kernels' time) for some compile time."""
+    if fn is None:
+        return lambda f: _jitable(f, inline=inline)
+    if _register_jitable is None:       # pragma: no cover - no numba
+        return fn
+    if inline:
+        return _register_jitable(inline='always')(fn)
+    return _register_jitable(fn)
 
 
 def _logistic(z):
@@ -385,10 +427,11 @@ class SigmoidTerms:
     def kernel(self):
         """A check-free evaluator ``s(x)`` for one 1-D float ``x``.
 
-        The hot path of the estimator blocks: the same arithmetic as
-        :meth:`__call__` (bitwise equal results) without argument
-        conversion, and without the gather when the terms are the inputs
-        in order.
+        Vectorised numpy, the same arithmetic as :meth:`__call__` (bitwise
+        equal results) without argument conversion, and without the gather
+        when the terms are the inputs in order.  The estimator blocks'
+        kernels use the loop-style :func:`sigmoid_terms` instead (same
+        values to round-off).
         """
         hb, ha, gamma = 0.5 * self._beta, 0.5 * self._a, self._gamma
         tanh = np.tanh
@@ -483,6 +526,164 @@ class SigmoidTerms:
 
 def _rebuild_terms(ninputs, sets, exps, a, beta, gamma):
     return SigmoidTerms(ninputs, sets, exps, a=a, beta=beta, gamma=gamma)
+
+
+# --------------------------------------------------------------------------
+# The loop-style kernel (numba-compatible) and its constants.
+
+@_jitable(inline=True)
+def sigmoid_terms(x, first, gather, ptr, idx, exp, ninputs, a, beta, gamma,
+                  s):
+    """Write the sigmoid terms ``s_l(x)`` (eqs. 6-8) into ``s``.
+
+    The kernel behind every estimator block: loops over plain arrays, no
+    Python objects, so numba compiles it inside the blocks' kernels (it is
+    registered with ``numba.extending.register_jitable``: plain Python when
+    called from Python).  Same values as :meth:`SigmoidTerms.__call__` to
+    round-off.
+
+    Parameters
+    ----------
+    x : ndarray of float, shape (>= ninputs,)
+        The argument; only ``x[:ninputs]`` is read (so an estimator passes
+        its whole input vector ``[x, r]``).
+    first : int
+        1 for first-order terms (``s_l = s(x[gather[l]])``, a gather), 0
+        for products.
+    gather : ndarray of int64, shape (nterms,)
+        First order: the input of each term.
+    ptr, idx, exp : ndarray of int64
+        Products: term ``l`` is ``prod_q s(x[idx[q]]) ** exp[q]`` over
+        ``q`` in ``ptr[l] .. ptr[l+1]-1`` (the index sets ``I_l`` and
+        exponents ``d_j(l)`` of Definition 2, concatenated).
+    ninputs : int
+        Dimension of the terms' argument.
+    a, beta, gamma : float
+        The sigmoid of eq. (7).
+    s : ndarray of float, shape (nterms,)
+        Output.
+
+    Notes
+    -----
+    ``s(x) = a / (1 + exp(-beta x)) - gamma`` is evaluated as written
+    (``exp`` is faster than the ``tanh`` form of :func:`sigmoid`; the two
+    agree to round-off), with ``a / (1 + exp(z))`` taken as 0 for ``z >=
+    700`` (below ``a 1e-304``; no overflow).  Products compute each
+    ``s(x_j)`` once (one scratch array of ``ninputs``); an exponent 0
+    gives the factor 1.
+    """
+    nterms = s.shape[0]
+    if first:
+        for l in range(nterms):
+            z = -beta * x[gather[l]]
+            s[l] = (a / (1.0 + math.exp(z)) if z < 700.0 else 0.0) - gamma
+        return
+    phi = np.empty(ninputs)
+    for j in range(ninputs):
+        z = -beta * x[j]
+        phi[j] = (a / (1.0 + math.exp(z)) if z < 700.0 else 0.0) - gamma
+    for l in range(nterms):
+        acc = 1.0
+        for q in range(ptr[l], ptr[l + 1]):
+            e = exp[q]
+            if e == 1:
+                acc *= phi[idx[q]]
+            elif e > 1:
+                acc *= phi[idx[q]] ** e
+        s[l] = acc
+
+
+def terms_constants(terms):
+    """The data of :func:`sigmoid_terms` for ``terms``, as block constants.
+
+    Returns
+    -------
+    dict
+        ``terms_first`` (int 0/1), ``terms_gather``, ``terms_ptr``,
+        ``terms_idx``, ``terms_exp`` (int64 arrays), ``terms_ninputs``
+        (int), ``terms_a``, ``terms_beta``, ``terms_gamma`` (float): every
+        value numba-typable.  :func:`terms_from_constants` inverts it.
+
+    Examples
+    --------
+    >>> from nfblocks.blocks.regressors import SigmoidTerms, terms_constants
+    >>> c = terms_constants(SigmoidTerms(3, [[0], [0, 2]], [[1], [2, 1]]))
+    >>> c['terms_first'], c['terms_ptr'].tolist(), c['terms_idx'].tolist()
+    (0, [0, 1, 3], [0, 0, 2])
+    >>> c['terms_exp'].tolist()
+    [1, 2, 1]
+    """
+    if not isinstance(terms, SigmoidTerms):
+        raise TypeError(f"terms must be a SigmoidTerms, got {terms!r}")
+    sets, exps = terms.index_sets, terms.exponents
+    ptr = np.zeros(len(sets) + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum([len(Il) for Il in sets])
+    idx = np.array([j for Il in sets for j in Il], dtype=np.int64)
+    exp = np.array([d for dl in exps for d in dl], dtype=np.int64)
+    if terms.is_first_order:
+        gather = np.argmax(terms.exponent_matrix, axis=1).astype(np.int64)
+    else:
+        gather = np.zeros(len(sets), dtype=np.int64)
+    a, beta, gamma = terms.sigmoid
+    return {'terms_first': int(terms.is_first_order),
+            'terms_gather': gather, 'terms_ptr': ptr, 'terms_idx': idx,
+            'terms_exp': exp, 'terms_ninputs': int(terms.ninputs),
+            'terms_a': float(a), 'terms_beta': float(beta),
+            'terms_gamma': float(gamma)}
+
+
+def terms_from_constants(constants):
+    """The :class:`SigmoidTerms` described by :func:`terms_constants` data.
+
+    Parameters
+    ----------
+    constants : mapping or named tuple
+        With the ``terms_*`` entries (a block's ``constants`` dict or its
+        kernel tuple ``p``).
+
+    Returns
+    -------
+    SigmoidTerms
+        Equal to the one the data was made from (cached: the same object
+        for the same data).
+
+    Examples
+    --------
+    >>> from nfblocks.blocks.regressors import (SigmoidTerms,
+    ...     terms_constants, terms_from_constants)
+    >>> t = SigmoidTerms.products(4, 2, a=0.6)
+    >>> terms_from_constants(terms_constants(t)) == t
+    True
+    """
+    get = constants.__getitem__ if hasattr(constants, 'keys') else \
+        functools.partial(getattr, constants)
+    ptr = np.asarray(get('terms_ptr'), dtype=np.int64)
+    idx = np.asarray(get('terms_idx'), dtype=np.int64)
+    exp = np.asarray(get('terms_exp'), dtype=np.int64)
+    return _terms_cached(int(get('terms_ninputs')), ptr.tobytes(),
+                         idx.tobytes(), exp.tobytes(),
+                         float(get('terms_a')), float(get('terms_beta')),
+                         float(get('terms_gamma')))
+
+
+@functools.lru_cache(maxsize=64)
+def _terms_cached(ninputs, ptr, idx, exp, a, beta, gamma):
+    ptr = np.frombuffer(ptr, dtype=np.int64)
+    idx = np.frombuffer(idx, dtype=np.int64).tolist()
+    exp = np.frombuffer(exp, dtype=np.int64).tolist()
+    sets = [idx[ptr[l]:ptr[l + 1]] for l in range(len(ptr) - 1)]
+    exps = [exp[ptr[l]:ptr[l + 1]] for l in range(len(ptr) - 1)]
+    return SigmoidTerms(ninputs, sets, exps, a=a, beta=beta, gamma=gamma)
+
+
+def _terms_values(x, p):
+    """``s(x)`` via :func:`sigmoid_terms` with the ``terms_*`` fields of a
+    kernel tuple ``p`` (a fresh array; for the Python-side helpers)."""
+    s = np.empty(p.terms_gather.shape[0])
+    sigmoid_terms(x, p.terms_first, p.terms_gather, p.terms_ptr, p.terms_idx,
+                  p.terms_exp, p.terms_ninputs, p.terms_a, p.terms_beta,
+                  p.terms_gamma, s)
+    return s
 
 
 # --------------------------------------------------------------------------

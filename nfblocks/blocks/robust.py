@@ -1,6 +1,6 @@
 """Robustifying terms ``v(t)`` of the control law (eq. 18, 21).
 
-The control law is ``tau = f_hat + Kv r - v``.  **Reading (SPEC §3):**
+The control law is ``tau = f_hat + Kv r - v``.  **Reading:**
 section 6.2 writes ``v(t) = 300 e(t)``; with the minus sign of (18) that
 would push against the error, so every term here has the *restoring* sign:
 the gain is given positive and the block outputs ``v = -gain * (...)``, so
@@ -11,7 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._util import _floats, gain_matrix, make_block, names, signals
+import math
+
+from ._block import Block, param
+from ._util import (GainConvert, ScalarConvert, VectorConvert, _floats,
+                    gain_matrix, names, signals)
 
 __all__ = ['robust_term']
 
@@ -88,36 +92,63 @@ def robust_term(kind='linear', gain=300.0, n=2, *, width=0.05,
     if width is None or not width > 0:
         raise ValueError(f"width must be > 0, got {width!r}")
 
-    if kind == 'linear':
-        diag = np.allclose(K, np.diag(np.diag(K)))
-        kd = np.diag(K).copy()
-
-        def outfcn(t, x, u, params=None):
-            return -(kd * u) if diag else -(K @ u)
-
-        def dvdu(u):
-            return -K
-    elif kind == 'tanh':
-        def outfcn(t, x, u, params=None):
-            return -k * np.tanh(u / width)
-
-        def dvdu(u):
-            return np.diag(-k / width / np.cosh(u / width) ** 2)
-    else:
-        def outfcn(t, x, u, params=None):
-            return -k * np.sign(u)
-
-        def dvdu(u):
-            # derivative of sign is zero away from 0 (and undefined at 0)
-            return np.zeros((n, n))
-
-    def jacobian(t, x, u):
-        return (np.zeros((0, 0)), np.zeros((0, n)), np.zeros((n, 0)),
-                dvdu(np.asarray(u, dtype=float)))
-
     src = 'e' if kind == 'linear' else 'r'
-    return make_block(
-        None, outfcn, inputs=names(inputs, signals(src, n), 'input', 'inputs'),
+    if kind == 'linear':
+        gain_param = param(K, GainConvert('robust_gain', n),
+                           'gain of v = -gain @ e, (n, n), positive '
+                           'semidefinite')
+    else:
+        gain_param = param(k, VectorConvert('robust_gain', n,
+                                            nonnegative=True),
+                           'per-joint gain k_i >= 0')
+    return Block(
+        None, _OUTPUTS[_KINDS.index(kind)],
+        inputs=names(inputs, signals(src, n), 'input', 'inputs'),
         outputs=names(outputs, signals('v', n), 'output', 'outputs'),
-        states=0, name=name, jacobian=jacobian, feedthrough=True, kind=kind,
-        gain=K, width=width)
+        params={'robust_gain': gain_param,
+                'robust_width': param(width, ScalarConvert(
+                    'robust_width', positive=True),
+                    "boundary layer of 'tanh' (unit of r)")},
+        constants={'kind': _KINDS.index(kind)},
+        feedthrough=np.eye(n, dtype=bool) if kind != 'linear' else True,
+        jacobian=_robust_jacobian, name=name,
+        doc={'summary': f'robustifying term, kind {kind!r}',
+             'equations': '(18), (21); v = -gain e with the restoring sign'})
+
+
+def _robust_linear_output(t, x, u, p, y):
+    n = y.size                           # v = -K e
+    K = p.robust_gain
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += K[i, j] * u[j]
+        y[i] = -acc
+
+
+def _robust_tanh_output(t, x, u, p, y):
+    for i in range(y.size):              # v = -k tanh(r / width)
+        y[i] = -p.robust_gain[i] * math.tanh(u[i] / p.robust_width)
+
+
+def _robust_sign_output(t, x, u, p, y):
+    for i in range(y.size):              # v = -k sign(r)
+        r = u[i]
+        y[i] = -p.robust_gain[i] * (1.0 if r > 0 else
+                                    (-1.0 if r < 0 else 0.0))
+
+
+_OUTPUTS = (_robust_linear_output, _robust_tanh_output, _robust_sign_output)
+
+
+def _robust_jacobian(t, x, u, p):
+    n = u.size
+    if p.kind == 0:
+        D = -np.asarray(p.robust_gain)
+    elif p.kind == 1:
+        w = p.robust_width
+        D = np.diag(-p.robust_gain / w / np.cosh(u / w) ** 2)
+    else:
+        # derivative of sign is zero away from 0 (undefined at 0)
+        D = np.zeros((n, n))
+    return (np.zeros((0, 0)), np.zeros((0, n)), np.zeros((n, 0)), D)

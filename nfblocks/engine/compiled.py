@@ -1,928 +1,1144 @@
-"""Compiled (numba) simulation of loops made only of bundled blocks.
+"""The compiled backend: one generated numba module per loop, integrated by
+CyRK's C++ solvers.
 
-An optional path (the ``fast`` extra: ``pip install nfblocks[fast]``, which
-pulls in numba).  `compile_loop` recognises each block of an interconnect
-as one of the kinds below, builds a numba kernel for it from the block's own
-design data, checks every kernel against the block's Python functions at a
-few random points, and generates one compiled right-hand side in the order
-of `nfblocks.engine.scheduled`'s schedule.  `CompiledLoop.simulate` integrates it
-with a compiled copy of scipy's RK45 (the same tableau, initial step
-selection, step-size control and dense output as
-``scipy.integrate.solve_ivp(method='RK45')``), restarting at the blocks'
-breakpoints as `nfblocks.simulate` does, so the results equal
-`nfblocks.simulate`'s to round-off.
+:func:`compile_loop` reads a loop through :mod:`nfblocks.engine.graph`
+(nested interconnects flattened into their leaves, the maps
+``U = A Y + B u`` and ``y = Cy Y + Dy u``, the evaluation order of
+:func:`~nfblocks.engine.scheduled.compile_interconnect`), and generates the
+source of **one Python module** that evaluates the whole loop in compiled
+code:
 
-Kinds compiled:
+``rhs(dy, t, y, args)``
+    a numba ``cfunc`` with CyRK's diffeq signature
+    ``void(double*, double, double*, double*)``: it counts the evaluation,
+    caps the time at ``tcap``, interpolates the external inputs, builds
+    every block's named tuple ``p`` from ``args``, evaluates the leaf
+    outputs in schedule order into a workspace, gathers each leaf's inputs
+    with literal index and gain code, and calls the update kernels into
+    ``dy``;
+``rhs_impl(dy, t, x, args, u)``, ``out_impl(t, x, u, args, y)``
+    the same evaluation over arrays with a given input (the cfunc wraps
+    ``rhs_impl``); ``out(t, x, args, y)`` interpolates the inputs from
+    ``args`` first, ``outputs_all`` loops ``out_impl`` over a time grid.
 
-==========================  ==============================================
-block                       recognised by
-==========================  ==============================================
-`arm_plant` (two-link)      ``sys.model`` a `TwoLinkArm` without friction,
-                            ``sys.model_at``, ``sys.breakpoints``
-`sinusoid_reference`        ``sys.sinusoid`` (amplitude, omega, phase,
-                            offset), else its ``trajectory``'s closure
-`filtered_error`            ``sys.Lambda``, 5n inputs, 8n outputs
-`torque_sum`                ``sys.Kv``, 2n or 3n inputs, n outputs
-`nfn_estimator`             ``sys.model`` an `NFN`, ideal law or hopping
-`nn_estimator`              ``sys.model`` a `OneLayerNN`
-`ctpd_controller`           ``sys.model`` a `TwoLinkArm`, ``sys.Kp``,
-                            ``sys.Kv``
-`robust_term`               ``sys.kind`` ('linear', 'sign'; 'tanh' with
-                            ``sys.width``), ``sys.gain``
-`disturbance`               ``sys.signal`` made of `Constant`, `Sinusoid`,
-                            `Window` and sums of them
-`control.StateSpace`        its A, B, C, D (summing junctions, gains, ...)
-==========================  ==============================================
+Every leaf must be an :class:`nfblocks.Block` whose kernels numba compiles
+(:func:`nfblocks.blocks._block.jit_kernels`) or a continuous-time
+`control.StateSpace` (summing junctions, gains, transfer functions
+converted by `control.interconnect`), whose A, B, C, D are written into the
+generated code as literal sums over its nonzero entries (a summing junction
+becomes ``W[5] = W[0] - W[3]``).
+Anything else raises :class:`NotCompilable` naming the leaf and the reason.
 
-Any other block (or a kernel that disagrees with its block) makes
-`compile_loop` return None with a one-line `CompileWarning`; the loop is then
-simulated by `nfblocks.simulate` as before.
+The ``args`` vector
+-------------------
+One float64 vector carries everything that may change between runs, so a
+loop compiles once per *structure*:
+
+==================  =========================================================
+slots               content
+==================  =========================================================
+``0``               evaluation counter (``nfev``), incremented by ``rhs``
+``1``               ``tcap``: blocks are evaluated at ``min(t, tcap)``
+``2``               ``nt``, the length of the input grid (1: constant)
+``3``, ``4``        set by ``rhs`` when a kernel raised (flag, time): the
+                    backend then reports a failure instead of a result
+params              each block's params in field order (scalars, then
+                    arrays flattened in C order); the generated code makes
+                    float views / reshaped views of them, never copies
+workspace           leaf outputs ``Y``, gathered leaf inputs, a zero input,
+                    the interpolated external input ``u``
+grid                ``nt`` times, then the ``ninputs x nt`` values (row per
+                    input), interpolated as :func:`nfblocks.simulate` does:
+                    ``idx = clip(searchsorted(grid, t, 'left'), 1, nt - 1)``
+                    and a linear weight
+==================  =========================================================
+
+A block's *constants* are structure: they are written into the generated
+module (module-level arrays and numbers, exact), and the module defines the
+named-tuple classes (same field names as the blocks' own) the kernels
+receive.  Params are packed by :meth:`CompiledLoop.pack` from a
+python-control params dict merged over the blocks' defaults exactly as
+``InterconnectedSystem._update_params`` merges them, so changing ``Kp``
+between runs compiles nothing (:data:`COMPILE_COUNT` counts the modules
+built in this process).
+
+Disk cache
+----------
+The generated source is written to ``$NFBLOCKS_CACHE_DIR/compiled`` (else
+``~/.cache/nfblocks/compiled``) under a name hashed from the source, the
+numba, nfblocks and Python versions and the source files of the kernels'
+modules; it is imported by path and every function carries numba's
+``cache=True``, so a new process that meets a loop structure it has seen
+loads machine code instead of compiling (a warm start skips the numba check
+of the kernels too, since a module is marked good only after it passed).
+Kernels are referenced by ``module.qualname`` imports; a kernel that is not
+importable by name (a closure, a lambda, a function of ``__main__``) makes
+the loop compile in memory, without the disk cache: the result's ``cache``
+attribute says which and why.
+
+Integrator
+----------
+:class:`CompiledBackend` integrates with CyRK (``CyRK.nb``: C++ ports of
+scipy's RK23, RK45, DOP853, Radau, BDF and LSODA), called through its ctypes
+C API with the address of the generated cfunc: no Python runs during a
+segment, and no copy of scipy's code is kept here.  CyRK's explicit Runge-
+Kutta methods follow scipy's algorithms (tableaux, initial step, error norm,
+step control, dense output at ``t_eval``).  Measured on the loops of
+``tests/test_compiled.py`` and on the paper's scenario 1 (rtol 1e-7, atol
+1e-9, restarts at breakpoints, ``tcap``): RK45 and DOP853 states agree with
+``scipy.integrate.solve_ivp`` over the same right-hand side to 1e-15 to
+1e-14 relative, with the same number of evaluations.  One exception: an
+external input whose piecewise-linear grid has kinks *inside* a segment
+(e.g. a sampled sine) makes both step-size controllers sensitive to the
+last bit of the error estimate (which CyRK and numpy sum in different
+orders), so their step sequences drift apart and the results agree only to
+the solvers' own accuracy there (about 1e-5 relative on a test loop whose
+error against a 1e-12 reference is 6e-6 for scipy itself).  Implicit
+methods (Radau, BDF, LSODA) differ from scipy's in their Newton iteration
+and Jacobian estimates and agree to the tolerance only.
 """
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
+import importlib
+import importlib.util
+import inspect
 import math
-import warnings
+import os
+import sys
+import threading
 
 import numpy as np
+from control.statesp import StateSpace
 
-try:                                       # the optional 'fast' extra
-    import numba
-    from numba import njit
-except ImportError:                        # pragma: no cover - no numba
-    numba = njit = None
-
-from . import scheduled as fastsim
 from . import graph as _graph
+from ..blocks._block import Block
 
-__all__ = ['available', 'compile_loop', 'CompiledLoop', 'CompileWarning']
+try:                                       # numba is a default dependency
+    import numba
+except ImportError:                        # pragma: no cover - no numba
+    numba = None
+
+__all__ = ['available', 'compile_loop', 'CompiledLoop', 'CompiledBackend',
+           'NotCompilable', 'METHODS', 'cache_dir', 'COMPILE_COUNT']
+
+#: Number of loop modules generated and loaded in this process (a params
+#: change between runs does not add one; the same loop structure compiled
+#: twice reuses the module).
+COMPILE_COUNT = 0
+
+#: Integration methods of :meth:`CompiledBackend.integrate` (CyRK's).
+METHODS = ('RK23', 'RK45', 'DOP853', 'Radau', 'BDF', 'LSODA')
+
+_HEADER = 5                        # nfev, tcap, nt, error flag, error time
+_NFEV, _TCAP, _NT, _ERR, _ERRT = 0, 1, 2, 3, 4
 
 
-class CompileWarning(UserWarning):
-    """The loop cannot be compiled; the Python path is used."""
-
-
-class _NotCompilable(Exception):
-    pass
+class NotCompilable(Exception):
+    """The loop cannot be compiled (the message names the block and why)."""
 
 
 def available():
-    """True when numba is installed (the ``fast`` extra)."""
-    return numba is not None
+    """True when numba and CyRK are installed."""
+    return numba is not None and _cyrk() is not None
 
 
-# ---------------------------------------------------------------------------
-# Block kernels: out(t, x, u, y) and upd(t, x, u, dx) write into y / dx
-# ---------------------------------------------------------------------------
-
-def _statespace_kernels(sys):
-    A = np.ascontiguousarray(sys.A, dtype=float)
-    B = np.ascontiguousarray(sys.B, dtype=float)
-    C = np.ascontiguousarray(sys.C, dtype=float)
-    D = np.ascontiguousarray(sys.D, dtype=float)
-    nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
-
-    @njit(cache=False)
-    def out(t, x, u, y):
-        for i in range(ny):
-            acc = 0.0
-            for j in range(nx):
-                acc += C[i, j] * x[j]
-            for j in range(nu):
-                acc += D[i, j] * u[j]
-            y[i] = acc
-
-    @njit(cache=False)
-    def upd(t, x, u, dx):
-        for i in range(nx):
-            acc = 0.0
-            for j in range(nx):
-                acc += A[i, j] * x[j]
-            for j in range(nu):
-                acc += B[i, j] * u[j]
-            dx[i] = acc
-    return out, (upd if nx else None)
+_CYRK = []
 
 
-def _plant_kernels(sys):
-    from ..models.arm import TwoLinkArm
-    model = getattr(sys, 'model', None)
-    model_at = getattr(sys, 'model_at', None)
-    if not isinstance(model, TwoLinkArm) or model_at is None or \
-            sys.nstates != 4 or sys.ninputs != 4 or sys.noutputs != 4:
-        raise _NotCompilable
-    times = tuple(float(b) for b in (getattr(sys, 'breakpoints', ()) or ()))
-    models = [model_at(-math.inf)] + [model_at(b) for b in times]
-    if any(not isinstance(m, TwoLinkArm) or m.friction_model is not None
-           for m in models):
-        raise _NotCompilable
-    TB = np.array(times if times else [math.inf])
-    PAR = np.array([[m.m1, m.m2, m.a1, m.a2, m.g] for m in models])
-    nb = len(times)
-
-    @njit(cache=False)
-    def out(t, x, u, y):
-        for i in range(4):
-            y[i] = x[i]
-
-    @njit(cache=False)
-    def upd(t, x, u, dx):
-        k = 0
-        while k < nb and TB[k] <= t:          # bisect_right(times, t)
-            k += 1
-        m1, m2, a1, a2, g = PAR[k, 0], PAR[k, 1], PAR[k, 2], PAR[k, 3], \
-            PAR[k, 4]
-        q1, q2, dq1, dq2 = x[0], x[1], x[2], x[3]
-        t1 = u[0] - u[2]
-        t2 = u[1] - u[3]
-        c2, s2 = math.cos(q2), math.sin(q2)
-        c1, c12 = math.cos(q1), math.cos(q1 + q2)
-        h = m2 * a1 * a2
-        M11 = (m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2 * h * c2
-        M12 = m2 * a2 * a2 + h * c2
-        M22 = m2 * a2 * a2
-        N1 = -h * (2 * dq1 * dq2 + dq2 * dq2) * s2 \
-            + (m1 + m2) * g * a1 * c1 + m2 * g * a2 * c12
-        N2 = h * dq1 * dq1 * s2 + m2 * g * a2 * c12
-        b1, b2 = t1 - N1, t2 - N2
-        det = M11 * M22 - M12 * M12
-        dx[0] = dq1
-        dx[1] = dq2
-        dx[2] = (M22 * b1 - M12 * b2) / det
-        dx[3] = (M11 * b2 - M12 * b1) / det
-    return out, upd
-
-
-def _sinusoid_from_closure(fun):
-    # sinusoid_reference without the ``sinusoid`` attribute: read its
-    # trajectory's closure (A, w, p, c); the kernel check guards the guess
-    code = getattr(fun, '__code__', None)
-    if code is None or not fun.__closure__:
-        return None
-    cells = dict(zip(code.co_freevars, fun.__closure__))
-    try:
-        return {'amplitude': cells['A'].cell_contents,
-                'omega': cells['w'].cell_contents,
-                'phase': cells['p'].cell_contents,
-                'offset': cells['c'].cell_contents}
-    except (KeyError, ValueError):
-        return None
-
-
-def _sinusoid_kernels(sys):
-    data = getattr(sys, 'sinusoid', None)
-    if data is None:
-        data = _sinusoid_from_closure(getattr(sys, 'trajectory', None))
-    if not isinstance(data, dict) or sys.ninputs or sys.nstates:
-        raise _NotCompilable
-    A = np.array(data['amplitude'], dtype=float).reshape(-1)
-    w = np.array(data['omega'], dtype=float).reshape(-1)
-    p = np.array(data['phase'], dtype=float).reshape(-1)
-    c = np.array(data['offset'], dtype=float).reshape(-1)
-    n = A.size
-    if sys.noutputs != 3 * n:
-        raise _NotCompilable
-    Aw, mAww = A * w, -A * w * w
-
-    @njit(cache=False)
-    def out(t, x, u, y):
-        for j in range(n):
-            ph = w[j] * t + p[j]
-            s = math.sin(ph)
-            y[j] = A[j] * s + c[j]
-            y[n + j] = Aw[j] * math.cos(ph)
-            y[2 * n + j] = mAww[j] * s
-    return out, None
-
-
-def _error_kernels(sys):
-    L = getattr(sys, 'Lambda', None)
-    if L is None or sys.nstates:
-        raise _NotCompilable
-    L = np.asarray(L, dtype=float)
-    n = L.shape[0]
-    if L.shape != (n, n) or sys.ninputs != 5 * n or sys.noutputs != 8 * n:
-        raise _NotCompilable
-    I, Z = np.eye(n), np.zeros((n, n))
-    # rows: e, de, r, z1, z2, (sin q), (cos q), dq; columns q dq qd dqd ddqd
-    D0 = np.ascontiguousarray(np.block([
-        [-I, Z, I, Z, Z], [Z, -I, Z, I, Z], [-L, -I, L, I, Z],
-        [Z, -L, Z, L, I], [-L, Z, L, I, Z], [Z, Z, Z, Z, Z],
-        [Z, Z, Z, Z, Z], [Z, I, Z, Z, Z]]))
-    ny, nu = D0.shape
-
-    @njit(cache=False)
-    def out(t, x, u, y):
-        for i in range(ny):
-            acc = 0.0
-            for j in range(nu):
-                acc += D0[i, j] * u[j]
-            y[i] = acc
-        for j in range(n):
-            y[5 * n + j] = math.sin(u[j])
-            y[6 * n + j] = math.cos(u[j])
-    return out, None
-
-
-def _torque_kernels(sys):
-    K = getattr(sys, 'Kv', None)
-    if K is None or sys.nstates:
-        raise _NotCompilable
-    K = np.asarray(K, dtype=float)
-    n = K.shape[0]
-    if K.shape != (n, n) or sys.noutputs != n or \
-            sys.ninputs not in (2 * n, 3 * n):
-        raise _NotCompilable
-    parts = [np.eye(n), K] + ([-np.eye(n)] if sys.ninputs == 3 * n else [])
-    D = np.ascontiguousarray(np.hstack(parts))
-    nu = D.shape[1]
-
-    @njit(cache=False)
-    def out(t, x, u, y):
-        for i in range(n):
-            acc = 0.0
-            for j in range(nu):
-                acc += D[i, j] * u[j]
-            y[i] = acc
-    return out, None
-
-
-def _terms_kernel(terms):
-    a, beta, gamma = terms.sigmoid
-    hb, ha = 0.5 * float(beta), 0.5 * float(a)
-    gamma = float(gamma)
-    N, L = terms.ninputs, terms.nterms
-    E = np.ascontiguousarray(terms.exponent_matrix, dtype=np.int64)
-    if terms.is_first_order:
-        gather = np.ascontiguousarray(np.argmax(E, axis=1), dtype=np.int64)
-
-        @njit(cache=False)
-        def sfun(xin, s):
-            for l in range(L):
-                s[l] = ha * (1.0 + math.tanh(hb * xin[gather[l]])) - gamma
-        return sfun
-
-    @njit(cache=False)
-    def sfun(xin, s):
-        phi = np.empty(N)
-        for j in range(N):
-            phi[j] = ha * (1.0 + math.tanh(hb * xin[j])) - gamma
-        for l in range(L):
-            acc = 1.0
-            for j in range(N):
-                e = E[l, j]
-                if e > 0:
-                    acc *= phi[j] ** e
-            s[l] = acc
-    return sfun
-
-
-def _nfn_kernels(sys):
-    from ..blocks.nfn import NFN
-    model = getattr(sys, 'model', None)
-    if not isinstance(model, NFN) or \
-            model.modification not in (None, 'hopping'):
-        raise _NotCompilable
-    n, L, m = model.shape
-    nx = model.nx
-    if sys.ninputs != nx + n or sys.noutputs != n or \
-            sys.nstates != n * L * m:
-        raise _NotCompilable
-    Xf = np.ascontiguousarray(model.centres, dtype=float)
-    Df = np.array(model.Df, dtype=float)
-    XX = (Xf * Xf).sum(axis=1)
-    hop = model.modification == 'hopping'
-    bound = np.array(model.bound if hop else np.zeros(n), dtype=float)
-    kappa = float(model.kappa)
-    sfun = _terms_kernel(model.terms)
-
-    @njit(cache=False)
-    def out(t, w, u, y):
-        s = np.empty(L)
-        sfun(u, s)
-        for i in range(n):
-            f = 0.0
-            for l in range(L):
-                base = (i * L + l) * m
-                p = 0.0
-                for k in range(m):
-                    p += w[base + k] * Xf[i, k]
-                f += p * s[l]
-            y[i] = f
-
-    @njit(cache=False)
-    def upd(t, w, u, dw):
-        s = np.empty(L)
-        sfun(u, s)
-        rn2 = 0.0
-        for i in range(n):
-            rn2 += u[nx + i] * u[nx + i]
-        rn = math.sqrt(rn2)
-        for i in range(n):
-            g = Df[i] * u[nx + i]
-            for l in range(L):
-                base = (i * L + l) * m
-                rs = g * s[l]
-                hopc = 0.0
-                if hop:
-                    p = 0.0
-                    for k in range(m):
-                        p += w[base + k] * Xf[i, k]
-                    dp = XX[i] * Df[i] * u[nx + i] * s[l]
-                    if abs(p) >= bound[i] and ((p > 0.0 and dp > 0.0) or
-                                               (p < 0.0 and dp < 0.0)):
-                        hopc = kappa * rn * p * (Df[i] / XX[i])
-                for k in range(m):
-                    dw[base + k] = rs * Xf[i, k] - hopc * Xf[i, k]
-    return out, upd
-
-
-def _nn_kernels(sys):
-    from ..blocks.nn import OneLayerNN
-    model = getattr(sys, 'model', None)
-    if not isinstance(model, OneLayerNN):
-        raise _NotCompilable
-    n, L, nx = model.n, model.L, model.nx
-    if sys.ninputs != nx + n or sys.noutputs != n or sys.nstates != L * n:
-        raise _NotCompilable
-    F = np.array(model.F, dtype=float)
-    sfun = _terms_kernel(model.terms)
-
-    @njit(cache=False)
-    def out(t, w, u, y):
-        s = np.empty(L)
-        sfun(u, s)
-        for i in range(n):
-            f = 0.0
-            for l in range(L):
-                f += s[l] * w[l * n + i]
-            y[i] = f
-
-    @njit(cache=False)
-    def upd(t, w, u, dw):
-        s = np.empty(L)
-        sfun(u, s)
-        for l in range(L):
-            for i in range(n):
-                dw[l * n + i] = s[l] * (F[i] * u[nx + i])
-    return out, upd
-
-
-def _robust_kernels(sys):
-    kind, K = getattr(sys, 'kind', None), getattr(sys, 'gain', None)
-    if kind not in ('linear', 'sign', 'tanh') or K is None or sys.nstates:
-        raise _NotCompilable
-    K = np.ascontiguousarray(K, dtype=float)
-    n = K.shape[0]
-    if K.shape != (n, n) or sys.ninputs != n or sys.noutputs != n:
-        raise _NotCompilable
-    k = np.diag(K).copy()
-    if kind == 'linear':
-        @njit(cache=False)
-        def out(t, x, u, y):
-            for i in range(n):
-                acc = 0.0
-                for j in range(n):
-                    acc += K[i, j] * u[j]
-                y[i] = -acc
-    elif kind == 'sign':
-        @njit(cache=False)
-        def out(t, x, u, y):
-            for i in range(n):
-                y[i] = -k[i] * np.sign(u[i])
-    else:
-        width = getattr(sys, 'width', None)
-        if width is None:
-            raise _NotCompilable
-        width = float(width)
-
-        @njit(cache=False)
-        def out(t, x, u, y):
-            for i in range(n):
-                y[i] = -k[i] * math.tanh(u[i] / width)
-    return out, None
-
-
-def _ctpd_kernels(sys):
-    from ..models.arm import TwoLinkArm
-    model = getattr(sys, 'model', None)
-    Kp, Kv = getattr(sys, 'Kp', None), getattr(sys, 'Kv', None)
-    if not isinstance(model, TwoLinkArm) or model.friction_model is not None \
-            or Kp is None or Kv is None or sys.nstates or \
-            sys.ninputs != 10 or sys.noutputs != 2:
-        raise _NotCompilable
-    Kp = np.ascontiguousarray(Kp, dtype=float)
-    Kv = np.ascontiguousarray(Kv, dtype=float)
-    m1, m2, a1, a2, g = model.m1, model.m2, model.a1, model.a2, model.g
-
-    @njit(cache=False)
-    def out(t, x, u, y):
-        q1, q2, dq1, dq2 = u[0], u[1], u[2], u[3]
-        e1, e2 = u[4] - q1, u[5] - q2
-        de1, de2 = u[6] - dq1, u[7] - dq2
-        acc1 = u[8] + (Kv[0, 0] * de1 + Kv[0, 1] * de2) \
-            + (Kp[0, 0] * e1 + Kp[0, 1] * e2)
-        acc2 = u[9] + (Kv[1, 0] * de1 + Kv[1, 1] * de2) \
-            + (Kp[1, 0] * e1 + Kp[1, 1] * e2)
-        c2, s2 = math.cos(q2), math.sin(q2)
-        c1, c12 = math.cos(q1), math.cos(q1 + q2)
-        h = m2 * a1 * a2
-        M11 = (m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2 * h * c2
-        M12 = m2 * a2 * a2 + h * c2
-        M22 = m2 * a2 * a2
-        N1 = -h * (2 * dq1 * dq2 + dq2 * dq2) * s2 \
-            + (m1 + m2) * g * a1 * c1 + m2 * g * a2 * c12
-        N2 = h * dq1 * dq1 * s2 + m2 * g * a2 * c12
-        y[0] = M11 * acc1 + M12 * acc2 + N1
-        y[1] = M12 * acc1 + M22 * acc2 + N2
-    return out, None
-
-
-def _signal_atoms(sig, n, t_on=-math.inf, t_off=math.inf):
-    """Flatten a disturbance Signal into windowed sinusoids (constants have
-    amplitude 0): rows (t_on, t_off, amplitude[n], omega[n], phase[n],
-    offset[n])."""
-    from ..blocks.disturbances import Constant, Sinusoid, Window, SignalSum
-    b = lambda v: np.broadcast_to(np.asarray(v, dtype=float), (n,))  # noqa
-    if isinstance(sig, Constant):
-        return [(t_on, t_off, b(0.0), b(0.0), b(0.0), b(sig.value))]
-    if isinstance(sig, Sinusoid):
-        return [(t_on, t_off, b(sig.amplitude), b(sig.omega), b(sig.phase),
-                 b(sig.offset))]
-    if isinstance(sig, Window):
-        return _signal_atoms(sig.inner, n, max(t_on, sig.t_on),
-                             min(t_off, sig.t_off))
-    if isinstance(sig, SignalSum):
-        return [a for term in sig.terms
-                for a in _signal_atoms(term, n, t_on, t_off)]
-    raise _NotCompilable
-
-
-def _disturbance_kernels(sys):
-    sig = getattr(sys, 'signal', None)
-    if sig is None or sys.ninputs or sys.nstates:
-        raise _NotCompilable
-    n = sys.noutputs
-    atoms = _signal_atoms(sig, n)
-    na = len(atoms)
-    TW = np.array([[a[0], a[1]] for a in atoms] or np.zeros((0, 2)))
-    PAR = np.array([np.stack(a[2:]) for a in atoms] or np.zeros((0, 4, n)))
-
-    @njit(cache=False)
-    def out(t, x, u, y):
-        for i in range(n):
-            y[i] = 0.0
-        for a in range(na):
-            if TW[a, 0] <= t < TW[a, 1]:
-                for i in range(n):
-                    y[i] += PAR[a, 0, i] * math.sin(PAR[a, 1, i] * t
-                                                    + PAR[a, 2, i]) \
-                        + PAR[a, 3, i]
-    return out, None
-
-
-def _block_kernels(sys):
-    from control.statesp import StateSpace
-    if isinstance(sys, StateSpace) and _graph._standard_fcn_block(sys):
-        return _statespace_kernels(sys)
-    for maker in (_plant_kernels, _nfn_kernels, _nn_kernels,
-                  _sinusoid_kernels, _error_kernels, _ctpd_kernels,
-                  _torque_kernels, _robust_kernels, _disturbance_kernels):
+def _cyrk():
+    """CyRK's ctypes C API (``CyRK.nb.numba_solver``), or None."""
+    if not _CYRK:
         try:
-            return maker(sys)
-        except _NotCompilable:
-            continue
-    raise _NotCompilable(f"block {sys.name!r} is not a bundled block kind")
-
-
-def _check_kernels(leaf, out, upd, rng):
-    """Compare the kernels with the block's own functions."""
-    sys = leaf.sys
-    params = getattr(sys, '_current_params', {})
-    for trial in range(4):
-        scale = 1.0 if trial < 2 else 300.0       # large weights: hop branch
-        x = rng.normal(size=leaf.nx) * scale
-        u = rng.normal(size=leaf.ni)
-        t = float(rng.uniform(0.0, 40.0))
-        if out is not None and leaf.no:
-            ref = np.asarray(sys._out(t, x, u), dtype=float).reshape(-1)
-            y = np.empty(leaf.no)
-            out(t, x, u, y)
-            if not np.allclose(y, ref, rtol=1e-11, atol=1e-11 *
-                               max(1.0, np.abs(ref).max(initial=0))):
-                return False
-        if upd is not None and leaf.nx:
-            ref = np.asarray(sys.updfcn(t, x, u, params),
-                             dtype=float).reshape(-1)
-            dx = np.empty(leaf.nx)
-            upd(t, x, u, dx)
-            if not np.allclose(dx, ref, rtol=1e-11, atol=1e-11 *
-                               max(1.0, np.abs(ref).max(initial=0))):
-                return False
-    return True
-
-
-# ---------------------------------------------------------------------------
-# Loop-level code generation
-# ---------------------------------------------------------------------------
-
-def _gather_lines(G, ZERO, dest, rows):
-    """Scalar statements ws[dest + j] = sum_k G[row_j, k] ws[k]."""
-    lines = []
-    for j, row in enumerate(rows):
-        cols = np.flatnonzero(G[row])
-        terms = []
-        for k in cols:
-            if k == ZERO:
-                continue
-            g = float(G[row, k])
-            terms.append(f'ws[{k}]' if g == 1.0 else f'({g!r}) * ws[{k}]')
-        lines.append(f'ws[{dest + j}] = ' + (' + '.join(terms) or '0.0'))
-    return lines
-
-
-def _program(fast):
-    g, cg = fast._graph, fast._cg
-    NY, NU = g.NY, g.NU
-    ZERO = NY + NU
-    G = cg.G
-    # workspace: sig (NY + NU + 1) then one input buffer per leaf
-    ub, off = {}, NY + NU + 1
-    for leaf in g.leaves:
-        ub[leaf.index] = off
-        off += leaf.ni
-    return g, G, ZERO, ub, off
-
-
-def _codegen(fast, kernels):
-    g, G, ZERO, ub, nws = _program(fast)
-    NY, NU = g.NY, g.NU
-    ns = {'np': np, 'math': math}
-
-    def xs(leaf):
-        return f'x[{leaf.xs}:{leaf.xs + leaf.nx}]'
-
-    def us(leaf):
-        return f'ws[{ub[leaf.index]}:{ub[leaf.index] + leaf.ni}]'
-
-    def body(steps, updates):
-        lines = []
-        if NU:
-            lines.append(f'ws[{NY}:{NY + NU}] = u')
-        for b, gather in steps:
-            leaf = g.leaves[b]
-            rows = range(leaf.ui, leaf.ui + leaf.ni)
-            lines += _gather_lines(G, ZERO, ub[b], rows)
-            ns[f'OUT{b}'] = kernels[b][0]
-            lines.append(f'OUT{b}(t, {xs(leaf)}, {us(leaf)}, '
-                         f'ws[{leaf.yo}:{leaf.yo + leaf.no}])')
-        for b in updates or ():
-            leaf = g.leaves[b]
-            rows = range(leaf.ui, leaf.ui + leaf.ni)
-            lines += _gather_lines(G, ZERO, ub[b], rows)
-            ns[f'UPD{b}'] = kernels[b][1]
-            lines.append(f'UPD{b}(t, {xs(leaf)}, {us(leaf)}, '
-                         f'xd[{leaf.xs}:{leaf.xs + leaf.nx}])')
-        return lines
-
-    rhs_steps, updates, out_steps = fast._steps
-    Cyd = fast._cg.Cyd
-    out_lines = body(out_steps, None)
-    for i in range(Cyd.shape[0]):
-        terms = []
-        for k in np.flatnonzero(Cyd[i]):
-            gk = float(Cyd[i, k])
-            terms.append(f'ws[{k}]' if gk == 1.0 else f'({gk!r}) * ws[{k}]')
-        out_lines.append(f'y[{i}] = ' + (' + '.join(terms) or '0.0'))
-    src = ('def rhs(t, x, u, ws, xd):\n    '
-           + '\n    '.join(body(rhs_steps, updates) + ['return None'])
-           + '\n\ndef out(t, x, u, ws, y):\n    '
-           + '\n    '.join(out_lines + ['return None']) + '\n')
-    exec(compile(src, '<nfblocks.engine.compiled>', 'exec'), ns)
-    return njit(ns['rhs']), njit(ns['out']), nws, src
-
-
-# ---------------------------------------------------------------------------
-# Compiled RK45 (a copy of scipy.integrate.RK45 and solve_ivp's t_eval loop)
-# ---------------------------------------------------------------------------
-
-def _make_rk45(rhs):
-    from scipy.integrate._ivp.rk import RK45
-    A = np.ascontiguousarray(RK45.A, dtype=float)
-    B = np.ascontiguousarray(RK45.B, dtype=float)
-    C = np.ascontiguousarray(RK45.C, dtype=float)
-    E = np.ascontiguousarray(RK45.E, dtype=float)
-    P = np.ascontiguousarray(RK45.P, dtype=float)
-    n_stages = int(RK45.n_stages)
-    order = int(RK45.error_estimator_order)
-    SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
-    err_exp = -1.0 / (order + 1)
-    npow = P.shape[1]
-
-    @njit(cache=False)
-    def rmsnorm(v):
-        return math.sqrt(np.dot(v, v)) / v.size ** 0.5
-
-    @njit(cache=False)
-    def integrate(t0, tf, y0, u, ws, t_eval, rtol, atol, max_step, tcap):
-        # tcap: the rhs sees min(t, tcap), the left limit at a breakpoint
-        n = y0.size
-        nfev = 0
-        nt = t_eval.size
-        Y = np.empty((n, nt))
-        K = np.empty((n_stages + 1, n))
-        y = y0.copy()
-        f = np.empty(n)
-        rhs(min(t0, tcap), y, u, ws, f)
-        nfev += 1
-        # select_initial_step
-        interval = abs(tf - t0)
-        if interval == 0.0:
-            h_abs = 0.0
+            from CyRK.nb import numba_solver
+            from CyRK.cy.pyhelpers import find_ode_method_int
+            from CyRK.cy.common import MAX_SIZE
+        except ImportError:                # pragma: no cover - no CyRK
+            _CYRK.append(None)
         else:
-            scale = atol + np.abs(y) * rtol
-            d0 = rmsnorm(y / scale)
-            d1 = rmsnorm(f / scale)
-            if d0 < 1e-5 or d1 < 1e-5:
-                h0 = 1e-6
-            else:
-                h0 = 0.01 * d0 / d1
-            h0 = min(h0, interval)
-            y1 = y + h0 * f
-            f1 = np.empty(n)
-            rhs(min(t0 + h0, tcap), y1, u, ws, f1)
-            nfev += 1
-            d2 = rmsnorm((f1 - f) / scale) / h0
-            if d1 <= 1e-15 and d2 <= 1e-15:
-                h1 = max(1e-6, h0 * 1e-3)
-            else:
-                h1 = (0.01 / max(d1, d2)) ** (1.0 / (order + 1))
-            h_abs = min(100 * h0, h1, interval, max_step)
-        t = t0
-        ie = 0
-        status = 1                      # 1 running, 0 finished, -1 failed
-        ytmp = np.empty(n)
-        y_new = np.empty(n)
-        Q = np.empty((n, npow))
-        if n == 0 or t == tf:
-            status = 0
-        while status == 1:
-            min_step = 10 * abs(np.nextafter(t, np.inf) - t)
-            if h_abs > max_step:
-                h_abs = max_step
-            elif h_abs < min_step:
-                h_abs = min_step
-            accepted = False
-            rejected = False
-            while not accepted:
-                if h_abs < min_step:
-                    status = -1
-                    break
-                h = h_abs
-                t_new = t + h
-                if t_new - tf > 0:
-                    t_new = tf
-                h = t_new - t
-                h_abs = abs(h)
-                # rk_step
-                K[0] = f
-                for s in range(1, n_stages):
-                    for j in range(n):
-                        acc = 0.0
-                        for i in range(s):
-                            acc += K[i, j] * A[s, i]
-                        ytmp[j] = y[j] + acc * h
-                    rhs(min(t + C[s] * h, tcap), ytmp, u, ws, K[s])
-                    nfev += 1
-                for j in range(n):
-                    acc = 0.0
-                    for i in range(n_stages):
-                        acc += K[i, j] * B[i]
-                    y_new[j] = y[j] + h * acc
-                rhs(min(t + h, tcap), y_new, u, ws, K[n_stages])
-                nfev += 1
-                err2 = 0.0
-                for j in range(n):
-                    acc = 0.0
-                    for i in range(n_stages + 1):
-                        acc += K[i, j] * E[i]
-                    sc = atol[j] + max(abs(y[j]), abs(y_new[j])) * rtol
-                    v = acc * h / sc
-                    err2 += v * v
-                error_norm = math.sqrt(err2) / n ** 0.5
-                if error_norm < 1:
-                    if error_norm == 0:
-                        factor = MAX_FACTOR
-                    else:
-                        factor = min(MAX_FACTOR,
-                                     SAFETY * error_norm ** err_exp)
-                    if rejected:
-                        factor = min(1.0, factor)
-                    h_abs *= factor
-                    accepted = True
-                else:
-                    h_abs *= max(MIN_FACTOR, SAFETY * error_norm ** err_exp)
-                    rejected = True
-            if status == -1:
-                break
-            t_old = t
-            # t_eval points in (t_old, t_new] (searchsorted side='right')
-            ie_new = ie
-            while ie_new < nt and t_eval[ie_new] <= t_new:
-                ie_new += 1
-            if ie_new > ie:
-                for j in range(n):
-                    for c in range(npow):
-                        acc = 0.0
-                        for i in range(n_stages + 1):
-                            acc += K[i, j] * P[i, c]
-                        Q[j, c] = acc
-                hh = t_new - t_old
-                for q in range(ie, ie_new):
-                    xx = (t_eval[q] - t_old) / hh
-                    for j in range(n):
-                        acc = 0.0
-                        pw = 1.0
-                        for c in range(npow):
-                            pw *= xx
-                            acc += Q[j, c] * pw
-                        Y[j, q] = hh * acc + y[j]
-                ie = ie_new
-            t = t_new
-            for j in range(n):
-                y[j] = y_new[j]
-            f[:] = K[n_stages]
-            if t - tf >= 0:
-                status = 0
-        return Y[:, :ie], nfev, status, y
-    return integrate
+            _CYRK.append((numba_solver, find_ode_method_int, float(MAX_SIZE)))
+    return _CYRK[0]
+
+
+def cache_dir():
+    """The folder of the generated modules: ``compiled/`` in the nfblocks
+    cache (``$NFBLOCKS_CACHE_DIR``, else ``$XDG_CACHE_HOME/nfblocks``, else
+    ``~/.cache/nfblocks``)."""
+    from .._cache import cache_root
+    return str(cache_root() / 'compiled')
 
 
 # ---------------------------------------------------------------------------
-# CompiledLoop
+# Helpers of the generated modules
+# ---------------------------------------------------------------------------
+
+def _const_array(hexdata, dtype, shape):
+    """A constant array from its bytes (used by the generated modules)."""
+    return np.frombuffer(bytes.fromhex(hexdata), dtype=dtype).reshape(
+        shape).copy()
+
+
+def _resolve(module, qualname):
+    """``module.qualname`` (used by the generated modules)."""
+    obj = importlib.import_module(module)
+    for part in qualname.split('.'):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _importable(fn):
+    """Why ``fn`` cannot be imported by name in another process, or ''."""
+    mod = getattr(fn, '__module__', None)
+    qual = getattr(fn, '__qualname__', None)
+    if not mod or not qual:
+        return f"{fn!r} has no module or qualified name"
+    if '<' in qual:
+        return f"{mod}.{qual} is a closure or lambda"
+    if mod == '__main__':
+        return f"{qual} is defined in __main__"
+    try:
+        if _resolve(mod, qual) is not fn:
+            return f"{mod}.{qual} does not name it"
+    except (ImportError, AttributeError):
+        return f"{mod}.{qual} is not importable"
+    return ''
+
+
+def _file_bytes(path):
+    try:
+        with open(path, 'rb') as fh:
+            return fh.read()
+    except (TypeError, OSError):
+        return b''
+
+
+def _source_files(fns):
+    """``{path: bytes}`` of the files of the kernels ``fns`` and of the
+    functions and modules of the same top-level packages they reference
+    (followed recursively): what the compiled code was made from, since
+    numba's cache does not check callees in other files."""
+    files, seen = {}, set()
+    stack = list(fns)
+    tops = {getattr(fn, '__module__', '') .split('.')[0] for fn in fns}
+    tops.add('nfblocks')
+
+    def ours(obj):
+        mod = getattr(obj, '__module__', None) or getattr(obj, '__name__', '')
+        return isinstance(mod, str) and mod.split('.')[0] in tops
+
+    while stack:
+        obj = stack.pop()
+        obj = getattr(obj, 'py_func', obj)          # a numba dispatcher
+        if id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        try:
+            path = inspect.getsourcefile(obj)
+        except TypeError:
+            path = None
+        if path and path not in files:
+            files[path] = _file_bytes(path)
+        if inspect.isfunction(obj):
+            glb = obj.__globals__
+            for name in obj.__code__.co_names:
+                ref = getattr(glb.get(name), 'py_func', glb.get(name))
+                if (inspect.isfunction(ref) or inspect.ismodule(ref)) \
+                        and ours(ref):
+                    stack.append(ref)
+        elif inspect.ismodule(obj):
+            for ref in vars(obj).values():
+                ref = getattr(ref, 'py_func', ref)
+                if inspect.isfunction(ref) and ours(ref) and \
+                        getattr(ref, '__module__', '') == obj.__name__:
+                    stack.append(ref)
+    return files
+
+
+# ---------------------------------------------------------------------------
+# Leaves
+# ---------------------------------------------------------------------------
+
+class _Spec:
+    """What the code generator needs of one leaf."""
+
+    __slots__ = ('leaf', 'fields', 'params', 'consts', 'update', 'output',
+                 'stateout', 'offsets', 'ss')
+
+    def __init__(self, leaf, fields, params, consts, update, output,
+                 stateout):
+        self.leaf, self.fields = leaf, tuple(fields)
+        self.params = params          # [(name, shape)] in field order
+        self.consts = consts          # {name: value}
+        self.update, self.output = update, output   # python functions
+        self.stateout = stateout
+        self.offsets = []             # [(name, offset, shape)]
+        self.ss = None                # (A, B, C, D) of a StateSpace leaf
+
+
+def _spec(leaf):
+    sys_ = leaf.sys
+    if isinstance(sys_, Block):
+        jit = sys_._jitted()
+        if not jit.compiled:
+            raise NotCompilable(f"block {leaf.name!r} cannot be compiled: "
+                                f"{jit.reason}")
+        upd, out = sys_.kernels
+        specs = sys_.param_specs
+        params = [(k, np.shape(s.default)) for k, s in specs.items()]
+        return _Spec(leaf, sys_._fields, params, sys_.constants, upd, out,
+                     out is None)
+    if isinstance(sys_, StateSpace):
+        if not sys_.isctime():
+            raise NotCompilable(f"block {leaf.name!r} is a discrete-time "
+                                f"StateSpace")
+        sp = _Spec(leaf, (), [], {}, None, None, False)
+        sp.ss = tuple(np.array(getattr(sys_, k), dtype=float).reshape(shape)
+                      for k, shape in (('A', (leaf.nx, leaf.nx)),
+                                       ('B', (leaf.nx, leaf.ni)),
+                                       ('C', (leaf.no, leaf.nx)),
+                                       ('D', (leaf.no, leaf.ni))))
+        return sp
+    raise NotCompilable(
+        f"block {leaf.name!r} ({type(sys_).__name__}) is neither an "
+        f"nfblocks.Block nor a control.StateSpace; the compiled backend "
+        f"only runs declared Block kernels")
+
+
+def _leaf_params(sys_, params, out):
+    """Each leaf's merged params dict, as python-control merges them
+    (``InterconnectedSystem._update_params``), in flattening order."""
+    base = getattr(sys_, '_base_params', None)      # a scheduled wrapper
+    if base:
+        merged = dict(base)
+        merged.update(params or {})
+        params = merged
+    sys_ = _graph.unwrap(sys_)
+    if _graph._expandable(sys_):
+        for sub in sys_.syslist:
+            local = dict(sub.params)
+            local.update(sys_.params)
+            if params:
+                local.update(params)
+            _leaf_params(sub, local, out)
+        return out
+    local = dict(sys_.params)
+    if params:
+        local.update(params)
+    out.append((sys_, local))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Code generation
+# ---------------------------------------------------------------------------
+
+def _literal(value, where):
+    """Source of a constant number (or None, str, tuple of those)."""
+    if isinstance(value, np.generic):
+        value = value.item()
+    if value is None or isinstance(value, (bool, str)):
+        return repr(value)
+    if isinstance(value, int):
+        return repr(value)
+    if isinstance(value, float):
+        if math.isfinite(value):
+            return repr(value)
+        return f"float({repr(value)!r})"
+    if isinstance(value, tuple):
+        inner = ', '.join(_literal(v, where) for v in value)
+        return f"({inner},)" if value else '()'
+    raise NotCompilable(f"{where} is a {type(value).__name__}, which the "
+                        f"compiled backend cannot bake into code")
+
+
+def _term(gain, ref):
+    if gain == 1.0:
+        return ref
+    if gain == -1.0:
+        return f"-{ref}"
+    return f"{float(gain)!r} * {ref}"
+
+
+def _sum_expr(row, NY, xrow=None, xs=0):
+    """Literal expression of ``xrow . x[xs:] + row . [Y, u]`` (W holds
+    Y)."""
+    terms = []
+    if xrow is not None:
+        for j in np.flatnonzero(xrow):
+            terms.append(_term(xrow[j], f"x[{xs + j}]"))
+    for j in np.flatnonzero(row):
+        ref = f"W[{j}]" if j < NY else f"u[{j - NY}]"
+        terms.append(_term(row[j], ref))
+    if not terms:
+        return '0.0'
+    expr = terms[0]
+    for t in terms[1:]:
+        expr += f" - {t[1:]}" if t.startswith('-') else f" + {t}"
+    return expr
+
+
+class _Layout:
+    """Offsets of the ``args`` vector."""
+
+    def __init__(self, graph, specs):
+        off = _HEADER
+        for sp in specs:
+            sp.offsets = []
+            for name, shape in sp.params:
+                size = int(np.prod(shape)) if shape else 1
+                sp.offsets.append((name, off, shape))
+                off += size
+        self.params_end = off
+        self.W = off
+        off += graph.NY
+        self.L = off
+        off += graph.NUL
+        self.Z = off
+        off += max([lf.ni for lf in graph.leaves] + [0])
+        self.U = off
+        off += graph.NU
+        self.G = off                         # grid starts here
+        self.NU = graph.NU
+
+    def size(self, nt):
+        return self.G + nt * (1 + self.NU)
+
+
+class _Codegen:
+    """Generates the module source for one loop."""
+
+    def __init__(self, graph, specs, rhs_steps, updates, out_steps, layout):
+        self.g, self.specs, self.lay = graph, specs, layout
+        self.rhs_steps, self.updates = rhs_steps, updates
+        self.out_steps = out_steps
+        G = np.zeros((graph.NUL, graph.NY + graph.NU))
+        G[:, :graph.NY] = graph.flat.A
+        G[:, graph.NY:] = graph.flat.B
+        self.G = G
+        self.tuple_names = {}            # fields -> class name
+        self.kernels = {}                # global name -> python function
+
+    # -- pieces -----------------------------------------------------------
+    def tuple_class(self, fields):
+        name = self.tuple_names.get(fields)
+        if name is None:
+            name = f"BP{len(self.tuple_names)}"
+            self.tuple_names[fields] = name
+        return name
+
+    def kernel(self, b, kind, fn):
+        name = f"K{b}_{kind}"
+        self.kernels[name] = fn
+        return name
+
+    def ptuple(self, sp):
+        """Expression building leaf ``sp``'s named tuple from ``a``."""
+        b = sp.leaf.index
+        vals = []
+        for name, off, shape in sp.offsets:
+            if not shape:
+                vals.append(f"a[{off}]")
+            else:
+                size = int(np.prod(shape))
+                v = f"a[{off}:{off + size}]"
+                if len(shape) > 1:
+                    v += f".reshape({tuple(int(s) for s in shape)!r})"
+                vals.append(v)
+        for name in sp.consts:
+            vals.append(f"C{b}_{name}")
+        cls = self.tuple_class(sp.fields)
+        return f"{cls}({', '.join(vals)}{',' if len(vals) == 1 else ''})"
+
+    def gather(self, leaf, lines):
+        """Input expression of ``leaf`` (lines appended when it gathers
+        into the input workspace)."""
+        if leaf.ni == 0:
+            return 'Z[0:0]'
+        NY = self.g.NY
+        rows = self.G[leaf.ui:leaf.ui + leaf.ni]
+        nnz = (rows != 0).sum(axis=1)
+        if (nnz == 1).all():
+            idx = np.array([np.flatnonzero(r)[0] for r in rows])
+            gain = rows[np.arange(leaf.ni), idx]
+            if (gain == 1.0).all() and (np.diff(idx) == 1).all():
+                lo, hi = int(idx[0]), int(idx[-1]) + 1
+                if hi <= NY and (hi <= leaf.yo or lo >= leaf.yo + leaf.no):
+                    return f"W[{lo}:{hi}]"
+                if lo >= NY:
+                    return f"u[{lo - NY}:{hi - NY}]"
+        for i in range(leaf.ni):
+            lines.append(f"L[{leaf.ui + i}] = {_sum_expr(rows[i], NY)}")
+        return f"L[{leaf.ui}:{leaf.ui + leaf.ni}]"
+
+    def srcs_valid(self, leaf, valid):
+        rows = self.G[leaf.ui:leaf.ui + leaf.ni, :self.g.NY]
+        return bool(valid[(rows != 0).any(axis=0)].all())
+
+    def body(self, steps, updates, lines, dy='dy'):
+        """Output steps then updates (the scheduled backend's semantics:
+        each step evaluates one leaf's outputs; a leaf whose inputs were
+        final at its last output step reuses them for its update)."""
+        g = self.g
+        specs = self.specs
+        used = sorted({b for b, _ in steps} | set(updates or ()))
+        for b in used:
+            if specs[b].ss is not None:
+                continue
+            lines.append(f"p{b} = {self.ptuple(specs[b])}")
+        valid = np.zeros(g.NY, dtype=bool)
+        dep_i = g.dep.astype(np.int64)
+        uexpr_final = {}
+        for b, gather in steps:
+            leaf, sp = g.leaves[b], specs[b]
+            xs = f"x[{leaf.xs}:{leaf.xs + leaf.nx}]"
+            ys = f"W[{leaf.yo}:{leaf.yo + leaf.no}]"
+            if sp.ss is not None:
+                # y = C x + D U, U = G [Y, u]: one literal sum per output
+                Cm, Dm = sp.ss[2], sp.ss[3]
+                DG = Dm @ self.G[leaf.ui:leaf.ui + leaf.ni] if leaf.ni \
+                    else np.zeros((leaf.no, self.G.shape[1]))
+                for i in range(leaf.no):
+                    lines.append(f"W[{leaf.yo + i}] = "
+                                 f"{_sum_expr(DG[i], g.NY, Cm[i], leaf.xs)}")
+            elif sp.stateout:
+                lines.append(f"{ys} = x[{leaf.xs}:{leaf.xs + leaf.no}]")
+            elif sp.output is not None:
+                if gather:
+                    final = self.srcs_valid(leaf, valid)
+                    uexpr = self.gather(leaf, lines)
+                    if final:
+                        uexpr_final[b] = uexpr
+                    else:
+                        uexpr_final.pop(b, None)
+                else:
+                    uexpr = f"Z[0:{leaf.ni}]"
+                k = self.kernel(b, 'out', sp.output)
+                lines.append(f"{k}(t, {xs}, {uexpr}, p{b}, {ys})")
+            blocked = (dep_i @ (~valid).astype(np.int64)) > 0
+            sl = slice(leaf.yo, leaf.yo + leaf.no)
+            valid[sl] |= ~blocked[sl]
+        for b in updates or ():
+            leaf, sp = g.leaves[b], specs[b]
+            if sp.ss is not None:
+                Am, Bm = sp.ss[0], sp.ss[1]
+                BG = Bm @ self.G[leaf.ui:leaf.ui + leaf.ni] if leaf.ni \
+                    else np.zeros((leaf.nx, self.G.shape[1]))
+                for i in range(leaf.nx):
+                    lines.append(f"{dy}[{leaf.xs + i}] = "
+                                 f"{_sum_expr(BG[i], g.NY, Am[i], leaf.xs)}")
+                continue
+            xs = f"x[{leaf.xs}:{leaf.xs + leaf.nx}]"
+            uexpr = uexpr_final.get(b)
+            if uexpr is None:
+                uexpr = self.gather(leaf, lines)
+            k = self.kernel(b, 'upd', sp.update)
+            lines.append(f"{k}(t, {xs}, {uexpr}, p{b}, "
+                         f"{dy}[{leaf.xs}:{leaf.xs + leaf.nx}])")
+
+    # -- module -------------------------------------------------------------
+    def source(self, kernel_lines_marker='#@KERNELS'):
+        g, lay = self.g, self.lay
+        NX, NU = g.NX, g.NU
+        ws = [f"W = a[{lay.W}:{lay.W + g.NY}]",
+              f"L = a[{lay.L}:{lay.L + g.NUL}]",
+              f"Z = a[{lay.Z}:{lay.U}]"]
+        rhs = list(ws)
+        self.body(self.rhs_steps, self.updates, rhs)
+        out = list(ws)
+        self.body(self.out_steps, None, out)
+        Cyd = np.hstack([g.flat.Cy, g.flat.Dy])
+        for i in range(Cyd.shape[0]):
+            out.append(f"y[{i}] = {_sum_expr(Cyd[i], g.NY)}")
+
+        consts = []
+        for sp in self.specs:
+            b = sp.leaf.index
+            for name, value in sp.consts.items():
+                where = f"constant {name!r} of block {sp.leaf.name!r}"
+                if isinstance(value, np.ndarray) and value.ndim > 0:
+                    if value.dtype.kind not in 'biuf':
+                        raise NotCompilable(
+                            f"{where} is an array of dtype {value.dtype}")
+                    arr = np.ascontiguousarray(value)
+                    dt = arr.dtype.newbyteorder('<').str
+                    arr = arr.astype(dt)
+                    consts.append(
+                        f"C{b}_{name} = _const_array({arr.tobytes().hex()!r}"
+                        f", {dt!r}, {tuple(arr.shape)!r})")
+                else:
+                    if isinstance(value, np.ndarray):
+                        value = value.item()
+                    consts.append(f"C{b}_{name} = {_literal(value, where)}")
+        tuples = [f"{name} = _namedtuple('BlockParams', {list(fields)!r})"
+                  for fields, name in self.tuple_names.items()]
+
+        ind = '\n    '
+        interp = []
+        if NU:
+            interp = [
+                "",
+                "@_njit",
+                "def interp(t, a, u):",
+                f"    nt = int(a[{_NT}])",
+                f"    if nt == 1:",
+                f"        for i in range({NU}):",
+                f"            u[i] = a[{lay.G + 1} + i]",
+                f"        return",
+                f"    g = a[{lay.G}:{lay.G} + nt]",
+                "    lo, hi = 0, nt",
+                "    while lo < hi:",
+                "        mid = (lo + hi) // 2",
+                "        if g[mid] < t:",
+                "            lo = mid + 1",
+                "        else:",
+                "            hi = mid",
+                "    idx = min(max(lo, 1), nt - 1)",
+                "    w = (t - g[idx - 1]) / (g[idx] - g[idx - 1])",
+                f"    for i in range({NU}):",
+                f"        k = {lay.G} + nt * (1 + i) + idx",
+                "        u[i] = a[k - 1] * (1 - w) + a[k] * w",
+            ]
+        call_interp = "interp(t, a, u)" if NU else "pass"
+        src = [
+            '"""Generated by nfblocks.engine.compiled (do not edit)."""',
+            "import numba as _numba",
+            "from numba import carray as _carray",
+            "from collections import namedtuple as _namedtuple",
+            "from math import nan as _nan",
+            "from nfblocks.blocks._block import _njit as _kjit",
+            "from nfblocks.engine.compiled import (_const_array, _resolve,"
+            " _cfunc_sig, _njit_opts)",
+            "",
+            "_njit = _numba.njit(**_njit_opts)",
+            "",
+            kernel_lines_marker,
+            "",
+            *tuples,
+            *consts,
+            *interp,
+            "",
+            "",
+            "@_njit",
+            "def rhs_impl(dy, t, x, a, u):",
+            "    " + ind.join(rhs + ['return']),
+            "",
+            "",
+            "@_njit",
+            "def out_impl(t, x, u, a, y):",
+            "    " + ind.join(out + ['return']),
+            "",
+            "",
+            "@_numba.cfunc(_cfunc_sig, **_njit_opts)",
+            "def rhs(dy_p, t, y_p, a_p):",
+            f"    a = _carray(a_p, ({lay.G} + int(a_p[{_NT}]) * {1 + NU},))",
+            f"    a[{_NFEV}] += 1.0",
+            f"    if t > a[{_TCAP}]:",
+            f"        t = a[{_TCAP}]",
+            f"    u = a[{lay.U}:{lay.U + NU}]",
+            f"    dy = _carray(dy_p, ({NX},))",
+            "    try:",
+            f"        {call_interp}",
+            f"        rhs_impl(dy, t, _carray(y_p, ({NX},)), a, u)",
+            "    except Exception:",
+            "        # a kernel raised: flag it (the backend reports a",
+            "        # failure) and make the step unusable",
+            f"        if a[{_ERR}] == 0.0:",
+            f"            a[{_ERR}] = 1.0",
+            f"            a[{_ERRT}] = t",
+            f"        for i in range({NX}):",
+            "            dy[i] = _nan",
+            "",
+            "",
+            "@_njit",
+            "def out(t, x, a, y):",
+            f"    u = a[{lay.U}:{lay.U + NU}]",
+            f"    {call_interp}",
+            "    out_impl(t, x, u, a, y)",
+            "",
+            "",
+            "@_njit",
+            "def outputs_all(times, XT, UT, a, YT):",
+            "    for k in range(times.size):",
+            "        out_impl(times[k], XT[k], UT[k], a, YT[k])",
+            "",
+        ]
+        return '\n'.join(src)
+
+
+# options the generated modules read (set per compile, under the lock)
+_cfunc_sig = None
+_njit_opts = {}
+_LOCK = threading.RLock()
+_MODULES = {}
+
+
+def _sig():
+    f8p = numba.types.CPointer(numba.types.float64)
+    return numba.types.void(f8p, numba.types.float64, f8p, f8p)
+
+
+# ---------------------------------------------------------------------------
+# compile_loop
 # ---------------------------------------------------------------------------
 
 class CompiledLoop:
-    """A loop of bundled blocks compiled with numba (see the module doc).
+    """A loop compiled to one generated module.
 
     Attributes
     ----------
     system : InterconnectedSystem
         The loop.
+    graph : nfblocks.engine.graph.Graph
+    module : module
+        The generated module (``rhs`` cfunc, ``rhs_impl``, ``out_impl``,
+        ``out``, ``outputs_all``).
     source : str
-        The generated loop code (before numba compiles it).
+        Its source.
+    path : str or None
+        Its file in the cache folder (None when compiled in memory).
+    cache : str
+        ``'disk (warm)'`` (the module and numba's cache existed),
+        ``'disk (new)'`` or ``'memory: <why>'``.
+    schedule : list of (str, str)
+        ``(leaf name, 'output' | 'update')`` in the order ``rhs`` runs them.
+    nstates, ninputs, noutputs : int
     """
 
-    def __init__(self, system, fast, rhs, out, nws, source):
-        self.system, self._fast = system, fast
-        self._rhs, self._out, self._nws = rhs, out, nws
-        self.source = source
-        self._integrate = _make_rk45(rhs)
+    def __init__(self, system, graph, specs, layout, module, source, path,
+                 cache, schedule):
+        self.system, self.graph, self._specs = system, graph, specs
+        self._layout = layout
+        self.module, self.source, self.path = module, source, path
+        self.cache, self.schedule = cache, schedule
+        self.nstates, self.ninputs = graph.NX, graph.NU
+        self.noutputs = graph.flat.Cy.shape[0]
+        self.rhs_address = module.rhs.address
 
-    def rhs(self, t, x, u=None):
-        """State derivative; equals the loop's ``_rhs``."""
-        x = np.ascontiguousarray(x, dtype=float).reshape(-1)
-        u = np.zeros(self.system.ninputs) if u is None else \
-            np.ascontiguousarray(u, dtype=float).reshape(-1)
-        xd = np.empty(self.system.nstates)
-        self._rhs(float(t), x, u, np.zeros(self._nws), xd)
-        return xd
+    def pack(self, params=None, tgrid=None, U=None):
+        """The ``args`` vector for ``params`` (dict or None: merged over the
+        blocks' defaults as python-control merges them) and the input grid
+        ``tgrid`` (nt,), ``U`` (ninputs, nt)."""
+        lay = self._layout
+        if tgrid is None:
+            tgrid = np.zeros(1)
+        tgrid = np.asarray(tgrid, dtype=float).reshape(-1)
+        nt = tgrid.size
+        if self.ninputs:
+            if U is None:
+                U = np.zeros((self.ninputs, nt))
+            U = np.asarray(U, dtype=float)
+            if U.ndim == 1 and self.ninputs == 1:
+                U = U.reshape(1, -1)
+            if U.shape != (self.ninputs, nt) or nt < 1:
+                raise ValueError(
+                    f"U must have shape (ninputs, len(tgrid)) = "
+                    f"({self.ninputs}, {nt}), got {np.shape(U)}")
+            if not np.any(np.diff(U, axis=1)):   # constant: held exactly
+                tgrid, U, nt = tgrid[:1], U[:, :1], 1
+        a = np.zeros(lay.size(nt))
+        a[_TCAP] = math.inf
+        a[_NT] = nt
+        merged = _leaf_params(self.system, params, [])
+        for sp, (sys_, local) in zip(self._specs, merged):
+            if sys_ is not sp.leaf.sys:       # pragma: no cover - defensive
+                raise RuntimeError("leaf order differs from the graph's")
+            if not sp.offsets:
+                continue
+            vals = sys_.param_values(local)
+            for name, off, shape in sp.offsets:
+                v = np.asarray(vals[name], dtype=float).reshape(-1)
+                a[off:off + v.size] = v
+        a[lay.G:lay.G + nt] = tgrid
+        if self.ninputs:
+            a[lay.G + nt:] = U.reshape(-1)
+        return a
 
-    def out(self, t, x, u=None):
-        """System outputs; equal the loop's ``_out``."""
-        x = np.ascontiguousarray(x, dtype=float).reshape(-1)
-        u = np.zeros(self.system.ninputs) if u is None else \
-            np.ascontiguousarray(u, dtype=float).reshape(-1)
-        y = np.empty(self.system.noutputs)
-        self._out(float(t), x, u, np.zeros(self._nws), y)
-        return y
+    def param_tuples(self, args):
+        """For tests: ``{leaf name: {param: value}}`` read back from args."""
+        out = {}
+        for sp in self._specs:
+            out[sp.leaf.name] = {
+                name: (args[off] if not shape else
+                       args[off:off + int(np.prod(shape))].reshape(shape))
+                for name, off, shape in sp.offsets}
+        return out
 
-    def simulate(self, T, X0=None, U=0.0, *, method='RK45', rtol=1e-7,
-                 atol=1e-9, max_step=None, breakpoints=None, dt=0.01,
-                 use_hints=True, warmup=False):
-        """Integrate like `nfblocks.simulate` (same grid, restarts at the
-        blocks' breakpoints, same RK45), in compiled code.
-
-        With ``use_hints=False`` the blocks' breakpoints and ``max_step``
-        are ignored: one RK45 run over the grid, as
-        `control.input_output_response` integrates.  ``warmup=True`` runs
-        the first three grid points only (to trigger the JIT compilation).
-
-        Only ``method='RK45'`` and constant inputs ``U`` (a scalar or one
-        value per input) are compiled; anything else raises ValueError.
-
-        Returns
-        -------
-        TimeResponseData
-            As `nfblocks.simulate`'s, with ``nfev``, ``evaluator =
-            'compiled'``, ``segments`` and ``path`` (``'compiled rk45'``).
-        """
-        import control as ct
-        from .simulation import (_initial_state, _segments, _time_grid,
-                                 solver_hints)
-        if method != 'RK45':
-            raise ValueError(f"the compiled path integrates with RK45 only, "
-                             f"got method={method!r}")
-        sys = self.system
-        timepts = _time_grid(T, dt)
-        if warmup:
-            timepts = timepts[:3]
-        X0 = _initial_state(sys, X0)
-        Uarr = np.asarray(U, dtype=float)
-        m = sys.ninputs
-        if Uarr.ndim == 0:
-            u = np.full(m, float(Uarr))
-        elif Uarr.shape == (m,):
-            u = Uarr.copy()
-        else:
-            raise ValueError(f"the compiled path takes a constant U (a "
-                             f"scalar or {m} values), got shape {Uarr.shape}")
-        rtol = max(float(rtol), 100 * np.finfo(float).eps)
-        atol_v = np.zeros(sys.nstates) + np.asarray(atol, dtype=float)
-        if atol_v.shape != (sys.nstates,) or np.any(atol_v < 0):
-            raise ValueError("atol must be >= 0, a scalar or one per state")
-        bps, hint = solver_hints(sys) if use_hints else ((), math.inf)
-        if breakpoints is not None:
-            bps = tuple(sorted(set(bps) | {float(b) for b in breakpoints}))
-        max_step = hint if max_step is None else float(max_step)
-        X = np.empty((sys.nstates, timepts.size))
-        x = X0
-        ws = np.zeros(self._nws)
-        nfev = 0
-        segments = []
-        for a, b, sel, teval, last in _segments(timepts, bps):
-            tcap = float(np.nextafter(b, a)) if not last or b in bps \
-                else math.inf
-            ys, nf, status, _ = self._integrate(
-                float(a), float(b), np.ascontiguousarray(x), u, ws,
-                np.ascontiguousarray(teval), rtol, atol_v, max_step, tcap)
-            nfev += nf
-            if status != 0:
-                raise RuntimeError(f"compiled RK45 failed on [{a}, {b}]: "
-                                   f"step size too small")
-            x = ys[:, -1].copy()
-            X[:, sel] = ys if last else ys[:, :-1]
-            segments.append((a, b))
-        Y = np.empty((sys.noutputs, timepts.size))
-        yk = np.empty(sys.noutputs)
-        for i, t in enumerate(timepts):
-            self._out(float(t), np.ascontiguousarray(X[:, i]), u, ws, yk)
-            Y[:, i] = yk
-        resp = ct.TimeResponseData(
-            timepts, Y, X, np.tile(u[:, None], (1, timepts.size)),
-            output_labels=sys.output_labels, state_labels=sys.state_labels,
-            input_labels=sys.input_labels,
-            title=f'nfblocks compiled simulation of {sys.name}',
-            sysname=sys.name, issiso=sys.issiso(), return_x=True)
-        resp.nfev = nfev
-        resp.evaluator = 'compiled'
-        resp.path = 'compiled rk45'
-        resp.segments = segments
-        return resp
+    def __repr__(self):
+        return (f"<CompiledLoop of {self.system.name!r}: {self.nstates} "
+                f"states, cache {self.cache}>")
 
 
-def compile_loop(loop, *, check=True, warn=True):
-    """Compile a loop of bundled blocks; None (and a notice) otherwise.
+def _schedules(graph):
+    """The rhs and output schedules, seeded as
+    :func:`nfblocks.engine.scheduled.compile_interconnect` seeds them."""
+    flat = graph.flat
+    stateful = [lf for lf in graph.leaves if lf.nx > 0]
+    seed = np.zeros(graph.NY, dtype=bool)
+    for lf in stateful:
+        if lf.ni:
+            seed |= graph.Anz[lf.ui:lf.ui + lf.ni].any(axis=0)
+    rhs_steps = graph.schedule(graph.closure(seed))
+    out_seed = (flat.Cy != 0).any(axis=0)
+    out_steps = graph.schedule(graph.closure(out_seed))
+    return rhs_steps, [lf.index for lf in stateful], out_steps
+
+
+def _load(modname, path, source, inject):
+    """Import the generated module (from ``path`` or, in memory, from
+    ``source`` with the kernels ``inject``-ed)."""
+    global _cfunc_sig, _njit_opts
+    _cfunc_sig = _sig()
+    _njit_opts = dict(cache=path is not None, nogil=True)
+    if path is not None:
+        spec = importlib.util.spec_from_file_location(modname, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[modname] = mod
+        try:
+            spec.loader.exec_module(mod)
+        except BaseException:
+            sys.modules.pop(modname, None)
+            raise
+        return mod
+    import types
+    mod = types.ModuleType(modname)
+    mod.__dict__.update(inject)
+    sys.modules[modname] = mod
+    exec(compile(source, f'<{modname}>', 'exec'), mod.__dict__)
+    return mod
+
+
+def _write(path, source):
+    """Write ``source`` to ``path`` unless it already holds it (keeping its
+    time stamp, which numba's cache index checks)."""
+    try:
+        with open(path, encoding='utf-8') as fh:
+            if fh.read() == source:
+                return False
+    except OSError:
+        pass
+    tmp = f"{path}.{os.getpid()}.tmp"
+    with open(tmp, 'w', encoding='utf-8') as fh:
+        fh.write(source)
+    os.replace(tmp, path)
+    return True
+
+
+def compile_loop(loop):
+    """Compile ``loop`` into one generated numba module.
 
     Parameters
     ----------
-    loop : InterconnectedSystem
-        E.g. from `nfblocks.closed_loop` or `nfblocks.paper.scenarios.build`.
-    check : bool, default True
-        Compare every block kernel with the block's Python functions at a
-        few random points first.
-    warn : bool, default True
-        Issue a one-line `CompileWarning` when returning None.
+    loop : control.InterconnectedSystem or nfblocks.Block
+        Leaves: :class:`nfblocks.Block` (kernels numba compiles) or
+        continuous-time `control.StateSpace`.
 
     Returns
     -------
-    CompiledLoop or None
-        None when numba is missing, a block is not a compiled kind, a kernel
-        disagrees with its block, or the loop has an algebraic loop.
-    """
-    def fail(why):
-        if warn:
-            warnings.warn(f"nfblocks.engine.compiled: {why}; using the Python "
-                          f"path", CompileWarning, stacklevel=3)
-        return None
+    CompiledLoop
 
+    Raises
+    ------
+    NotCompilable
+        Naming the first leaf that cannot be compiled and why (also for an
+        algebraic loop, or when numba or CyRK is missing).
+    """
+    global COMPILE_COUNT
     if numba is None:
-        return fail("numba is not installed (pip install nfblocks[fast])")
-    if not loop.isctime():
-        return fail("only continuous-time loops are compiled")
-    fast = fastsim.compile_interconnect(loop, warn=False)
-    if fast is None:
-        return fail("the loop has an algebraic loop")
-    kernels = {}
-    rng = np.random.default_rng(12345)
-    for leaf in fast._graph.leaves:
+        raise NotCompilable("numba is not installed")
+    if _cyrk() is None:
+        raise NotCompilable("CyRK is not installed")
+    try:
+        graph = _graph.build(loop)
+        cycle = graph.cycle_message()
+        if cycle is not None:
+            raise _graph.AlgebraicLoop(cycle)
+        rhs_steps, updates, out_steps = _schedules(graph)
+    except _graph.AlgebraicLoop as exc:
+        raise NotCompilable(f"algebraic loop in {loop.name!r} ({exc})") \
+            from None
+    system = _graph.unwrap(loop)
+
+    # kernels importable by name in another process?  then the disk cache
+    why_memory = ''
+    for i, leaf in enumerate(graph.leaves):
+        if isinstance(leaf.sys, Block):
+            for fn in leaf.sys.kernels:
+                if fn is not None and not why_memory:
+                    reason = _importable(fn)
+                    if reason:
+                        why_memory = (f"kernel of block {leaf.name!r} is not "
+                                      f"importable by name ({reason})")
+        elif not isinstance(leaf.sys, StateSpace):
+            for earlier in graph.leaves[:i + 1]:   # the first one that fails
+                _spec(earlier)
+
+    # a first pass without the numba check to get the source (warm start)
+    specs = [_spec_nocheck(leaf) for leaf in graph.leaves]
+    layout = _Layout(graph, specs)
+    gen = _Codegen(graph, specs, rhs_steps, updates, out_steps, layout)
+    body = gen.source()
+    lines = [f"{name} = _kjit(_resolve({fn.__module__!r}, "
+             f"{fn.__qualname__!r}))" for name, fn in gen.kernels.items()]
+
+    if not why_memory:
+        source = body.replace('#@KERNELS', '\n'.join(lines))
+        kernel_files = _source_files(list(gen.kernels.values()))
+        kernel_files[__file__] = _file_bytes(__file__)
+        h = hashlib.sha256(source.encode())
+        from .. import __version__ as nfb_version
+        h.update(f"{numba.__version__}|{nfb_version}|{sys.version}".encode())
+        for path_ in sorted(kernel_files):
+            h.update(path_.encode())
+            h.update(kernel_files[path_])
+        key = h.hexdigest()[:24]
+        modname = f"_nfblocks_loop_{key}"
+        folder = cache_dir()
+        path = os.path.join(folder, f"{modname}.py")
+        with _LOCK:
+            mod = _MODULES.get(key)
+            if mod is not None:
+                return CompiledLoop(system, graph, specs, layout, mod,
+                                    source, path, 'disk (in process)',
+                                    _schedule_names(graph, rhs_steps,
+                                                    updates))
+            ok_marker = path[:-3] + '.ok'
+            warm = os.path.exists(ok_marker) and os.path.exists(path)
+            if not warm:
+                _check_all(graph)
+            try:
+                os.makedirs(folder, exist_ok=True)
+                _write(path, source)
+            except OSError as exc:
+                why_memory = f"cache folder {folder!r} not writable ({exc})"
+            if not why_memory:
+                try:
+                    mod = _load(modname, path, source, None)
+                except (ImportError, AttributeError) as exc:
+                    # a kernel's module not importable here after all
+                    why_memory = (f"the generated module cannot import a "
+                                  f"kernel ({type(exc).__name__}: {exc})")
+                else:
+                    cl = CompiledLoop(
+                        system, graph, specs, layout, mod, source, path,
+                        'disk (warm)' if warm else 'disk (new)',
+                        _schedule_names(graph, rhs_steps, updates))
+                    if not warm:
+                        _warm_up(cl)
+                        try:
+                            open(ok_marker, 'w').close()
+                        except OSError:
+                            pass
+                    COMPILE_COUNT += 1
+                    _MODULES[key] = mod
+                    return cl
+
+    # in memory: kernels injected as dispatchers, no numba disk cache
+    _check_all(graph)
+    source = body.replace('#@KERNELS', '# kernels injected in memory')
+    from ..blocks._block import _njit
+    fns = tuple(gen.kernels.values())
+    memo = (source, tuple(id(fn) for fn in fns))
+    with _LOCK:
+        hit = _MODULES.get(memo)
+        if hit is not None and all(a is b for a, b in zip(hit[1], fns)):
+            mod = hit[0]
+        else:
+            inject = {name: _njit(fn) for name, fn in gen.kernels.items()}
+            mod = _load(f"_nfblocks_loop_mem{len(_MODULES)}", None, source,
+                        inject)
+            _MODULES[memo] = (mod, fns)
+            COMPILE_COUNT += 1
+    return CompiledLoop(system, graph, specs, layout, mod, source, None,
+                        f"memory: {why_memory}",
+                        _schedule_names(graph, rhs_steps, updates))
+
+
+def _spec_nocheck(leaf):
+    """:func:`_spec` without running numba on the kernels."""
+    sys_ = leaf.sys
+    if isinstance(sys_, Block):
+        upd, out = sys_.kernels
+        params = [(k, np.shape(s.default))
+                  for k, s in sys_.param_specs.items()]
+        return _Spec(leaf, sys_._fields, params, sys_.constants, upd, out,
+                     out is None)
+    return _spec(leaf)
+
+
+def _check_all(graph):
+    for leaf in graph.leaves:
+        _spec(leaf)
+
+
+def _warm_up(cl):
+    """Compile (and write numba's cache of) the lazily compiled entry
+    points once, at the default params."""
+    mod, graph = cl.module, cl.graph
+    a = cl.pack(None)
+    x = np.zeros(graph.NX)
+    y = np.zeros(graph.flat.Cy.shape[0])
+    mod.rhs_impl(np.zeros(graph.NX), 0.0, x, a, np.zeros(graph.NU))
+    mod.outputs_all(np.zeros(1), x.reshape(1, -1), np.zeros((1, graph.NU)),
+                    a, y.reshape(1, -1))
+
+
+def _schedule_names(graph, rhs_steps, updates):
+    names = [lf.name for lf in graph.leaves]
+    return ([(names[b], 'output') for b, _ in rhs_steps]
+            + [(names[b], 'update') for b in updates])
+
+
+# ---------------------------------------------------------------------------
+# The backend
+# ---------------------------------------------------------------------------
+
+class CompiledBackend:
+    """The compiled backend of :func:`nfblocks.simulate`.
+
+    Parameters
+    ----------
+    loop : control.InterconnectedSystem
+        See :func:`compile_loop`.
+
+    Raises
+    ------
+    NotCompilable
+        Naming the first block that cannot compile and why.
+
+    Examples
+    --------
+    ::
+
+        be = CompiledBackend(loop)
+        be.prepare(params, tgrid, U)
+        Y, nfev, ok, message, t_reached = be.integrate(
+            0.0, 1.0, x0, t_eval, math.inf, 'RK45', 1e-7, 1e-9, math.inf)
+        Yout = be.outputs(t_eval, Y, U_at_t_eval)
+    """
+
+    name = 'compiled'
+
+    def __init__(self, loop):
+        self.loop = compile_loop(loop)
+        self.args = self.loop.pack(None)
+        self._ustatic = np.zeros(self.loop.ninputs)
+
+    @property
+    def cache(self):
+        """Where the compiled module came from (see :class:`CompiledLoop`)."""
+        return self.loop.cache
+
+    def prepare(self, params, tgrid, U):
+        """Pack ``params`` (dict or None) and the input grid ``tgrid`` (nt,),
+        ``U`` (ninputs, nt) into the args vector of the next runs."""
+        self.args = self.loop.pack(params, tgrid, U)
+
+    def integrate(self, a, b, x0, t_eval, tcap, method, rtol, atol,
+                  max_step):
+        """Integrate from ``a`` to ``b`` (> a) from ``x0``.
+
+        Returns
+        -------
+        Y : ndarray, shape (nstates, len(t_eval))
+            States at ``t_eval`` (the columns reached, when it fails).
+        nfev : int
+            Right-hand-side evaluations.
+        ok : bool
+        message : str
+            The solver's message.
+        t_reached : float
+            The last time the solver reached.
+        """
+        cy, find_method, max_size = _cyrk()
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got "
+                             f"{method!r}")
+        a, b = float(a), float(b)
+        if not b > a:
+            raise ValueError(f"b must be > a, got a={a}, b={b}")
+        nx = self.loop.nstates
+        x0 = np.ascontiguousarray(x0, dtype=float).reshape(-1)
+        if x0.shape != (nx,):
+            raise ValueError(f"x0 must have {nx} entries, got {x0.size}")
+        te = np.ascontiguousarray(t_eval, dtype=float).reshape(-1)
+        rt = np.ascontiguousarray(rtol, dtype=float).reshape(-1)
+        at = np.ascontiguousarray(atol, dtype=float).reshape(-1)
+        for nm, v in (('rtol', rt), ('atol', at)):
+            if v.size not in (1, nx) or not np.all(v > 0):
+                raise ValueError(f"{nm} must be > 0, a scalar or one per "
+                                 f"state, got {v!r}")
+        ms = float(max_step) if max_step is not None else math.inf
+        if not ms > 0:
+            raise ValueError(f"max_step must be > 0, got {max_step!r}")
+        if not math.isfinite(ms):
+            ms = max_size
+        args = self.args
+        args[_NFEV] = 0.0
+        args[_TCAP] = math.inf if tcap is None else float(tcap)
+        ptr = cy.c_numba_cysolve_ivp(
+            self.loop.rhs_address, a, b, x0.ctypes.data, nx,
+            int(find_method(method)), 0, 0, args.ctypes.data, args.nbytes,
+            0, 2000, False, te.ctypes.data if te.size else None, te.size,
+            None, None, 0, rt.ctypes.data, rt.size, at.ctypes.data, at.size,
+            ms, 0.0, True)
+        if not ptr:
+            raise RuntimeError("CyRK returned no result")
         try:
-            out, upd = _block_kernels(leaf.sys)
-        except _NotCompilable:
-            return fail(f"block {leaf.name!r} is not a bundled block kind")
-        if check and not _check_kernels(leaf, out, upd, rng):
-            return fail(f"the kernel of block {leaf.name!r} disagrees with "
-                        f"the block")
-        kernels[leaf.index] = (out, upd)
-    rhs, out, nws, src = _codegen(fast, kernels)
-    return CompiledLoop(loop, fast, rhs, out, nws, src)
+            ok = bool(cy.c_get_success(ptr))
+            size = int(cy.c_get_size(ptr))
+            ndy = int(cy.c_get_num_dy(ptr))
+            if size:
+                Y = np.ctypeslib.as_array(cy.c_get_y_ptr(ptr),
+                                          shape=(size, ndy)).T.copy()
+            else:
+                Y = np.empty((nx, 0))
+            t_reached = float(cy.c_get_t_now(ptr))
+            if not a <= t_reached <= b:           # failed before a step
+                t_reached = float(np.ctypeslib.as_array(
+                    cy.c_get_t_ptr(ptr), shape=(size,))[-1]) if size else a
+            argp = ctypes.cast(cy.c_get_args_ptr(ptr),
+                               ctypes.POINTER(ctypes.c_double))
+            nfev = int(argp[_NFEV])
+            buf = ctypes.create_string_buffer(512)
+            cy.c_get_msg_buf(ptr, ctypes.addressof(buf), 512)
+            message = buf.value.decode('utf-8', 'replace')
+            if argp[_ERR]:
+                ok = False
+                message = (f"a block raised an exception in the right-hand "
+                           f"side at t = {argp[_ERRT]!r} (call rhs() there "
+                           f"to see it); solver: {message}")
+        finally:
+            cy.c_free(ptr)
+        return Y, nfev, ok, message, t_reached
+
+    def outputs(self, times, X, U):
+        """System outputs (noutputs, len(times)) at states ``X`` (nstates,
+        len) and inputs ``U`` (ninputs, len)."""
+        times = np.ascontiguousarray(times, dtype=float).reshape(-1)
+        n = times.size
+        XT = np.ascontiguousarray(np.asarray(X, dtype=float).reshape(
+            self.loop.nstates, n).T)
+        UT = np.ascontiguousarray(np.asarray(U, dtype=float).reshape(
+            self.loop.ninputs, n).T)
+        YT = np.empty((n, self.loop.noutputs))
+        self.loop.module.outputs_all(times, XT, UT, self.args, YT)
+        return YT.T.copy()
+
+    def rhs(self, t, x, u):
+        """One right-hand-side evaluation at ``(t, x, u)`` (no ``tcap``, not
+        counted)."""
+        dy = np.empty(self.loop.nstates)
+        x = np.ascontiguousarray(x, dtype=float).reshape(-1)
+        u = np.ascontiguousarray(u, dtype=float).reshape(-1)
+        self.loop.module.rhs_impl(dy, float(t), x, self.args, u)
+        return dy
+
+    def output(self, t, x, u):
+        """The system outputs at one ``(t, x, u)``."""
+        y = np.empty(self.loop.noutputs)
+        x = np.ascontiguousarray(x, dtype=float).reshape(-1)
+        u = np.ascontiguousarray(u, dtype=float).reshape(-1)
+        self.loop.module.out_impl(float(t), x, u, self.args, y)
+        return y

@@ -1,68 +1,35 @@
-"""Fast simulation of interconnected block diagrams (a scheduled evaluator).
+"""The scheduled backend: a loop evaluated in an explicit block order.
 
 ``control.interconnect`` builds an `InterconnectedSystem` whose right-hand
 side settles the internal signals by fixed-point iteration: every block's
 output function is evaluated up to ``len(syslist) + 1`` times per call (five
-times for the paper's six-block loop).  `compile_interconnect` works out once,
-from the interconnect's connection matrices and each block's *feedthrough*,
-an order in which every block output is computed exactly once per
-evaluation, and generates a right-hand side that evaluates the blocks in that
-order into preallocated buffers.  `input_output_response` is a drop-in for
-`control.input_output_response` that uses it (same arguments, same
-`TimeResponseData`, same solver calls; states equal to round-off).
-
-Feedthrough convention
-----------------------
-The schedule needs to know which outputs of a block depend *directly* (in
-the same instant) on which of its inputs.  python-control does not record
-this, so the rule is, for each leaf block (nested interconnects are
-flattened to their leaves):
-
-=======================================  =====================================
-block                                    feedthrough used
-=======================================  =====================================
-attribute ``sys.feedthrough`` is a bool  True: every output may depend on
-                                         every input; False: no output
-                                         depends on any input
-attribute ``sys.feedthrough`` is array   boolean, shape (noutputs, ninputs);
-                                         entry [i, j] True when output i may
-                                         depend directly on input j
-`control.StateSpace` (and transfer       exact, from ``D != 0`` (attribute
-functions, converted by interconnect)    ignored)
-`NonlinearIOSystem` with ``outfcn=None`` none (outputs are states)
-no inputs or no outputs                  none
-anything else                            **full** (conservative default)
-=======================================  =====================================
-
-A cycle of signals that runs only through feedthrough entries is an
-algebraic loop: `compile_interconnect` then returns None with one
-`AlgebraicLoopWarning`, and `input_output_response` falls back to
-`control.input_output_response` (which settles the loop by iteration, or
-raises its own "algebraic loop detected").  A declaration must be *true*:
-a block that declares no feedthrough but whose output function reads its
-input gets a zero input vector in that call and the results differ from
-python-control's.  `declare_feedthrough` sets and checks the attribute.
-
-A stateful block may also carry ``sys.output_and_update``, a callable
-``(t, x, u, params) -> (y, dx)`` returning exactly ``(outfcn(t, x, u,
-params), updfcn(t, x, u, params))``: when the block's inputs are final at
-its output step, the evaluator makes that one call instead of two (an
-estimator then forms its regressor once per evaluation).
+times for the paper's six-block loop).  `compile_interconnect` takes the
+order in which every block output is computed exactly once per evaluation
+from the loop's graph (:mod:`nfblocks.engine.graph`, which also defines the
+feedthrough rule and what an algebraic loop is), and generates a
+right-hand side that evaluates the blocks in that order into preallocated
+buffers.  :func:`nfblocks.simulate` integrates it with
+:func:`scipy.integrate.solve_ivp` (``backend='scheduled'``).
 
 Evaluation contract
 -------------------
-Block functions are called as python-control calls them,
-``outfcn(t, x, u, params)`` and ``updfcn(t, x, u, params)``, with ``x`` and
-``u`` one-dimensional float arrays (views into the evaluator's buffers: the
-blocks must not modify them in place nor keep them) and ``params`` the dict
-python-control would pass (``InterconnectedSystem._update_params`` semantics:
-block defaults, overridden by the interconnect's merged params, overridden by
-the ``params`` of the call).  Each output function needed is called once per
-right-hand-side evaluation (a block whose output rows depend on its own other
-outputs through a loop -- partial feedthrough -- can be called more than
-once), each update function once; outputs nobody uses are not computed.  The
-buffers make an evaluator non-reentrant: do not call the same `FastSystem`
-from inside one of its own blocks.
+An :class:`nfblocks.Block` is evaluated through its kernels (numba-compiled
+when numba compiles them, see :func:`nfblocks.blocks._block.jit_kernels`):
+``output(t, x, u, p, y)`` writes into a buffer of the block, ``update(t, x,
+u, p, dx)`` straight into the state derivative; ``p`` is the block's
+params tuple for the current params.  Any other block is called as
+python-control calls it, ``outfcn(t, x, u, params)`` and ``updfcn(t, x, u,
+params)``, with ``params`` the dict python-control would pass
+(``InterconnectedSystem._update_params`` semantics).  ``x`` and ``u`` are
+one-dimensional float arrays (views into the evaluator's buffers: blocks
+must not modify them in place nor keep them).  Each output function needed
+is called once per right-hand-side evaluation (a block whose output rows
+depend on its own other outputs through a loop -- partial feedthrough --
+can be called more than once), each update function once; outputs nobody
+uses are not computed.  The buffers make an evaluator non-reentrant: do not
+call the same `FastSystem` from inside one of its own blocks.  A diagram
+with an algebraic loop has no schedule: `compile_interconnect` returns None
+(with one `AlgebraicLoopWarning` when asked).
 """
 
 from __future__ import annotations
@@ -83,8 +50,7 @@ from .graph import (AlgebraicLoopWarning, declare_feedthrough,  # noqa: F401
                     _Graph, _flatten, _blockdiag)
 
 __all__ = ['AlgebraicLoopWarning', 'FastSystem', 'compile_interconnect',
-           'declare_feedthrough', 'feedthrough_matrix',
-           'input_output_response']
+           'declare_feedthrough', 'feedthrough_matrix']
 
 
 # ---------------------------------------------------------------------------
@@ -162,25 +128,12 @@ class _Codegen:
         valid = np.zeros(g.NY, dtype=bool)
         dep_i = g.dep.astype(np.int64)
         current = set()                    # leaves whose u<b> is final
-        fused = set()                      # leaves updated with the output
-        last = {b: k for k, (b, _) in enumerate(steps)}
         for k, (b, gather) in enumerate(steps):
             leaf = g.leaves[b]
             sl = slice(leaf.yo, leaf.yo + leaf.no)
             xexpr = f'x[{leaf.xs}:{leaf.xs + leaf.nx}]' if leaf.nx else 'XE'
-            both = getattr(leaf.sys, 'output_and_update', None)
-            if (updates is not None and both is not None and gather
-                    and leaf.kind == 'fcn' and leaf.nx and last[b] == k
-                    and b in updates and self._srcs_valid(leaf, valid)):
-                # inputs final: one call gives the output and the update
-                self.ns[f'BOTH{b}'] = both
-                lines.append(f'u{b} = {self.gather[b]}')
-                lines.append(f'y{b}, d{b} = BOTH{b}(t, {xexpr}, u{b}, '
-                             f'P[{b}])')
-                lines.append(f'SIG[{sl.start}:{sl.stop}] = {wrap(f"y{b}")}')
-                current.add(b)
-                fused.add(b)
-            elif leaf.kind == 'stateout':
+            if leaf.kind == 'stateout' or (
+                    leaf.kind == 'block' and leaf.sys.kernels[1] is None):
                 lines.append(f'SIG[{sl.start}:{sl.stop}] = '
                              f'x[{leaf.xs}:{leaf.xs + leaf.no}]')
             else:
@@ -192,13 +145,21 @@ class _Codegen:
                     uexpr = f'u{b}'
                 else:
                     uexpr = f'Z{b}'
-                if leaf.kind == 'fcn':
-                    self.ns[f'OUT{b}'] = leaf.sys.outfcn
-                    call = f'OUT{b}(t, {xexpr}, {uexpr}, P[{b}])'
+                if leaf.kind == 'block':
+                    # the block's output kernel writes into its buffer
+                    self.ns[f'OUT{b}'] = leaf.sys._jitted().output
+                    self.ns[f'YB{b}'] = np.empty(leaf.no)
+                    lines.append(f'OUT{b}(t, {xexpr}, {uexpr}, PT[{b}], '
+                                 f'YB{b})')
+                    lines.append(f'SIG[{sl.start}:{sl.stop}] = YB{b}')
                 else:
-                    self.ns[f'OUT{b}'] = leaf.sys._out
-                    call = f'OUT{b}(t, {xexpr}, {uexpr})'
-                lines.append(f'SIG[{sl.start}:{sl.stop}] = {wrap(call)}')
+                    if leaf.kind == 'fcn':
+                        self.ns[f'OUT{b}'] = leaf.sys.outfcn
+                        call = f'OUT{b}(t, {xexpr}, {uexpr}, P[{b}])'
+                    else:
+                        self.ns[f'OUT{b}'] = leaf.sys._out
+                        call = f'OUT{b}(t, {xexpr}, {uexpr})'
+                    lines.append(f'SIG[{sl.start}:{sl.stop}] = {wrap(call)}')
             blocked = (dep_i @ (~valid).astype(np.int64)) > 0
             valid[sl] |= ~blocked[sl]
         if updates is not None:
@@ -206,10 +167,6 @@ class _Codegen:
             for b in updates:
                 leaf = g.leaves[b]
                 xexpr = f'x[{leaf.xs}:{leaf.xs + leaf.nx}]'
-                if b in fused:
-                    lines.append(f'xd[{leaf.xs}:{leaf.xs + leaf.nx}] = '
-                                 f'{wrap(f"d{b}")}')
-                    continue
                 if leaf.ni == 0:
                     uexpr = 'XE'
                 elif b in current:
@@ -217,19 +174,25 @@ class _Codegen:
                 else:
                     lines.append(f'u{b} = {self.gather[b]}')
                     uexpr = f'u{b}'
+                xd = f'xd[{leaf.xs}:{leaf.xs + leaf.nx}]'
+                if leaf.kind == 'block':
+                    self.ns[f'UPD{b}'] = leaf.sys._jitted().update
+                    lines.append(f'UPD{b}(t, {xexpr}, {uexpr}, PT[{b}], '
+                                 f'{xd})')
+                    continue
                 if leaf.kind in ('fcn', 'stateout'):
                     self.ns[f'UPD{b}'] = leaf.sys.updfcn
                     call = f'UPD{b}(t, {xexpr}, {uexpr}, P[{b}])'
                 else:
                     self.ns[f'UPD{b}'] = leaf.sys._rhs
                     call = f'UPD{b}(t, {xexpr}, {uexpr})'
-                lines.append(f'xd[{leaf.xs}:{leaf.xs + leaf.nx}] = '
-                             f'{wrap(call)}')
+                lines.append(f'{xd} = {wrap(call)}')
         return lines
 
     def build(self, rhs_steps, updates, out_steps):
         ns = self.ns
         ns['P'] = [None] * len(self.g.leaves)
+        ns['PT'] = [None] * len(self.g.leaves)
         ind = '\n        '
         src = []
         for kind, steps, upd in (('rhs', rhs_steps, updates),
@@ -322,8 +285,11 @@ class FastSystem(NonlinearIOSystem):
             local.update(params)
         self.system._update_params(local)
         P = self._cg.ns['P']
+        PT = self._cg.ns['PT']
         for leaf in self._graph.leaves:
             P[leaf.index] = getattr(leaf.sys, '_current_params', None)
+            if leaf.kind == 'block':
+                PT[leaf.index] = leaf.sys.p
         self._current_params = getattr(self.system, '_current_params', {})
 
     def _rhs(self, t, x, u):
@@ -407,8 +373,9 @@ def compile_interconnect(sys, params=None, *, warn=True):
     [('plant', 'output'), ('ctrl', 'output'), ('plant', 'update')]
     >>> bool(np.allclose(fast.rhs(0.0, [0.5]), loop._rhs(0.0, [0.5], [])))
     True
-    >>> resp = fastsim.input_output_response(loop, np.linspace(0, 5, 51))
-    >>> round(float(resp.outputs[0, -1]), 3), resp.sim_path
+    >>> import nfblocks as nfb
+    >>> resp = nfb.simulate(loop, np.linspace(0, 5, 51), backend='scheduled')
+    >>> round(float(resp.outputs[0, -1]), 3), resp.backend
     (0.667, 'scheduled')
     """
     if isinstance(sys, FastSystem):
@@ -440,210 +407,3 @@ def compile_interconnect(sys, params=None, *, warn=True):
                 f"using python-control's own evaluation",
                 AlgebraicLoopWarning, stacklevel=2)
         return None
-
-
-# ---------------------------------------------------------------------------
-# input_output_response
-# ---------------------------------------------------------------------------
-
-def _counting_proxy(sys):
-    """A shallow copy of `sys` whose ``_rhs`` counts its calls."""
-    proxy = copy.copy(sys)
-    count = [0]
-    rhs = sys._rhs
-
-    def counted(t, x, u):
-        count[0] += 1
-        return rhs(t, x, u)
-    proxy._rhs = counted
-    return proxy, count
-
-
-def _aliases():
-    from control.config import _process_kwargs, _process_param
-    from control.timeresp import _timeresp_aliases
-    return _process_kwargs, _process_param, _timeresp_aliases
-
-
-def input_output_response(
-        sys, timepts=None, inputs=0., initial_state=0., params=None,
-        ignore_errors=False, transpose=False, return_states=False,
-        squeeze=None, solve_ivp_kwargs=None, evaluation_times='T',
-        **kwargs):
-    """`control.input_output_response` through the scheduled evaluator.
-
-    Same arguments (including the aliases ``T``, ``U``, ``X0``,
-    ``return_x``, ``t_eval`` and ``solve_ivp_method``), the same solver call
-    and the same `TimeResponseData` (labels, time points, squeeze and
-    transpose handling).  `sys` may be an interconnect or a `FastSystem`
-    from `compile_interconnect` (compile once when running many
-    simulations of the same diagram).  Discrete-time and static systems are
-    passed to python-control with the compiled evaluator; diagrams with an
-    algebraic loop to python-control as they are (one
-    `AlgebraicLoopWarning`).
-
-    Returns
-    -------
-    TimeResponseData
-        As python-control's, plus two attributes: ``nfev`` (number of
-        right-hand-side evaluations) and ``sim_path`` ('scheduled' or
-        'python-control').
-    """
-    raw = dict(params=params, ignore_errors=ignore_errors,
-               transpose=transpose, return_states=return_states,
-               squeeze=squeeze, solve_ivp_kwargs=solve_ivp_kwargs,
-               evaluation_times=evaluation_times, **kwargs)
-    if isinstance(sys, (list, tuple)):
-        from control.timeresp import TimeResponseList
-        return TimeResponseList([
-            input_output_response(s, timepts, inputs, initial_state, **raw)
-            for s in sys])
-    if not isinstance(sys, NonlinearIOSystem):
-        raise TypeError("System of type ", type(sys), " not valid")
-
-    fast = sys if isinstance(sys, FastSystem) else \
-        compile_interconnect(sys, warn=True)
-    if fast is None or not fast.isctime() or fast.nstates == 0:
-        if fast is None:
-            target, count = _counting_proxy(sys)
-        else:
-            target, count = fast, None
-            fast.rhs_count = 0
-        resp = ct.input_output_response(
-            target, timepts, inputs, initial_state, **raw)
-        resp.nfev = count[0] if count is not None else fast.rhs_count
-        resp.sim_path = 'python-control' if fast is None else 'scheduled'
-        return resp
-
-    try:
-        _process_kwargs, _process_param, aliases = _aliases()
-    except ImportError:                           # pragma: no cover
-        fast.rhs_count = 0
-        resp = ct.input_output_response(
-            fast, timepts, inputs, initial_state, **raw)
-        resp.nfev, resp.sim_path = fast.rhs_count, 'scheduled'
-        return resp
-    return _simulate_ctime(fast, timepts, inputs, initial_state, params,
-                           ignore_errors, transpose, return_states, squeeze,
-                           solve_ivp_kwargs, evaluation_times, kwargs,
-                           _process_kwargs, _process_param, aliases)
-
-
-def _simulate_ctime(fast, timepts, inputs, initial_state, params,
-                    ignore_errors, transpose, return_states, squeeze,
-                    solve_ivp_kwargs, evaluation_times, kwargs,
-                    _process_kwargs, _process_param, aliases):
-    """The continuous-time branch of python-control's input_output_response,
-    with the scheduled rhs and a cheap input interpolation."""
-    from control.nlsys import _process_vector_argument
-    from control.timeresp import TimeResponseData, _check_convert_array
-
-    kwargs = dict(kwargs)
-    _process_kwargs(kwargs, aliases)
-    T = _process_param('timepts', timepts, kwargs, aliases)
-    U = _process_param('inputs', inputs, kwargs, aliases, sigval=0.)
-    X0 = _process_param('initial_state', initial_state, kwargs, aliases,
-                        sigval=0.)
-    return_x = _process_param('return_states', return_states, kwargs,
-                              aliases, sigval=False)
-    t_eval = _process_param('evaluation_times', evaluation_times, kwargs,
-                            aliases, sigval='T')
-
-    ivp_kwargs = dict(solve_ivp_kwargs) if solve_ivp_kwargs else {}
-    method = kwargs.pop('solve_ivp_method', None)
-    alt = kwargs.pop('method', None)
-    if method:
-        if alt:
-            raise ValueError("ivp_method specified more than once")
-        ivp_kwargs['method'] = method
-    elif alt:
-        ivp_kwargs['method'] = alt
-    if ivp_kwargs.get('method', None) is None:
-        ivp_kwargs['method'] = 'RK45'
-    if kwargs:
-        raise TypeError("unrecognized keyword(s): ", str(kwargs))
-
-    n_t = len(T)
-    if ivp_kwargs.get('t_eval'):
-        if isinstance(t_eval, str) and t_eval == 'T':
-            t_eval = ivp_kwargs.pop('t_eval')
-        else:
-            raise ValueError("t_eval specified more than once")
-    if isinstance(t_eval, str) and t_eval == 'T':
-        t_eval = T
-
-    # Inputs: a list of per-signal pieces is broadcast along time and stacked
-    if isinstance(U, (tuple, list)) and len(U) != n_t:
-        pieces = []
-        for k, piece in enumerate(U):
-            piece = np.array(piece)
-            if piece.ndim == 0 or (piece.ndim == 1
-                                   and piece.shape[0] != T.shape[0]):
-                piece = np.outer(piece, np.ones_like(T))
-            elif not ((piece.ndim == 1 and piece.shape[0] == T.shape[0])
-                      or (piece.ndim == 2 and piece.shape[1] == T.shape[0])):
-                raise ValueError(f"Input element {k} has inconsistent shape")
-            pieces.append(piece)
-        U = np.vstack(pieces)
-    ninputs = fast.ninputs
-    shapes = ([(n_t,), (1, n_t)] if ninputs is None or ninputs == 1
-              else [(ninputs, n_t)])
-    U = _check_convert_array(U, shapes, 'Parameter `U`: ', squeeze=False)
-    U = U.reshape(-1, n_t)
-    ninputs = U.shape[0]
-
-    X0, nstates = _process_vector_argument(X0, "X0", fast.nstates)
-    fast._update_params(params)
-    noutputs = np.shape(fast._out(T[0], X0, U[:, 0]))[0]
-    if fast.noutputs is not None and fast.noutputs != noutputs:
-        raise RuntimeError(
-            f"inconsistent size of outputs; system specified "
-            f"{fast.noutputs}, output function returned {noutputs}")
-
-    # u(t): python-control's linear interpolation (same arithmetic)
-    Tl = [T[k] for k in range(n_t)]
-    UT = np.ascontiguousarray(U.T)
-    last = n_t - 1
-
-    def ufun(t):
-        k = min(max(bisect.bisect_left(Tl, t), 1), last)
-        a = (t - Tl[k - 1]) / (Tl[k] - Tl[k - 1])
-        return UT[k - 1] * (1. - a) + UT[k] * a
-
-    rhs_fast = fast._rhs_fast
-    if ninputs == 0:
-        fun = rhs_fast                     # u defaults to the empty vector
-    else:
-        def fun(t, x):
-            return rhs_fast(t, x, ufun(t))
-
-    fast.rhs_count = 0
-    soln = scipy.integrate.solve_ivp(
-        fun, (T[0], T[-1]), X0, t_eval=t_eval, vectorized=False,
-        **ivp_kwargs)
-    nfev = fast.rhs_count
-    if not soln.success:
-        message = "solve_ivp failed: " + soln.message
-        if not ignore_errors:
-            raise RuntimeError(message)
-    else:
-        message = None
-
-    u = np.zeros((ninputs, len(soln.t)))
-    y = np.zeros((noutputs, len(soln.t)))
-    out_fast = fast._out_fast
-    for k, t in enumerate(soln.t):
-        u[:, k] = ufun(t)
-        y[:, k] = out_fast(t, np.array(soln.y[:, k]), u[:, k])
-
-    sys0 = fast.system
-    resp = TimeResponseData(
-        soln.t, y, soln.y, u, params=params, issiso=sys0.issiso(),
-        output_labels=sys0.output_labels, input_labels=sys0.input_labels,
-        state_labels=sys0.state_labels, sysname=sys0.name,
-        title="Input/output response for " + sys0.name,
-        transpose=transpose, return_x=return_x, squeeze=squeeze,
-        success=soln.success, message=message)
-    resp.nfev = nfev
-    resp.sim_path = 'scheduled'
-    return resp

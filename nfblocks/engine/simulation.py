@@ -1,43 +1,69 @@
-"""Simulation front end with solver defaults chosen for these loops."""
+"""One simulation front end: :func:`simulate`, for every backend.
+
+:func:`simulate` takes python-control's arguments (``timepts``, ``inputs``
+/ ``U``, ``initial_state`` / ``X0``, ``params``, ``solve_ivp_method``,
+``solve_ivp_kwargs``) in python-control's order, parses them once, and
+hands the integration to a backend:
+
+================  ============================================================
+backend           evaluates the loop's right-hand side with
+================  ============================================================
+``'compiled'``    generated numba code over the blocks' kernels, integrated by
+                  CyRK's compiled solvers (:mod:`nfblocks.engine.compiled`)
+``'scheduled'``   an explicit block order worked out once from the loop's
+                  graph, each block's (jitted) kernel called from Python,
+                  integrated by :func:`scipy.integrate.solve_ivp`
+                  (:mod:`nfblocks.engine.scheduled`)
+``'python-``      python-control's own ``_rhs`` (its fixed-point settling of
+control'``        the internal signals), integrated by ``solve_ivp``
+================  ============================================================
+
+``backend='auto'`` (the default) runs compiled when numba is installed and
+every block has a kernel numba compiles, and otherwise the scheduled
+backend, saying once which block kept the loop from compiling.  Every
+backend integrates segment by segment between the blocks' breakpoints, with
+the same solver settings, and returns the same ``TimeResponseData`` with
+``resp.backend``, ``resp.nfev`` and ``resp.wall_time``.
+"""
 
 from __future__ import annotations
 
 import math
 import sys as _sys
 import time as _time
+import warnings
 
 import numpy as np
 import scipy.integrate
 import control as ct
 
-__all__ = ['simulate', 'DEFAULT_RTOL', 'DEFAULT_ATOL', 'DEFAULT_DT']
+from . import graph as _graph
+from ..blocks._block import Block, initial_state, leaves
+
+__all__ = ['simulate', 'solver_hints', 'BackendNotice', 'DEFAULT_RTOL',
+           'DEFAULT_ATOL', 'DEFAULT_DT', 'BACKENDS']
 
 #: Default relative tolerance of :func:`simulate`.
 DEFAULT_RTOL = 1e-7
 #: Default absolute tolerance of :func:`simulate`.
 DEFAULT_ATOL = 1e-9
-#: Default output grid spacing (s) when ``T`` is a horizon.
+#: Default output grid spacing (s) when ``timepts`` is a horizon.
 DEFAULT_DT = 0.01
+#: Accepted values of ``backend``.
+BACKENDS = ('auto', 'compiled', 'scheduled', 'python-control')
 
 
-def _leaves(sys):
-    inner = getattr(sys, 'system', None)    # a fastsim.FastSystem wraps one
-    if isinstance(inner, ct.InputOutputSystem) and inner is not sys:
-        yield from _leaves(inner)
-        return
-    if isinstance(sys, ct.InterconnectedSystem):
-        for s in sys.syslist:
-            yield from _leaves(s)
-    else:
-        yield sys
+class BackendNotice(UserWarning):
+    """``backend='auto'`` could not use the fastest backend (the message
+    says which block kept it from compiling)."""
 
 
 def solver_hints(sys):
     """Breakpoints and step bound declared by the blocks of ``sys``.
 
-    Blocks may carry ``breakpoints`` (times where their functions jump, e.g.
+    Blocks declare ``breakpoints`` (times where their functions jump, e.g.
     a disturbance window or a payload switch) and ``max_step`` (a step that
-    resolves an oscillating signal).
+    resolves an oscillating signal); see :class:`nfblocks.Block`.
 
     Returns
     -------
@@ -45,21 +71,28 @@ def solver_hints(sys):
     max_step : float (``inf`` when no block bounds it)
     """
     bps, step = set(), math.inf
-    for leaf in _leaves(sys):
-        bps.update(float(b) for b in getattr(leaf, 'breakpoints', ()) or ())
-        step = min(step, float(getattr(leaf, 'max_step', math.inf)))
+    for leaf in leaves(sys):
+        if isinstance(leaf, Block):
+            bps.update(leaf.breakpoints)
+            step = min(step, leaf.max_step)
     return tuple(sorted(bps)), step
 
 
 def _time_grid(T, dt):
     """Output grid from a horizon (``0, dt, ..., T``) or explicit points."""
     if np.ndim(T) == 0:
-        Tf = float(T)
+        try:
+            Tf = float(T)
+        except (TypeError, ValueError):
+            raise TypeError(f"timepts must be a horizon (s) or an array of "
+                            f"time points, got {T!r}") from None
         if not (math.isfinite(Tf) and Tf > 0):
-            raise ValueError(f"T must be a positive horizon, got {T!r}")
+            raise ValueError(f"timepts must be a positive finite horizon, "
+                             f"got {T!r}")
         dt = float(dt)
-        if not dt > 0:
-            raise ValueError(f"dt must be > 0, got {dt!r}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive finite number, got "
+                             f"{dt!r}")
         # whole steps that fit (the 1e-9 absorbs rounding of T / dt), and T
         # itself when it is not on the grid: the grid never passes T
         nseg = int(math.floor(Tf / dt + 1e-9))
@@ -69,24 +102,83 @@ def _time_grid(T, dt):
         else:
             timepts[-1] = Tf
         return timepts
-    timepts = np.asarray(T, dtype=float).reshape(-1)
-    if timepts.size < 2 or np.any(np.diff(timepts) <= 0):
+    try:
+        timepts = np.asarray(T, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise TypeError(f"timepts must be a horizon (s) or an array of time "
+                        f"points, got {T!r}") from None
+    if timepts.size < 2 or not np.all(np.isfinite(timepts)) or np.any(
+            np.diff(timepts) <= 0):
         raise ValueError(
-            "T must be a horizon or at least two increasing time points")
+            "timepts must be a horizon or at least two finite, strictly "
+            "increasing time points")
     return timepts
 
 
 def _initial_state(sys, X0):
-    """``X0`` as a flat array; default ``sys.x0`` (or zero)."""
+    """``X0`` as a flat array; default ``sys.x0`` (or the blocks' x0)."""
     if X0 is None:
-        X0 = getattr(sys, 'x0', np.zeros(sys.nstates))
-    X0 = np.asarray(X0, dtype=float).reshape(-1)
+        X0 = initial_state(sys)
+    try:
+        X0 = np.asarray(X0, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise TypeError(f"initial_state must be an array of numbers, got "
+                        f"{X0!r}") from None
     if X0.size == 1 and sys.nstates > 1:
         X0 = np.full(sys.nstates, float(X0[0]))
     if X0.shape != (sys.nstates,):
         raise ValueError(
-            f"X0 must have {sys.nstates} entries, got {X0.size}")
+            f"initial_state must have {sys.nstates} entries, got {X0.size}")
+    if not np.all(np.isfinite(X0)):
+        raise ValueError("initial_state must be finite")
     return X0
+
+
+def _inputs(sys, U, timepts):
+    """(grid, values (m, len(grid))) of the piecewise-linear inputs."""
+    m = sys.ninputs
+    try:
+        Uarr = np.asarray(U, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"inputs must be numbers, got {U!r}") from None
+    if Uarr.ndim == 0:
+        vals = np.full((m, 2), float(Uarr))
+        grid = timepts[[0, -1]]
+    elif Uarr.ndim == 1 and Uarr.shape == (m,):
+        vals = np.repeat(Uarr[:, None], 2, axis=1)
+        grid = timepts[[0, -1]]
+    elif Uarr.shape == (m, timepts.size) or (
+            m == 1 and Uarr.shape == (timepts.size,)):
+        vals = Uarr.reshape(m, timepts.size).copy()
+        grid = timepts
+    else:
+        raise ValueError(
+            f"inputs must be a scalar, {m} values, or an array of shape ({m}, "
+            f"{timepts.size}), got shape {Uarr.shape}")
+    if not np.all(np.isfinite(vals)):
+        raise ValueError("inputs must be finite")
+    return np.ascontiguousarray(grid), np.ascontiguousarray(vals)
+
+
+def input_function(grid, vals):
+    """``u(t)``: linear interpolation of ``vals`` (m, len(grid)) on
+    ``grid``, held constant outside (python-control's interpolation)."""
+    last = grid.size - 1
+    if vals.shape[0] == 0:
+        empty = np.zeros(0)
+        return lambda t: empty
+    if not np.any(np.diff(vals, axis=1)):
+        const = vals[:, 0].copy()
+        return lambda t: const
+    VT = np.ascontiguousarray(vals.T)
+    gl = grid.tolist()
+    import bisect
+
+    def ufun(t):
+        k = min(max(bisect.bisect_left(gl, t), 1), last)
+        w = (t - gl[k - 1]) / (gl[k] - gl[k - 1])
+        return VT[k - 1] * (1. - w) + VT[k] * w
+    return ufun
 
 
 def _segments(timepts, breakpoints):
@@ -109,214 +201,347 @@ def _segments(timepts, breakpoints):
 
 
 class _Progress:
-    """Prints ``label: NN%`` to stderr as the integration advances."""
+    """``label: NN%`` on stderr: updated in place on a terminal, one line
+    per 25 % otherwise."""
 
     def __init__(self, label, t0, t1, stream=None):
         self.label, self.t0, self.span = label, t0, max(t1 - t0, 1e-300)
         self.stream = stream or _sys.stderr
-        self.next = 0.1
+        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
+        self.step = 0.1 if self.tty else 0.25
+        self.next = self.step
         self.start = _time.perf_counter()
 
     def __call__(self, t):
         frac = (t - self.t0) / self.span
         if self.next < 1 and frac >= self.next:
             while self.next <= frac:
-                self.next += 0.1
-            print(f'\r{self.label}: {min(frac, 1):4.0%} '
-                  f'({_time.perf_counter() - self.start:.1f} s)',
-                  end='', file=self.stream, flush=True)
+                self.next += self.step
+            text = (f'{self.label}: {min(frac, 1):4.0%} '
+                    f'({_time.perf_counter() - self.start:.1f} s)')
+            if self.tty:
+                print('\r' + text, end='', file=self.stream, flush=True)
+            elif frac < 1:
+                print(text, file=self.stream, flush=True)
 
     def done(self):
-        print(f'\r{self.label}: 100% '
+        print(('\r' if self.tty else '') + f'{self.label}: 100% '
               f'({_time.perf_counter() - self.start:.1f} s)',
               file=self.stream, flush=True)
 
 
-def _evaluator(sys, params, fast):
-    """Return ``(rhs, out, kind)`` for the system."""
-    from .scheduled import FastSystem
-    if isinstance(sys, FastSystem):
-        return sys.fast_rhs, sys.fast_out, 'scheduled'
-    sys._update_params(params)
-    if fast and isinstance(sys, ct.InterconnectedSystem):
-        try:
-            from .scheduled import compile_interconnect
-        except ImportError:       # pragma: no cover - fastsim is bundled
-            compile_interconnect = None
-        if compile_interconnect is not None:
-            fs = compile_interconnect(sys, params=params)
-            if fs is not None:
-                return fs.fast_rhs, fs.fast_out, 'scheduled'
-    return sys._rhs, sys._out, 'python-control'
+# ---------------------------------------------------------------------------
+# Backends
+# ---------------------------------------------------------------------------
+
+class _SolveIvpBackend:
+    """A right-hand side in Python, integrated by scipy's solve_ivp."""
+
+    def __init__(self, name, sys, rhs, out, update):
+        self.name, self.sys = name, sys
+        self._rhs, self._out, self._update = rhs, out, update
+        self._ufun = None
+        self._jac = None
+
+    def prepare(self, params, tgrid, U):
+        self._update(params)
+        self._ufun = input_function(tgrid, U)
+        self._params = params
+
+    def loop_jacobian(self):
+        """``jac(t, x)`` for implicit solvers, from the blocks' Jacobians."""
+        if self._jac is None:
+            from .jacobian import LoopJacobian
+            lj = LoopJacobian(self.sys)
+            lj.update_params(self._params)
+            ufun = self._ufun
+
+            def jac(t, x):
+                return lj.jacobian(t, x, ufun(t))[0]
+            self._jac = jac
+        return self._jac
+
+    def integrate(self, a, b, x0, t_eval, tcap, method, rtol, atol,
+                  max_step, *, prog=None, use_jac=False, **kwargs):
+        rhs, ufun = self._rhs, self._ufun
+        nfev = [0]
+
+        def fun(t, x):
+            nfev[0] += 1
+            if prog is not None:
+                prog(t)
+            t = min(t, tcap)
+            return rhs(t, x, ufun(t))
+        if use_jac and 'jac' not in kwargs:
+            jac = self.loop_jacobian()
+            kwargs['jac'] = lambda t, x: jac(min(t, tcap), x)
+        sol = scipy.integrate.solve_ivp(
+            fun, (a, b), x0, t_eval=t_eval, method=method, rtol=rtol,
+            atol=atol, max_step=max_step, **kwargs)
+        reached = float(sol.t[-1]) if sol.t.size else a
+        return sol.y, nfev[0], bool(sol.success), sol.message, reached
+
+    def outputs(self, times, X, U):
+        Y = np.empty((self.sys.noutputs, times.size))
+        for i, t in enumerate(times):
+            Y[:, i] = self._out(t, X[:, i], U[:, i])
+        return Y
 
 
-def simulate(sys, T, X0=None, U=0.0, params=None, *, method='RK45',
+def _python_control_backend(sys):
+    def update(params):
+        sys._update_params(params)
+    return _SolveIvpBackend('python-control', sys, sys._rhs, sys._out,
+                            update)
+
+
+def _scheduled_backend(sys):
+    from .scheduled import FastSystem, compile_interconnect
+    fs = sys if isinstance(sys, FastSystem) else \
+        compile_interconnect(sys, warn=False)
+    if fs is None:
+        return None
+    return _SolveIvpBackend('scheduled', _graph.unwrap(sys), fs.fast_rhs,
+                            fs.fast_out, fs._update_params)
+
+
+def _compiled_backend(sys):
+    """A compiled backend, or the reason there is none (a str)."""
+    try:
+        from .compiled import CompiledBackend, NotCompilable
+    except ImportError as exc:                    # pragma: no cover
+        return f'the compiled backend is unavailable ({exc})'
+    try:
+        return CompiledBackend(_graph.unwrap(sys))
+    except NotCompilable as exc:
+        return str(exc)
+
+
+_BACKEND_CACHE_ATTR = '_nfblocks_backends'
+
+
+def _cached_backend(sys, name):
+    """Backends are built once per loop object and reused across runs."""
+    cache = sys.__dict__.setdefault(_BACKEND_CACHE_ATTR, {})
+    if name not in cache:
+        if name == 'compiled':
+            cache[name] = _compiled_backend(sys)
+        elif name == 'scheduled':
+            cache[name] = _scheduled_backend(sys)
+        else:
+            cache[name] = _python_control_backend(sys)
+    return cache[name]
+
+
+def _select_backend(sys, backend):
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got "
+                         f"{backend!r}")
+    if backend == 'python-control' or not isinstance(
+            _graph.unwrap(sys), ct.InterconnectedSystem) and \
+            not isinstance(sys, ct.NonlinearIOSystem):
+        return _cached_backend(sys, 'python-control')
+    if backend in ('auto', 'compiled'):
+        be = _cached_backend(sys, 'compiled')
+        if not isinstance(be, str):
+            return be
+        if backend == 'compiled':
+            raise ValueError(f"backend='compiled': {be}")
+        warnings.warn(f"nfblocks.simulate: {be}; running on the scheduled "
+                      f"backend", BackendNotice, stacklevel=3)
+    be = _cached_backend(sys, 'scheduled')
+    if be is None:
+        if backend == 'scheduled':
+            raise ValueError(
+                "backend='scheduled': the loop has an algebraic loop (a "
+                "cycle through direct feedthrough); use "
+                "backend='python-control'")
+        warnings.warn("nfblocks.simulate: the loop has an algebraic loop; "
+                      "running on python-control's evaluation",
+                      BackendNotice, stacklevel=3)
+        be = _cached_backend(sys, 'python-control')
+    return be
+
+
+_IMPLICIT = ('Radau', 'BDF', 'LSODA')
+
+
+def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
+             *, backend='auto', solve_ivp_method=None, solve_ivp_kwargs=None,
              rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, max_step=None,
-             breakpoints=None, dt=DEFAULT_DT, fast=True, progress=False,
-             solve_ivp_kwargs=None):
+             breakpoints=None, dt=DEFAULT_DT, progress=False, T=None, U=None,
+             X0=None, method=None):
     """Simulate a (closed-loop) system and return its time response.
 
-    A front end to :func:`scipy.integrate.solve_ivp` over the system's
-    right-hand side that (1) uses solver defaults suited to the paper's
-    loops, (2) restarts the integrator at the blocks' breakpoints (a
+    A front end to the backends of :mod:`nfblocks.engine` with
+    python-control's arguments, that (1) uses solver defaults suited to the
+    paper's loops, (2) restarts the integrator at the blocks' breakpoints (a
     disturbance window opening or closing, a payload switch) so that no
     step straddles a discontinuity (within an interval the blocks are
-    evaluated at most at the left limit of its end), (3) bounds the step by the blocks'
-    ``max_step`` (a tenth of the period of a fast sinusoidal disturbance)
-    and (4) evaluates interconnected systems with the scheduled evaluator of
-    :mod:`nfblocks.engine.scheduled` when the loop allows it.
+    evaluated at most at the left limit of its end), (3) bounds the step by
+    the blocks' ``max_step`` (a tenth of the period of a fast sinusoidal
+    disturbance) and (4) runs on the fastest backend available.
 
     Parameters
     ----------
     sys : control.NonlinearIOSystem
         Any continuous-time python-control I/O system (not only nfblocks').
-    T : float or array_like
+    timepts : float or array_like
         Horizon (s), giving the output grid ``0, dt, ..., T``, or the
-        output time points themselves (increasing).
-    X0 : array_like, optional
-        Initial state; default ``sys.x0`` when the system has one
-        (:func:`~nfblocks.closed_loop` sets it), else zero.
-    U : float or array_like, optional
+        output time points themselves (finite, strictly increasing).  Alias
+        ``T``.
+    inputs : float or array_like, optional
         External inputs: a constant (scalar or per input) or an array of
         shape (ninputs, len(timepts)) interpolated linearly, as in
-        :func:`control.input_output_response`.
+        :func:`control.input_output_response`.  Alias ``U``.
+    initial_state : array_like, optional
+        Initial state; default the blocks' declared ``x0`` (zero for
+        blocks that are not :class:`~nfblocks.Block`).  Alias ``X0``.
     params : dict, optional
-        Parameters passed to the blocks.
-    method : str, optional
-        :func:`~scipy.integrate.solve_ivp` method (default ``'RK45'``: the
-        loops are not stiff at the paper's gains; use ``'LSODA'`` or
-        ``'Radau'`` for very high gains).
+        Parameters passed to the blocks (python-control's params: one dict
+        for every block; each :class:`~nfblocks.Block` takes the names it
+        declares).  One built loop serves a whole sweep.
+    backend : {'auto', 'compiled', 'scheduled', 'python-control'}
+        See the module docstring.
+    solve_ivp_method : str, optional
+        Integration method (default ``'RK45'``: the loops are not stiff at
+        the paper's gains).  Implicit methods (``'Radau'``, ``'BDF'``,
+        ``'LSODA'``) get the loop Jacobian assembled from the blocks'
+        Jacobians on the scheduled and python-control backends.  Alias
+        ``method``.
+    solve_ivp_kwargs : dict, optional
+        Further keywords for :func:`scipy.integrate.solve_ivp`.
     rtol, atol : float, optional
         Tolerances (defaults 1e-7 and 1e-9: the scenarios' MSE then agree
-        with a run at rtol 1e-10, atol 1e-12 to 1e-4 relative, see the
-        tests).
+        with a run at rtol 1e-10, atol 1e-12 to 1e-4 relative).
     max_step : float, optional
         Step bound; default the smallest ``max_step`` declared by the
         blocks (none: unbounded).
     breakpoints : sequence of float, optional
         Extra restart times, added to those the blocks declare.
     dt : float, optional
-        Output grid spacing when ``T`` is a horizon (default 0.01 s).
-    fast : bool, optional
-        Use the scheduled evaluator when possible (default True).
+        Output grid spacing when ``timepts`` is a horizon (default 0.01 s).
     progress : bool or str, optional
         Print progress to stderr (a string is used as the label).
-    solve_ivp_kwargs : dict, optional
-        Further keywords for :func:`~scipy.integrate.solve_ivp`.
 
     Returns
     -------
     response : control.TimeResponseData
-        With states, inputs and the system's signal names, so
-        ``response.outputs`` and ``response.states`` index like python-
-        control's own responses.  Extra attributes: ``nfev`` (right-hand-
-        side evaluations), ``evaluator`` (``'scheduled'`` or
-        ``'python-control'``), ``segments`` (integration intervals),
-        ``solver`` (the settings used).
+        With states, inputs and the system's signal names.  Extra
+        attributes, the same whatever ran: ``backend`` (the backend's
+        name), ``nfev`` (right-hand-side evaluations), ``wall_time`` (s),
+        ``segments`` (integration intervals), ``solver`` (the settings
+        used) and ``params``.
 
     Examples
     --------
     >>> import nfblocks as nfb
     >>> arm = nfb.TwoLinkArm()
     >>> loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
-    >>> resp = nfb.simulate(loop, 2.0)
-    >>> resp.outputs.shape
-    (12, 201)
+    >>> resp = nfb.simulate(loop, 2.0, backend='scheduled')
+    >>> resp.outputs.shape, resp.backend
+    ((12, 201), 'scheduled')
     >>> bool(abs(resp.outputs[loop.output_labels.index('e[1]'), -1]) < 1e-3)
     True
     """
+    start = _time.perf_counter()
+    for alias, value, name in ((T, timepts, 'timepts'), (U, None, 'inputs'),
+                               (X0, initial_state, 'initial_state')):
+        if alias is not None and value is not None and name != 'inputs':
+            raise TypeError(f"{name} given twice (as {name} and its alias)")
+    if T is not None:
+        timepts = T
+    if U is not None:
+        inputs = U
+    if X0 is not None:
+        initial_state = X0
+    if method is not None:
+        if solve_ivp_method is not None:
+            raise TypeError("solve_ivp_method given twice (as method too)")
+        solve_ivp_method = method
+    method = solve_ivp_method or 'RK45'
+    if timepts is None:
+        raise TypeError("simulate() needs timepts (a horizon or time points)")
     if not isinstance(sys, ct.InputOutputSystem) or not sys.isctime():
         raise TypeError(
             f"sys must be a continuous-time control.InputOutputSystem, got "
             f"{sys!r}")
     if not sys.nstates:
         raise ValueError("sys has no states; use sys.output() directly")
-    timepts = _time_grid(T, dt)
+    if params is not None and not isinstance(params, dict):
+        raise TypeError(f"params must be a dict, got {params!r}")
+    timepts = _time_grid(timepts, dt)
     t0, tf = timepts[0], timepts[-1]
-    X0 = _initial_state(sys, X0)
-    # inputs
-    m = sys.ninputs
-    Uarr = np.asarray(U, dtype=float)
-    if Uarr.ndim == 0:
-        Ufun = (lambda t, c=np.full(m, float(Uarr)): c)
-    elif Uarr.ndim == 1 and Uarr.shape == (m,):
-        Ufun = (lambda t, c=Uarr.copy(): c)
-    elif Uarr.shape == (m, timepts.size) or (
-            m == 1 and Uarr.shape == (timepts.size,)):
-        Uarr = Uarr.reshape(m, timepts.size)
-
-        def Ufun(t):
-            idx = min(max(np.searchsorted(timepts, t, side='left'), 1),
-                      timepts.size - 1)
-            w = (t - timepts[idx - 1]) / (timepts[idx] - timepts[idx - 1])
-            return Uarr[:, idx - 1] * (1 - w) + Uarr[:, idx] * w
-    else:
-        raise ValueError(
-            f"U must be a scalar, {m} values, or an array of shape ({m}, "
-            f"{timepts.size}), got shape {Uarr.shape}")
-    # solver settings
+    X0 = _initial_state(sys, initial_state)
+    ugrid, uvals = _inputs(sys, inputs, timepts)
     for name, value in (('rtol', rtol), ('atol', atol)):
-        if not np.all(np.asarray(value, dtype=float) > 0):
-            raise ValueError(f"{name} must be > 0, got {value!r}")
+        arr = np.asarray(value, dtype=float)
+        if not np.all(arr > 0) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be > 0 and finite, got {value!r}")
     bps, hint = solver_hints(sys)
     if breakpoints is not None:
-        bps = tuple(sorted(set(bps) | {float(b) for b in breakpoints}))
+        extra = np.asarray(list(breakpoints), dtype=float).reshape(-1)
+        if not np.all(np.isfinite(extra)):
+            raise ValueError(f"breakpoints must be finite, got "
+                             f"{breakpoints!r}")
+        bps = tuple(sorted(set(bps) | set(extra.tolist())))
     if max_step is None:
         max_step = hint
+    be = _select_backend(sys, backend)
+    be.prepare(params, ugrid, uvals)
     kwargs = dict(solve_ivp_kwargs or {})
-    kwargs.update(method=method, rtol=rtol, atol=atol, max_step=max_step)
-    rhs, out, kind = _evaluator(sys, params, fast)
+    for key in ('method', 'rtol', 'atol', 'max_step', 't_eval'):
+        if key in kwargs:
+            raise TypeError(f"pass {key} to simulate() itself, not in "
+                            f"solve_ivp_kwargs")
     prog = None
     if progress:
-        prog = _Progress(progress if isinstance(progress, str) else sys.name,
-                         t0, tf)
-    nfev = [0]
-    tcap = [math.inf]
-
-    def ivp_rhs(t, x):
-        # within a segment the blocks see at most tcap, the left limit of
-        # its end: RK45's last stages evaluate at t = b exactly, where a
-        # switching block (payload schedule, disturbance window) already
-        # gives its post-jump value
-        nfev[0] += 1
-        if prog is not None:
-            prog(t)
-        t = min(t, tcap[0])
-        return rhs(t, x, Ufun(t))
-
-    # integrate segment by segment
+        prog = _Progress(progress if isinstance(progress, str)
+                         else sys.name, t0, tf)
     X = np.empty((sys.nstates, timepts.size))
     x = X0
     segments = []
+    nfev = 0
+    extra = {}
+    if be.name != 'compiled':
+        extra['prog'] = prog
+        extra['use_jac'] = method in _IMPLICIT
+        extra.update(kwargs)
+    elif kwargs:
+        raise ValueError(f"the compiled backend takes no solve_ivp_kwargs "
+                         f"(got {sorted(kwargs)}); pass "
+                         f"backend='scheduled'")
     for a, b, sel, teval, last in _segments(timepts, bps):
-        tcap[0] = float(np.nextafter(b, a)) if not last or b in bps \
+        tcap = float(np.nextafter(b, a)) if not last or b in bps \
             else math.inf
-        sol = scipy.integrate.solve_ivp(ivp_rhs, (a, b), x, t_eval=teval,
-                                        **kwargs)
-        if not sol.success:
-            reached = sol.t[-1] if sol.t.size else a
+        ys, nf, ok, message, reached = be.integrate(
+            a, b, x, teval, tcap, method, rtol, atol, max_step, **extra)
+        nfev += nf
+        if not ok:
             raise RuntimeError(
-                f"solve_ivp failed on the interval [{a}, {b}] s after "
-                f"t = {reached} s: {sol.message}")
-        ys = sol.y
+                f"the solver failed on the interval [{a}, {b}] s at t = "
+                f"{reached} s: {message}")
         x = ys[:, -1]
         X[:, sel] = ys if last else ys[:, :-1]
         segments.append((a, b))
+        if prog is not None and be.name == 'compiled':
+            prog(b)
     if prog is not None:
         prog.done()
-    # outputs
-    Uout = np.empty((m, timepts.size))
-    Y = np.empty((sys.noutputs, timepts.size))
+    Uout = np.empty((sys.ninputs, timepts.size))
+    ufun = input_function(ugrid, uvals)
     for i, t in enumerate(timepts):
-        Uout[:, i] = Ufun(t)
-        Y[:, i] = out(t, X[:, i], Uout[:, i])
+        Uout[:, i] = ufun(t)
+    Y = be.outputs(timepts, X, Uout)
     resp = ct.TimeResponseData(
         timepts, Y, X, Uout, output_labels=sys.output_labels,
         state_labels=sys.state_labels, input_labels=sys.input_labels,
         title=f'nfblocks.simulate of {sys.name}', sysname=sys.name,
-        issiso=sys.issiso(), return_x=True)
-    resp.nfev = nfev[0]
-    resp.evaluator = kind
+        issiso=sys.issiso(), return_x=True, params=params)
+    resp.backend = be.name
+    resp.nfev = nfev
+    resp.wall_time = _time.perf_counter() - start
     resp.segments = segments
-    resp.solver = dict(kwargs)
+    resp.solver = dict(kwargs, method=method, rtol=rtol, atol=atol,
+                       max_step=max_step)
     return resp

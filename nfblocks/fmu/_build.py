@@ -21,6 +21,8 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from .._cache import cache_root
+
 __all__ = ['build_arm_fmu', 'bundled_arm_fmu', 'SOURCES_DIR', 'MODEL_IDENTIFIER',
            'BuildError']
 
@@ -69,12 +71,7 @@ def _platform():
 
 def cache_dir():
     """The directory where built FMUs are cached."""
-    env = os.environ.get('NFBLOCKS_CACHE_DIR')
-    if env:
-        return Path(env)
-    xdg = os.environ.get('XDG_CACHE_HOME')
-    base = Path(xdg) if xdg else Path.home() / '.cache'
-    return base / 'nfblocks'
+    return cache_root()
 
 
 def sources_hash():

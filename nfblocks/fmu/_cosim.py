@@ -11,6 +11,7 @@ import control as ct
 
 from ._fmi import CS, FMUError, Instance, load
 from ._names import loop_name, resolve_mapping, settable
+from ..blocks._block import initial_state
 
 __all__ = ['cosimulate', 'Cosimulation']
 
@@ -241,15 +242,10 @@ class Cosimulation:
         else:
             labels = list(rest.state_labels) + [f"{s.name}{delim}{x}" for s in self.slaves
                                                 for x in s.states]
-        if X0 is None and loop is not None and getattr(loop, 'x0', None) is not None:
-            X0 = loop.x0            # as nfblocks.simulate does
+        if X0 is None and loop is not None:
+            X0 = initial_state(loop)    # as nfblocks.simulate does
         if X0 is None:              # the blocks' own initial states, FMUs' start values
-            pos = 0
-            for sub in self.rest.syslist:
-                x0b = getattr(sub, 'x0', None)
-                if x0b is not None and np.size(x0b) == sub.nstates:
-                    xr[pos:pos + sub.nstates] = np.asarray(x0b, dtype=float).ravel()
-                pos += sub.nstates
+            xr[:] = initial_state(self.rest)
         else:
             x0 = np.asarray(X0, dtype=float).ravel()
             if x0.size == 1:
@@ -552,8 +548,9 @@ def replace_subsystem(loop, block, name=None):
     Returns
     -------
     control.InterconnectedSystem
-        With ``x0`` gathered from the blocks' ``x0`` attributes (zero where a
-        block has none), as :func:`nfblocks.closed_loop` does.
+        With ``x0`` gathered from the blocks' declared ``x0`` (zero for
+        blocks that are not :class:`nfblocks.Block`), as
+        :func:`nfblocks.closed_loop` does.
     """
     if not isinstance(loop, ct.InterconnectedSystem):
         raise TypeError(f"loop must be a control.InterconnectedSystem, got {type(loop).__name__}")
@@ -567,6 +564,5 @@ def replace_subsystem(loop, block, name=None):
     syslist = [block if s.name == name else s for s in loop.syslist]
     new = ct.interconnect(syslist, inputs=list(loop.input_labels),
                           outputs=list(loop.output_labels), name=loop.name, check_unused=False)
-    new.x0 = np.concatenate([np.asarray(getattr(s, 'x0', np.zeros(s.nstates)), dtype=float)
-                             .reshape(-1) for s in syslist]) if new.nstates else np.zeros(0)
+    new.x0 = initial_state(new)
     return new

@@ -9,6 +9,7 @@ import control as ct
 
 from ._fmi import ME, FMUError, Instance, load
 from ._names import loop_name, resolve_mapping, settable
+from ..blocks._block import Block
 
 __all__ = ['fmu_plant']
 
@@ -63,13 +64,13 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
-        With extra attributes ``x0`` (the FMU's initial states), ``fmu``
-        (the instance; ``sys.fmu.free()`` releases it early, otherwise it is
-        freed with the block), ``reset()`` (re-initialize the FMU with the
-        same parameters), ``model_description``, ``mapping``, ``feedthrough``
-        (from the FMU's ModelStructure, for :mod:`nfblocks.engine.scheduled`) and
-        ``jacobian(t, x, u)``.  **Reading:** the Jacobian is taken by central
+    sys : FMUBlock
+        An :class:`nfblocks.Block` declaring ``x0`` (the FMU's initial
+        states), ``feedthrough`` (from the FMU's ModelStructure) and a
+        Jacobian; also ``fmu`` (the instance; ``sys.fmu.free()`` releases it
+        early, otherwise it is freed with the block), ``reset()``
+        (re-initialize the FMU with the same parameters),
+        ``model_description`` and ``mapping``.  **Reading:** the Jacobian is taken by central
         differences of the FMU's derivatives and outputs (the FMU's own
         directional derivatives, optional in FMI 2.0, are not used), so it is
         accurate to about 1e-8 relative, not to round-off like the analytic
@@ -209,7 +210,7 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
 
     keep = (uvr, yvr)   # the value-reference arrays must outlive the block
 
-    def updfcn(t, x, u, params=None, _keep=keep):
+    def derivatives(t, x, u, dx):
         xbuf[:nx] = x
         if nu:
             ubuf[:nu] = u
@@ -217,7 +218,7 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
                            | (set_real(comp, uvr_p, nu, up) if nu else 0)
                            | get_der(comp, dxp, nx)) > 1:
             fail(t, x, u, 'der')
-        return dxbuf[:nx].copy()
+        dx[:] = dxbuf[:nx]
 
     # outputs that are states are read from x directly (exact and pure)
     state_vr = {v.valueReference: i for i, v in enumerate(states_v)}
@@ -225,11 +226,11 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     if ny and all(i is not None for i in out_idx):
         idx = np.array(out_idx)
 
-        def outfcn(t, x, u, params=None):
-            return x[idx]
+        def outputs(t, x, u, y):
+            y[:] = x[idx]
         feedthrough = False
     else:
-        def outfcn(t, x, u, params=None, _keep=keep):
+        def outputs(t, x, u, y):
             xbuf[:nx] = x
             if nu:
                 ubuf[:nu] = u
@@ -237,7 +238,7 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
                                | (set_real(comp, uvr_p, nu, up) if nu else 0)
                                | (get_real(comp, yvr_p, ny, yp) if ny else 0)) > 1:
                 fail(t, x, u, 'out')
-            return ybuf[:ny].copy()
+            y[:] = ybuf[:ny]
         # feedthrough from ModelStructure/Outputs dependencies (absent: all inputs)
         deps = {u.variable.name: u.dependencies for u in md.outputs}
         ft = np.ones((ny, nu), dtype=bool)
@@ -248,48 +249,99 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
                 ft[i] = [w.name in names_d for w in in_v]
         feedthrough = ft if ft.any() else False
 
-    sysname = name
-    sys = ct.NonlinearIOSystem(
-        updfcn, outfcn, inputs=[loop_name(names, v.name) for v in in_v],
+    calls = _FMUCalls(derivatives, outputs, nx, nu, ny, keep)
+    sys = FMUBlock(
+        _fmu_update if nx else None, _fmu_output,
+        inputs=[loop_name(names, v.name) for v in in_v],
         outputs=[loop_name(names, v.name) for v in out_v],
-        states=[loop_name(names, v.name) for v in states_v], name=sysname)
+        states=[loop_name(names, v.name) for v in states_v] if nx else None,
+        constants={'fmu': calls}, x0=x0, feedthrough=feedthrough,
+        jacobian=_fmu_jacobian, name=name,
+        doc={'summary': f'Model Exchange FMU {md.modelName!r}',
+             'equations': 'the FMU\'s fmi2GetDerivatives / fmi2GetReal'})
+    sys._fmu_instance = inst
+    sys._fmu_md = md
+    sys._fmu_mapping = dict(names)
+    sys._fmu_init = initialize
+    return sys
 
-    def jacobian(t, x, u):
-        x = np.asarray(x, dtype=float)
-        u = np.asarray(u, dtype=float)
+
+class _FMUCalls:
+    """The FMU's right-hand side and outputs on plain arrays (Python only:
+    the calls go through ctypes)."""
+
+    def __init__(self, derivatives, outputs, nx, nu, ny, keep):
+        self.derivatives, self.outputs = derivatives, outputs
+        self.nx, self.nu, self.ny = nx, nu, ny
+        self._keep = keep
+
+    def jacobian(self, t, x, u):
+        """Central differences of the FMU's derivatives and outputs."""
+        nx, nu, ny = self.nx, self.nu, self.ny
         eps = np.finfo(float).eps ** (1 / 3)
-
-        def d(fun, z, other, which):
-            cols = []
-            for k in range(z.size):
+        dx_p, dx_m = np.empty(nx), np.empty(nx)
+        y_p, y_m = np.empty(ny), np.empty(ny)
+        A, B = np.zeros((nx, nx)), np.zeros((nx, nu))
+        C, D = np.zeros((ny, nx)), np.zeros((ny, nu))
+        for which, z, n in (('x', x, nx), ('u', u, nu)):
+            for k in range(n):
                 h = eps * max(1.0, abs(z[k]))
                 zp, zm = z.copy(), z.copy()
                 zp[k] += h
                 zm[k] -= h
-                if which == 'x':
-                    cols.append((fun(t, zp, other) - fun(t, zm, other)) / (2 * h))
-                else:
-                    cols.append((fun(t, other, zp) - fun(t, other, zm)) / (2 * h))
-            return cols
-
-        A = np.array(d(updfcn, x, u, 'x')).T.reshape(nx, nx)
-        B = np.array(d(updfcn, u, x, 'u')).T.reshape(nx, nu)
-        C = np.array(d(outfcn, x, u, 'x')).T.reshape(ny, nx)
-        D = np.array(d(outfcn, u, x, 'u')).T.reshape(ny, nu)
+                xa, ua = (zp, u) if which == 'x' else (x, zp)
+                xb, ub = (zm, u) if which == 'x' else (x, zm)
+                if nx:
+                    self.derivatives(t, xa, ua, dx_p)
+                    self.derivatives(t, xb, ub, dx_m)
+                    (A if which == 'x' else B)[:, k] = (dx_p - dx_m) / (2 * h)
+                if ny:
+                    self.outputs(t, xa, ua, y_p)
+                    self.outputs(t, xb, ub, y_m)
+                    (C if which == 'x' else D)[:, k] = (y_p - y_m) / (2 * h)
         return A, B, C, D
 
-    def reset():
-        """Reset the FMU (fmi2Reset) and initialize it again with the same values."""
-        inst.call('fmi2Reset')
-        sys.x0 = initialize()
-        return sys.x0
 
-    sys.x0 = x0
-    sys.fmu = inst
-    sys.reset = reset
-    sys.jacobian = jacobian
-    sys.model_description = md
-    sys.mapping = dict(names)
-    sys.feedthrough = feedthrough
-    return sys
+def _fmu_update(t, x, u, p, dx):
+    p.fmu.derivatives(t, x, u, dx)
 
+
+def _fmu_output(t, x, u, p, y):
+    p.fmu.outputs(t, x, u, y)
+
+
+def _fmu_jacobian(t, x, u, p):
+    return p.fmu.jacobian(t, x, u)
+
+
+class FMUBlock(Block):
+    """A Model Exchange FMU as an :class:`nfblocks.Block` (made by
+    :func:`fmu_plant`).  Its kernels call the FMU through ctypes, so it runs
+    on the scheduled and python-control backends (numba cannot compile
+    it)."""
+
+    @property
+    def fmu(self):
+        """The FMU instance (``plant.fmu.free()`` releases it early;
+        otherwise it is freed with the block)."""
+        return self._fmu_instance
+
+    @property
+    def model_description(self):
+        """fmpy's model description of the FMU."""
+        return self._fmu_md
+
+    @property
+    def mapping(self):
+        """FMU variable name -> loop signal name."""
+        return dict(self._fmu_mapping)
+
+    def reset(self):
+        """Reset the FMU (fmi2Reset) and initialize it again with the same
+        values; returns (and declares) the FMU's initial state."""
+        self._fmu_instance.call('fmi2Reset')
+        x0 = self._fmu_init()
+        x0 = np.array(x0, dtype=float)
+        x0.setflags(write=False)
+        self.x0 = x0
+        return x0

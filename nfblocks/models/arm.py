@@ -1,4 +1,4 @@
-"""Rigid manipulator models (SPEC §1, the paper's eq. 11).
+"""Rigid manipulator models (the paper's eq. 11).
 
 A model is an immutable description of a robot arm.  Everything that changes
 during a run (joint angles and rates) is passed in; nothing is stored.  Any
@@ -18,29 +18,34 @@ tau_d=None)``
 ``inverse_dynamics(q, dq, ddq)``  tau = M ddq + Vm dq + G + F
 ================================  ==========================================
 
-The models here also provide ``jacobians(q, dq, tau, tau_d=None)``, the
-derivatives of the forward dynamics, analytic for :class:`TwoLinkArm` and by
-central differences (see :func:`numerical_jacobians`) for models that do not
-provide them in closed form.
-
 The manipulator equation is
 
     tau = M(q) ddq + Vm(q, dq) dq + G(q) + F(dq) + tau_d          (11)
 
-where ``tau_d`` is a disturbance torque on the dynamics side.
+where ``tau_d`` is a disturbance torque on the dynamics side.  The paper
+prints ``[dx3 dx4]^T = -M^-1 (N + tau)``; that sign is a typo, and the plant
+here is ``ddq = M^-1 (tau - N - F(dq) - tau_d)``.
 
-**Reading (SPEC §1):** the paper prints ``[dx3 dx4]^T = -M^-1 (N + tau)``;
-that sign is a typo, and the plant here is
-``ddq = M^-1 (tau - N - F(dq) - tau_d)``.
+The bundled models are planar chains of point masses, :class:`PlanarArm`
+(any number of links) and its two-link case :class:`TwoLinkArm`, the arm of
+the paper's section 6.  Their physics is written once, as the loop kernels
+of :mod:`nfblocks.models.kernels` (numba-compiled when numba is installed);
+every method here calls them, and ``model.kernel_params()`` hands the
+blocks the same numbers.  They also provide analytic forward-dynamics
+Jacobians, ``jacobians(q, dq, tau, tau_d=None)``; for other models
+:func:`numerical_jacobians` gives central differences.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import numbers
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from . import kernels as _k
 
 __all__ = ['Manipulator', 'Friction', 'TwoLinkArm', 'PlanarArm',
            'ThreeLinkArm', 'numerical_jacobians', 'check_model']
@@ -69,11 +74,15 @@ class Manipulator(Protocol):
     def inverse_dynamics(self, q, dq, ddq): ...
 
 
-def _positive(name, value, allow_zero=False):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
+def _real(name, value, allow_zero=False):
+    """A finite float > 0 (>= 0 with ``allow_zero``) from a real number;
+    bools and strings (even numeric ones) raise TypeError."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (numbers.Real, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
     if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         expected = 'a finite number >= 0' if allow_zero else \
             'a finite number > 0'
@@ -81,16 +90,9 @@ def _positive(name, value, allow_zero=False):
     return v
 
 
-def _vector(name, value, n):
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ValueError(
-            f"{name} must be a scalar or have shape ({n},), got shape "
-            f"{arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+def _frozen(arr):
+    arr = np.array(arr, dtype=float)
+    arr.setflags(write=False)
     return arr
 
 
@@ -126,17 +128,22 @@ class Friction:
 
     def __post_init__(self):
         for name in ('viscous', 'coulomb'):
+            value = getattr(self, name)
             try:
-                v = np.asarray(getattr(self, name), dtype=float)
+                v = np.asarray(value)
+                ok = v.dtype.kind in 'iuf'
+                v = v.astype(float)
             except (TypeError, ValueError):
+                ok = False
+            if not ok:
                 raise TypeError(
                     f"Friction {name} must be a number or an array of "
-                    f"numbers, got {getattr(self, name)!r}") from None
+                    f"numbers, got {value!r}") from None
             if not np.all(np.isfinite(v)) or np.any(v < 0):
                 raise ValueError(
                     f"Friction {name} must be finite and >= 0, got "
-                    f"{getattr(self, name)!r}")
-        _positive('Friction smoothing', self.smoothing)
+                    f"{value!r}")
+        _real('Friction smoothing', self.smoothing)
 
     def __call__(self, dq):
         dq = np.asarray(dq, dtype=float)
@@ -147,8 +154,9 @@ class Friction:
         """Return ``dF/d(dq)`` as a diagonal matrix."""
         dq = np.asarray(dq, dtype=float)
         c = np.asarray(self.coulomb, dtype=float)
-        d = (np.asarray(self.viscous) + c / self.smoothing
-             / np.cosh(dq / self.smoothing) ** 2)
+        z = np.abs(dq / self.smoothing)
+        sech2 = 4 * np.exp(-2 * z) / (1 + np.exp(-2 * z)) ** 2
+        d = np.asarray(self.viscous) + c / self.smoothing * sech2
         return np.diag(np.broadcast_to(d, dq.shape).astype(float))
 
 
@@ -167,71 +175,118 @@ def _check_friction(friction, n):
     return friction
 
 
-class _ModelBase:
-    """Forward/inverse dynamics and Jacobians from M, Vm, G and F."""
+def _rebuild_model(cls, kwargs):
+    return cls(**kwargs)
 
-    def _args(self, *arrays):
-        out = []
-        for a in arrays:
-            a = np.asarray(a, dtype=float)
-            if a.shape != (self.n,):
-                raise ValueError(
-                    f"expected an array of shape ({self.n},), got shape "
-                    f"{a.shape}")
-            out.append(a)
-        return out
 
-    def friction(self, dq):
-        """Joint friction torque F(dq), shape (n,) (zero without friction)."""
-        (dq,) = self._args(dq)
-        if self.friction_model is None:
-            return np.zeros(self.n)
-        return self.friction_model(dq)
+class PlanarArm:
+    """Planar n-link arm with point masses at the link tips.
 
-    def bias(self, q, dq):
-        """Return ``N(q, dq) + F(dq) = Vm dq + G + F``."""
-        q, dq = self._args(q, dq)
-        return self.coriolis(q, dq) @ dq + self.gravity(q) + self.friction(dq)
+    Link k has length ``lengths[k]`` and a point mass ``masses[k]`` at its
+    tip; joint angles are relative, the first measured from the horizontal
+    (so gravity acts through ``cos`` for joint 1).  With ``J_k`` the
+    Jacobian of tip k's position: ``M = sum_k m_k J_k^T J_k``, ``Vm`` from
+    the Christoffel symbols of M (so ``Mdot - 2 Vm`` is skew-symmetric),
+    ``G = dP/dq`` and ``F = viscous dq + coulomb tanh(dq / smoothing)``.
+    Every method calls the kernels of :mod:`nfblocks.models.kernels`;
+    :meth:`jacobians` is analytic.  The model is immutable; use
+    :meth:`replace` for a changed payload.
 
-    def forward_dynamics(self, q, dq, tau, tau_d=None):
-        """Joint accelerations ``M^-1 (tau - Vm dq - G - F - tau_d)``.
+    Parameters
+    ----------
+    masses, lengths : sequence of float
+        Tip masses (kg, > 0) and link lengths (m, > 0), one per link.
+    g : float, optional
+        Gravity, m/s^2 (>= 0).
+    friction : Friction, optional
+        Joint friction; default none.
 
-        Parameters
-        ----------
-        q, dq, tau : array_like, shape (n,)
-            Joint angles (rad), rates (rad/s) and applied torques (N m).
-        tau_d : array_like, shape (n,), optional
-            Disturbance torque (N m), entering on the dynamics side (eq. 11).
+    Examples
+    --------
+    >>> import numpy as np
+    >>> arm2 = PlanarArm([1.0, 1.0], [1.0, 1.0])
+    >>> q = np.array([0.4, -1.1])
+    >>> np.allclose(arm2.inertia(q), TwoLinkArm().inertia(q))
+    True
+    >>> arm2.kernel_params()['masses']
+    array([1., 1.])
+    """
 
-        Returns
-        -------
-        ddq : ndarray, shape (n,)
-        """
-        q, dq, tau = self._args(q, dq, tau)
-        rhs = tau - self.bias(q, dq)
-        if tau_d is not None:
-            rhs = rhs - self._args(tau_d)[0]
-        return np.linalg.solve(self.inertia(q), rhs)
+    def __init__(self, masses=(1.0, 1.0, 1.0), lengths=(1.0, 1.0, 1.0),
+                 g=9.8, friction=None):
+        masses = self._links('masses', masses)
+        lengths = self._links('lengths', lengths)
+        if len(masses) != len(lengths) or not masses:
+            raise ValueError(
+                f"masses and lengths must have the same non-zero length, got "
+                f"{len(masses)} and {len(lengths)}")
+        self._setup(masses, lengths, _real('g', g, allow_zero=True),
+                    friction)
 
-    def inverse_dynamics(self, q, dq, ddq):
-        """Torques ``M ddq + Vm dq + G + F`` that produce ``ddq`` (no tau_d)."""
-        q, dq, ddq = self._args(q, dq, ddq)
-        return self.inertia(q) @ ddq + self.bias(q, dq)
+    @staticmethod
+    def _links(name, values):
+        if isinstance(values, (str, bytes)):
+            raise TypeError(f"{name} must be a sequence of numbers, got "
+                            f"{values!r}")
+        if isinstance(values, np.ndarray):
+            values = values.reshape(-1).tolist() if values.dtype.kind in \
+                'iuf' else list(values.reshape(-1))
+        elif not hasattr(values, '__len__'):
+            values = [values]
+        return tuple(_real(f'{name}[{i}]', v) for i, v in enumerate(values))
 
-    def jacobians(self, q, dq, tau, tau_d=None):
-        """Derivatives of :meth:`forward_dynamics`.
+    def _setup(self, masses, lengths, g, friction):
+        n = len(masses)
+        friction = _check_friction(friction, n)
+        set_ = object.__setattr__
+        set_(self, 'masses', tuple(masses))
+        set_(self, 'lengths', tuple(lengths))
+        set_(self, 'g', g)
+        set_(self, 'n', n)
+        set_(self, 'friction_model', friction)
+        f = friction if friction is not None else Friction()
+        kp = dict(masses=_frozen(masses), lengths=_frozen(lengths), g=g,
+                  viscous=_frozen(np.broadcast_to(
+                      np.asarray(f.viscous, dtype=float), (n,))),
+                  coulomb=_frozen(np.broadcast_to(
+                      np.asarray(f.coulomb, dtype=float), (n,))),
+                  smoothing=float(f.smoothing))
+        set_(self, '_kp', kp)
+        set_(self, '_kargs', (kp['masses'], kp['lengths'], g, kp['viscous'],
+                              kp['coulomb'], kp['smoothing']))
 
-        Returns ``(d ddq/dq, d ddq/d dq, d ddq/d tau)``, each ``(n, n)``.
-        The derivative with respect to ``tau_d`` is minus the last one.
-        This generic version uses :func:`numerical_jacobians` (central
-        differences); models with closed forms override it.
-        """
-        return numerical_jacobians(self, q, dq, tau, tau_d)
+    # -- value semantics ------------------------------------------------------
+    def __setattr__(self, name, value):
+        raise AttributeError(f"{type(self).__name__} is immutable; use "
+                             f"replace()")
 
-    def energy(self, q, dq):
-        """Kinetic plus potential energy (J), where the model defines it."""
-        q, dq = self._args(q, dq)
-        return 0.5 * dq @ self.inertia(q) @ dq + self.potential(q)
+    def __delattr__(self, name):
+        raise AttributeError(f"{type(self).__name__} is immutable")
+
+    def _init_kwargs(self):
+        return dict(masses=self.masses, lengths=self.lengths, g=self.g,
+                    friction=self.friction_model)
+
+    def _key(self):
+        kp = self._kp
+        return (kp['masses'].tobytes(), kp['lengths'].tobytes(), kp['g'],
+                kp['viscous'].tobytes(), kp['coulomb'].tobytes(),
+                kp['smoothing'])
+
+    def __eq__(self, other):
+        if type(other) is not type(self):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self):
+        return hash((type(self).__name__,) + self._key())
+
+    def __repr__(self):
+        args = ', '.join(f'{k}={v!r}' for k, v in self._init_kwargs().items())
+        return f'{type(self).__name__}({args})'
+
+    def __reduce__(self):
+        return (_rebuild_model, (type(self), self._init_kwargs()))
 
     def replace(self, **changes):
         """Return a copy of the model with some parameters changed.
@@ -251,6 +306,203 @@ class _ModelBase:
                 f"{sorted(unknown)}; expected some of {sorted(kw)}")
         kw.update(changes)
         return type(self)(**kw)
+
+    def kernel_params(self):
+        """The numbers the kernels (and the blocks) read.
+
+        Returns
+        -------
+        dict
+            ``{'masses': (n,), 'lengths': (n,), 'g': float, 'viscous': (n,),
+            'coulomb': (n,), 'smoothing': float}`` (read-only arrays;
+            zero friction and ``smoothing = 1e-2`` without friction).
+        """
+        return dict(self._kp)
+
+    # -- model terms ------------------------------------------------------------
+    def _vec(self, name, value):
+        try:
+            a = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be an array of {self.n} numbers, "
+                            f"got {value!r}") from None
+        if a.shape != (self.n,):
+            raise ValueError(f"{name} must have shape ({self.n},), got shape "
+                             f"{a.shape}")
+        return a
+
+    def inertia(self, q):
+        """Inertia matrix ``M(q) = sum_k m_k J_k^T J_k``, (n, n)."""
+        q = self._vec('q', q)
+        M = np.empty((self.n, self.n))
+        _k.inertia(q, self._kp['masses'], self._kp['lengths'], M)
+        return M
+
+    def inertia_derivative(self, q):
+        """``dM/dq_k`` stacked as an (n, n, n) array (index k first)."""
+        q = self._vec('q', q)
+        dM = np.empty((self.n, self.n, self.n))
+        _k.inertia_derivative(q, self._kp['masses'], self._kp['lengths'], dM)
+        return dM
+
+    def coriolis(self, q, dq):
+        """Coriolis/centripetal matrix ``Vm(q, dq)``, (n, n), from the
+        Christoffel symbols of M (``Mdot - 2 Vm`` skew-symmetric)."""
+        q, dq = self._vec('q', q), self._vec('dq', dq)
+        Vm = np.empty((self.n, self.n))
+        _k.coriolis(q, dq, self._kp['masses'], self._kp['lengths'], Vm)
+        return Vm
+
+    def gravity(self, q):
+        """Gravity torque ``G(q) = dP/dq``, (n,)."""
+        q = self._vec('q', q)
+        G = np.empty(self.n)
+        _k.gravity(q, self._kp['masses'], self._kp['lengths'], self.g, G)
+        return G
+
+    def potential(self, q):
+        """Potential energy (J) of the tip masses."""
+        q = self._vec('q', q)
+        return float(_k.potential(q, self._kp['masses'], self._kp['lengths'],
+                                  self.g))
+
+    def energy(self, q, dq):
+        """Kinetic plus potential energy (J)."""
+        q, dq = self._vec('q', q), self._vec('dq', dq)
+        return float(_k.energy(q, dq, self._kp['masses'],
+                               self._kp['lengths'], self.g))
+
+    def friction(self, dq):
+        """Joint friction torque F(dq), shape (n,) (zero without friction)."""
+        dq = self._vec('dq', dq)
+        F = np.empty(self.n)
+        kp = self._kp
+        _k.friction(dq, kp['viscous'], kp['coulomb'], kp['smoothing'], F)
+        return F
+
+    def bias(self, q, dq):
+        """Return ``N(q, dq) + F(dq) = Vm dq + G + F``, (n,)."""
+        q, dq = self._vec('q', q), self._vec('dq', dq)
+        N = np.empty(self.n)
+        _k.bias(q, dq, *self._kargs, N)
+        return N
+
+    def bias_jacobians(self, q, dq):
+        """Derivatives of ``N + F = Vm dq + G + F``: ``(dN/dq, dN/d dq)``,
+        (n, n) each."""
+        q, dq = self._vec('q', q), self._vec('dq', dq)
+        dNdq = np.empty((self.n, self.n))
+        dNddq = np.empty((self.n, self.n))
+        _k.bias_jacobians(q, dq, *self._kargs, dNdq, dNddq)
+        return dNdq, dNddq
+
+    def forward_dynamics(self, q, dq, tau, tau_d=None):
+        """Joint accelerations ``M^-1 (tau - Vm dq - G - F - tau_d)``.
+
+        Parameters
+        ----------
+        q, dq, tau : array_like, shape (n,)
+            Joint angles (rad), rates (rad/s) and applied torques (N m).
+        tau_d : array_like, shape (n,), optional
+            Disturbance torque (N m), entering on the dynamics side (eq. 11).
+
+        Returns
+        -------
+        ddq : ndarray, shape (n,)
+        """
+        q, dq, tau = (self._vec('q', q), self._vec('dq', dq),
+                      self._vec('tau', tau))
+        td = np.zeros(self.n) if tau_d is None else self._vec('tau_d', tau_d)
+        ddq = np.empty(self.n)
+        _k.forward_dynamics(q, dq, tau, td, *self._kargs, ddq)
+        return ddq
+
+    def inverse_dynamics(self, q, dq, ddq):
+        """Torques ``M ddq + Vm dq + G + F`` that produce ``ddq`` (no tau_d)."""
+        q, dq, ddq = (self._vec('q', q), self._vec('dq', dq),
+                      self._vec('ddq', ddq))
+        tau = np.empty(self.n)
+        _k.inverse_dynamics(q, dq, ddq, *self._kargs, tau)
+        return tau
+
+    def jacobians(self, q, dq, tau, tau_d=None):
+        """Analytic derivatives of :meth:`forward_dynamics`.
+
+        With ``ddq = M^-1 (tau - N - F - tau_d)``::
+
+            d ddq/dq_k  = -M^-1 (dM/dq_k ddq + dN/dq_k)
+            d ddq/d dq  = -M^-1 dN/d dq
+            d ddq/d tau =  M^-1            (d ddq/d tau_d = -M^-1)
+
+        Returns
+        -------
+        (d ddq/dq, d ddq/d dq, d ddq/d tau) : tuple of (n, n) arrays
+        """
+        q, dq, tau = (self._vec('q', q), self._vec('dq', dq),
+                      self._vec('tau', tau))
+        td = np.zeros(self.n) if tau_d is None else self._vec('tau_d', tau_d)
+        J = np.empty((3, self.n, self.n))
+        _k.forward_jacobians(q, dq, tau, td, *self._kargs, J[0], J[1], J[2])
+        return J[0], J[1], J[2]
+
+
+class TwoLinkArm(PlanarArm):
+    """Planar two-link elbow arm of the paper's section 6.
+
+    A :class:`PlanarArm` with two links: point masses ``m1``, ``m2`` at the
+    link tips, link lengths ``a1``, ``a2``, joint angles measured from the
+    horizontal (so gravity acts through ``cos``).  The model is immutable;
+    use :meth:`replace` for a changed payload.
+
+    Parameters
+    ----------
+    m1, m2 : float, optional
+        Link (tip) masses, kg (> 0).  Default 1.
+    a1, a2 : float, optional
+        Link lengths, m (> 0).  Default 1.
+    g : float, optional
+        Gravity, m/s^2 (>= 0).  Default 9.8.
+    friction : Friction, optional
+        Joint friction; default none (the paper's case).
+
+    Notes
+    -----
+    The general chain kernels evaluate, for two links (``c2 = cos q2``,
+    ``s2 = sin q2``, ``c1 = cos q1``, ``c12 = cos(q1 + q2)``)::
+
+        M  = [[(m1+m2) a1^2 + m2 a2^2 + 2 m2 a1 a2 c2,  m2 a2^2 + m2 a1 a2 c2],
+              [ m2 a2^2 + m2 a1 a2 c2,                   m2 a2^2           ]]
+        Vm = m2 a1 a2 s2 [[-dq2, -(dq1 + dq2)], [dq1, 0]]
+        G  = [(m1+m2) g a1 c1 + m2 g a2 c12,  m2 g a2 c12]
+
+    With this ``Vm``, ``Mdot - 2 Vm`` is skew-symmetric (Definition 3).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> arm = TwoLinkArm()
+    >>> q, dq = np.array([0.3, -0.2]), np.array([0.1, 0.5])
+    >>> tau = arm.inverse_dynamics(q, dq, [1.0, 2.0])
+    >>> np.allclose(arm.forward_dynamics(q, dq, tau), [1.0, 2.0])
+    True
+    >>> arm.replace(m2=0.8)
+    TwoLinkArm(m1=1.0, m2=0.8, a1=1.0, a2=1.0, g=9.8, friction=None)
+    """
+
+    def __init__(self, m1=1.0, m2=1.0, a1=1.0, a2=1.0, g=9.8,
+                 friction=None):
+        self._setup((_real('m1', m1), _real('m2', m2)),
+                    (_real('a1', a1), _real('a2', a2)),
+                    _real('g', g, allow_zero=True), friction)
+
+    m1 = property(lambda self: self.masses[0], doc="Mass at tip 1, kg.")
+    m2 = property(lambda self: self.masses[1], doc="Mass at tip 2, kg.")
+    a1 = property(lambda self: self.lengths[0], doc="Length of link 1, m.")
+    a2 = property(lambda self: self.lengths[1], doc="Length of link 2, m.")
+
+    def _init_kwargs(self):
+        return dict(m1=self.m1, m2=self.m2, a1=self.a1, a2=self.a2, g=self.g,
+                    friction=self.friction_model)
 
 
 def numerical_jacobians(model, q, dq, tau, tau_d=None, step=None):
@@ -288,347 +540,6 @@ def numerical_jacobians(model, q, dq, tau, tau_d=None, step=None):
             J[:, j] = (fp - fm) / (2 * h)
         out.append(J)
     return tuple(out)
-
-
-@dataclass(frozen=True)
-class TwoLinkArm(_ModelBase):
-    """Planar two-link elbow arm of the paper's section 6 (SPEC §1).
-
-    Point masses ``m1``, ``m2`` at the link tips, link lengths ``a1``,
-    ``a2``, joint angles measured from the horizontal (so gravity acts
-    through ``cos``).  The model is immutable; use :meth:`replace` for a
-    changed payload.
-
-    Parameters
-    ----------
-    m1, m2 : float, optional
-        Link (tip) masses, kg (> 0).  Default 1.
-    a1, a2 : float, optional
-        Link lengths, m (> 0).  Default 1.
-    g : float, optional
-        Gravity, m/s^2 (>= 0).  Default 9.8.
-    friction : Friction, optional
-        Joint friction; default none (the paper's case).
-
-    Notes
-    -----
-    ::
-
-        M  = [[(m1+m2) a1^2 + m2 a2^2 + 2 m2 a1 a2 c2,  m2 a2^2 + m2 a1 a2 c2],
-              [ m2 a2^2 + m2 a1 a2 c2,                   m2 a2^2           ]]
-        Vm = m2 a1 a2 s2 [[-dq2, -(dq1 + dq2)], [dq1, 0]]
-        G  = [(m1+m2) g a1 c1 + m2 g a2 c12,  m2 g a2 c12]
-
-    With this ``Vm``, ``Mdot - 2 Vm`` is skew-symmetric (Definition 3).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> arm = TwoLinkArm()
-    >>> q, dq = np.array([0.3, -0.2]), np.array([0.1, 0.5])
-    >>> tau = arm.inverse_dynamics(q, dq, [1.0, 2.0])
-    >>> np.allclose(arm.forward_dynamics(q, dq, tau), [1.0, 2.0])
-    True
-    """
-
-    m1: float = 1.0
-    m2: float = 1.0
-    a1: float = 1.0
-    a2: float = 1.0
-    g: float = 9.8
-    friction_model: Friction | None = field(default=None)
-    n: int = field(default=2, init=False)
-
-    def __init__(self, m1=1.0, m2=1.0, a1=1.0, a2=1.0, g=9.8,
-                 friction=None):
-        set_ = object.__setattr__
-        set_(self, 'm1', _positive('m1', m1))
-        set_(self, 'm2', _positive('m2', m2))
-        set_(self, 'a1', _positive('a1', a1))
-        set_(self, 'a2', _positive('a2', a2))
-        set_(self, 'g', _positive('g', g, allow_zero=True))
-        set_(self, 'friction_model', _check_friction(friction, 2))
-        set_(self, 'n', 2)
-
-    def _init_kwargs(self):
-        return dict(m1=self.m1, m2=self.m2, a1=self.a1, a2=self.a2, g=self.g,
-                    friction=self.friction_model)
-
-    # -- model terms -------------------------------------------------------
-    def inertia(self, q):
-        """Inertia matrix M(q), (2, 2)."""
-        (q,) = self._args(q)
-        m1, m2, a1, a2 = self.m1, self.m2, self.a1, self.a2
-        c2 = math.cos(q[1])
-        m12 = m2 * a2 * a2 + m2 * a1 * a2 * c2
-        return np.array([
-            [(m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2 * m2 * a1 * a2 * c2, m12],
-            [m12, m2 * a2 * a2]])
-
-    def coriolis(self, q, dq):
-        """Coriolis/centripetal matrix Vm(q, dq), (2, 2) (SPEC §1)."""
-        q, dq = self._args(q, dq)
-        h = self.m2 * self.a1 * self.a2 * math.sin(q[1])
-        return h * np.array([[-dq[1], -(dq[0] + dq[1])], [dq[0], 0.0]])
-
-    def gravity(self, q):
-        """Gravity torque G(q), (2,)."""
-        (q,) = self._args(q)
-        c12 = math.cos(q[0] + q[1])
-        g2 = self.m2 * self.g * self.a2 * c12
-        return np.array([
-            (self.m1 + self.m2) * self.g * self.a1 * math.cos(q[0]) + g2, g2])
-
-    def potential(self, q):
-        """Potential energy (J) of the two tip masses."""
-        (q,) = self._args(q)
-        y1 = self.a1 * math.sin(q[0])
-        y2 = y1 + self.a2 * math.sin(q[0] + q[1])
-        return self.g * (self.m1 * y1 + self.m2 * y2)
-
-    def inertia_derivative(self, q):
-        """``dM/dq_k`` stacked as an (n, n, n) array (index k first)."""
-        (q,) = self._args(q)
-        h = -self.m2 * self.a1 * self.a2 * math.sin(q[1])
-        dM = np.zeros((2, 2, 2))
-        dM[1] = h * np.array([[2.0, 1.0], [1.0, 0.0]])
-        return dM
-
-    def bias_jacobians(self, q, dq):
-        """Derivatives of ``N + F = Vm dq + G + F``: ``(dN/dq, dN/d dq)``."""
-        q, dq = self._args(q, dq)
-        m1, m2, a1, a2, g = self.m1, self.m2, self.a1, self.a2, self.g
-        s1, s2, c2 = math.sin(q[0]), math.sin(q[1]), math.cos(q[1])
-        s12 = math.sin(q[0] + q[1])
-        h = m2 * a1 * a2
-        dq1, dq2 = dq
-        g12 = m2 * g * a2 * s12
-        dNdq = np.array([
-            [-(m1 + m2) * g * a1 * s1 - g12,
-             -h * (2 * dq1 * dq2 + dq2 * dq2) * c2 - g12],
-            [-g12, h * dq1 * dq1 * c2 - g12]])
-        dNddq = np.array([
-            [-2 * h * dq2 * s2, -2 * h * (dq1 + dq2) * s2],
-            [2 * h * dq1 * s2, 0.0]])
-        if self.friction_model is not None:
-            dNddq = dNddq + self.friction_model.derivative(dq)
-        return dNdq, dNddq
-
-    # -- fast paths ---------------------------------------------------------
-    def forward_dynamics(self, q, dq, tau, tau_d=None):
-        """Joint accelerations ``M^-1 (tau - Vm dq - G - F - tau_d)``.
-
-        Closed-form 2 x 2 solve (no LAPACK call), the hot path of the plant.
-
-        Parameters
-        ----------
-        q, dq, tau : array_like, shape (2,)
-            Joint angles (rad), rates (rad/s) and applied torques (N m).
-        tau_d : array_like, shape (2,), optional
-            Disturbance torque (N m), on the dynamics side of eq. 11.
-
-        Returns
-        -------
-        ddq : ndarray, shape (2,)
-        """
-        q1, q2 = _pair(q, 'q')
-        dq1, dq2 = _pair(dq, 'dq')
-        t1, t2 = _pair(tau, 'tau')
-        if tau_d is not None:
-            d1, d2 = _pair(tau_d, 'tau_d')
-            t1 -= d1
-            t2 -= d2
-        m1, m2, a1, a2, g = self.m1, self.m2, self.a1, self.a2, self.g
-        c2, s2 = math.cos(q2), math.sin(q2)
-        c1, c12 = math.cos(q1), math.cos(q1 + q2)
-        h = m2 * a1 * a2
-        M11 = (m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2 * h * c2
-        M12 = m2 * a2 * a2 + h * c2
-        M22 = m2 * a2 * a2
-        N1 = -h * (2 * dq1 * dq2 + dq2 * dq2) * s2 \
-            + (m1 + m2) * g * a1 * c1 + m2 * g * a2 * c12
-        N2 = h * dq1 * dq1 * s2 + m2 * g * a2 * c12
-        if self.friction_model is not None:
-            F = self.friction_model(np.array([dq1, dq2]))
-            N1 += F[0]
-            N2 += F[1]
-        b1, b2 = t1 - N1, t2 - N2
-        det = M11 * M22 - M12 * M12
-        return np.array([(M22 * b1 - M12 * b2) / det,
-                         (M11 * b2 - M12 * b1) / det])
-
-    def accel_kernel(self):
-        """Check-free ``(q1, q2, dq1, dq2, t1, t2) -> (ddq1, ddq2)`` on
-        Python floats, the arithmetic of :meth:`forward_dynamics` with the
-        constants hoisted (bitwise equal); ``t = tau - tau_d``.  None with
-        friction (use :meth:`forward_dynamics`)."""
-        if self.friction_model is not None:
-            return None
-        m1, m2, a1, a2, g = self.m1, self.m2, self.a1, self.a2, self.g
-        h = m2 * a1 * a2
-        M11c = (m1 + m2) * a1 * a1 + m2 * a2 * a2
-        M22 = m2 * a2 * a2
-        g1, g2 = (m1 + m2) * g * a1, m2 * g * a2
-        h2 = 2 * h
-        sin, cos = math.sin, math.cos
-
-        def accel(q1, q2, dq1, dq2, t1, t2):
-            c2, s2 = cos(q2), sin(q2)
-            c12 = cos(q1 + q2)
-            M11 = M11c + h2 * c2
-            M12 = M22 + h * c2
-            N1 = -h * (2 * dq1 * dq2 + dq2 * dq2) * s2 + g1 * cos(q1) \
-                + g2 * c12
-            N2 = h * dq1 * dq1 * s2 + g2 * c12
-            b1, b2 = t1 - N1, t2 - N2
-            det = M11 * M22 - M12 * M12
-            return (M22 * b1 - M12 * b2) / det, (M11 * b2 - M12 * b1) / det
-        return accel
-
-    def jacobians(self, q, dq, tau, tau_d=None):
-        """Analytic derivatives of :meth:`forward_dynamics`.
-
-        With ``ddq = M^-1 (tau - N - F - tau_d)``::
-
-            d ddq/dq_k  = -M^-1 (dM/dq_k ddq + dN/dq_k)
-            d ddq/d dq  = -M^-1 dN/d dq
-            d ddq/d tau =  M^-1            (d ddq/d tau_d = -M^-1)
-
-        Returns
-        -------
-        (d ddq/dq, d ddq/d dq, d ddq/d tau) : tuple of (2, 2) arrays
-        """
-        q, dq, tau = self._args(q, dq, tau)
-        ddq = self.forward_dynamics(q, dq, tau, tau_d)
-        Minv = np.linalg.inv(self.inertia(q))
-        dNdq, dNddq = self.bias_jacobians(q, dq)
-        dM = self.inertia_derivative(q)
-        dMddq = np.einsum('kij,j->ik', dM, ddq)
-        return -Minv @ (dMddq + dNdq), -Minv @ dNddq, Minv
-
-
-def _pair(v, name):
-    try:
-        a, b = v
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} must have shape (2,), got {np.shape(v)}") from None
-    return float(a), float(b)
-
-
-@dataclass(frozen=True)
-class PlanarArm(_ModelBase):
-    """Planar n-link arm with point masses at the link tips.
-
-    The n-DOF generalisation of :class:`TwoLinkArm`: link k has length
-    ``lengths[k]`` and a point mass ``masses[k]`` at its tip; joint angles
-    are relative, the first measured from the horizontal.  M, Vm and G are
-    derived from the tip kinematics (Jacobians ``J_k`` of the tip
-    positions): ``M = sum_k m_k J_k^T J_k``, ``Vm`` from the Christoffel
-    symbols of M (so ``Mdot - 2 Vm`` is skew-symmetric) and ``G = dP/dq``.
-    Forward-dynamics Jacobians use the central-difference fallback
-    (:func:`numerical_jacobians`).
-
-    Parameters
-    ----------
-    masses, lengths : sequence of float
-        Tip masses (kg, > 0) and link lengths (m, > 0), one per link.
-    g : float, optional
-        Gravity, m/s^2 (>= 0).
-    friction : Friction, optional
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> arm2 = PlanarArm([1.0, 1.0], [1.0, 1.0])
-    >>> q = np.array([0.4, -1.1])
-    >>> np.allclose(arm2.inertia(q), TwoLinkArm().inertia(q))
-    True
-    """
-
-    masses: tuple = (1.0, 1.0, 1.0)
-    lengths: tuple = (1.0, 1.0, 1.0)
-    g: float = 9.8
-    friction_model: Friction | None = None
-    n: int = field(default=3, init=False)
-
-    def __init__(self, masses=(1.0, 1.0, 1.0), lengths=(1.0, 1.0, 1.0),
-                 g=9.8, friction=None):
-        masses = tuple(_positive(f'masses[{i}]', m)
-                       for i, m in enumerate(np.atleast_1d(masses)))
-        lengths = tuple(_positive(f'lengths[{i}]', a)
-                        for i, a in enumerate(np.atleast_1d(lengths)))
-        if len(masses) != len(lengths) or not masses:
-            raise ValueError(
-                f"masses and lengths must have the same non-zero length, got "
-                f"{len(masses)} and {len(lengths)}")
-        set_ = object.__setattr__
-        set_(self, 'masses', masses)
-        set_(self, 'lengths', lengths)
-        set_(self, 'g', _positive('g', g, allow_zero=True))
-        set_(self, 'n', len(masses))
-        set_(self, 'friction_model', _check_friction(friction, len(masses)))
-
-    def _init_kwargs(self):
-        return dict(masses=self.masses, lengths=self.lengths, g=self.g,
-                    friction=self.friction_model)
-
-    def _kin(self, q):
-        """Absolute angles, and the tip Jacobians J[k] (2 x n) and their
-        derivatives H[k, l] = dJ[k]/dq_l."""
-        n = self.n
-        th = np.cumsum(q)
-        a = np.asarray(self.lengths)
-        du = np.stack([-np.sin(th), np.cos(th)])           # u'(theta_j)
-        u = np.stack([np.cos(th), np.sin(th)])
-        # dp_k/dq_i = sum_{j=i..k} a_j u'(th_j)
-        J = np.zeros((n, 2, n))
-        H = np.zeros((n, n, 2, n))
-        for k in range(n):
-            for i in range(k + 1):
-                J[k, :, i] = (a[i:k + 1] * du[:, i:k + 1]).sum(axis=1)
-                for l in range(k + 1):
-                    j0 = max(i, l)
-                    H[k, l, :, i] = -(a[j0:k + 1] * u[:, j0:k + 1]).sum(axis=1)
-        return th, J, H
-
-    def inertia(self, q):
-        """Inertia matrix ``sum_k m_k J_k^T J_k``, (n, n)."""
-        (q,) = self._args(q)
-        _, J, _ = self._kin(q)
-        m = np.asarray(self.masses)
-        return np.einsum('k,kai,kaj->ij', m, J, J)
-
-    def inertia_derivative(self, q):
-        """``dM/dq_l`` stacked as (n, n, n), index l first."""
-        (q,) = self._args(q)
-        _, J, H = self._kin(q)
-        m = np.asarray(self.masses)
-        A = np.einsum('k,klai,kaj->lij', m, H, J)
-        return A + A.transpose(0, 2, 1)
-
-    def coriolis(self, q, dq):
-        """Vm from the Christoffel symbols of M (Mdot - 2 Vm skew)."""
-        q, dq = self._args(q, dq)
-        dM = self.inertia_derivative(q)      # dM[i, a, b] = dM_ab / dq_i
-        # c_ijk = 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k); Vm_kj = c_ijk dq_i
-        return 0.5 * (np.einsum('ikj,i->kj', dM, dq)
-                      + np.einsum('jki,i->kj', dM, dq)
-                      - np.einsum('kij,i->kj', dM, dq))
-
-    def gravity(self, q):
-        """Gravity torque ``dP/dq``, (n,)."""
-        (q,) = self._args(q)
-        _, J, _ = self._kin(q)
-        m = np.asarray(self.masses)
-        return self.g * np.einsum('k,ki->i', m, J[:, 1, :])
-
-    def potential(self, q):
-        """Potential energy (J) of the tip masses."""
-        (q,) = self._args(q)
-        th = np.cumsum(q)
-        y = np.cumsum(np.asarray(self.lengths) * np.sin(th))
-        return self.g * float(np.dot(self.masses, y))
 
 
 def ThreeLinkArm(m=(1.0, 1.0, 1.0), a=(1.0, 1.0, 1.0), g=9.8,

@@ -39,7 +39,7 @@ ALTERNATIVES = {
 }
 
 
-def run_all(progress=True, stream=None, alternatives=True, fast=True):
+def run_all(progress=True, stream=None, alternatives=True, backend='auto'):
     """Run every controller of every scenario, and the extra runs of
     :data:`ALTERNATIVES`.
 
@@ -54,12 +54,13 @@ def run_all(progress=True, stream=None, alternatives=True, fast=True):
     for k in sc.CONTROLLERS:
         if progress:
             print(f'scenario {k}: {sc._DESCRIPTIONS[k]}', file=stream)
-        out[k] = sc.run(k, progress=progress, fast=fast)
+        out[k] = sc.run(k, progress=progress, backend=backend)
     if alternatives:
         for key, (k, ctrls, kw, text) in ALTERNATIVES.items():
             if progress:
                 print(f'{key}: {text}', file=stream)
-            out[key] = sc.run(k, ctrls, progress=progress, fast=fast, **kw)
+            out[key] = sc.run(k, ctrls, progress=progress, backend=backend,
+                              **kw)
     return out
 
 
@@ -248,6 +249,7 @@ def _results_json(results, claims, checks, seconds):
             m = dict(r['metrics'])
             m['seconds'] = round(r['seconds'], 3)
             m['nfev'] = r['nfev']
+            m['backend'] = r['backend']
             if isinstance(k, int) and k in sc.PAPER_MSE and \
                     c in sc.PAPER_MSE[k]:
                 m['paper_mse'] = sc.PAPER_MSE[k][c]
@@ -419,11 +421,11 @@ def write_outputs(results, out, seconds, figures=True):
     return data, paths
 
 
-def main(out='nfblocks-paper', progress=True, stream=None, fast=True):
+def main(out='nfblocks-paper', progress=True, stream=None, backend='auto'):
     """Run the paper's scenarios and write the outputs (the CLI's job)."""
     stream = stream or _sys.stderr
     t0 = _time.perf_counter()
-    results = run_all(progress=progress, stream=stream, fast=fast)
+    results = run_all(progress=progress, stream=stream, backend=backend)
     seconds = _time.perf_counter() - t0
     data, paths = write_outputs(results, out, seconds)
     total = _time.perf_counter() - t0

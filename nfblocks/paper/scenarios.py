@@ -55,7 +55,7 @@ from ..models.arm import TwoLinkArm
 from ..blocks.ctpd import ctpd_controller
 from ..blocks.disturbances import Constant, Sinusoid, Window, disturbance
 from ..blocks.loops import closed_loop
-from ..blocks.nfn import nfn_estimator
+from ..blocks.nfn import nfn_estimator, nfn_model
 from ..blocks.nn import nn_estimator
 from ..blocks.plant import arm_plant
 from ..blocks.robust import robust_term
@@ -151,7 +151,7 @@ class Scenario:
 
     def simulate(self, **kwargs):
         """Run :func:`nfblocks.simulate` on this scenario."""
-        return simulate(self.system, self.timepts, self.X0, self.U, **kwargs)
+        return simulate(self.system, self.timepts, self.U, self.X0, **kwargs)
 
 
 def _nfn(name='nfn', bound=None):
@@ -349,7 +349,7 @@ def metrics(resp, window=None):
     return out
 
 
-def run(scenario, controllers=None, *, progress=True, fast=True,
+def run(scenario, controllers=None, *, progress=True, backend='auto',
         **build_kwargs):
     """Run the controllers of one scenario.
 
@@ -360,9 +360,10 @@ def run(scenario, controllers=None, *, progress=True, fast=True,
         Default all of ``CONTROLLERS[scenario]``.
     progress : bool, optional
         Print progress to stderr.
-    fast : bool, optional
-        Use the scheduled evaluator (default); False integrates through
-        python-control's own interconnect evaluation (same results, slower).
+    backend : str, optional
+        The backend of :func:`nfblocks.simulate` (default ``'auto'``: compiled
+        when numba compiles every block, else scheduled; the same MSE to
+        round-off on every backend).
     **build_kwargs
         Passed to :func:`build` (``T``, ``dt``, ``tau_d``, ``arm``).
 
@@ -384,17 +385,18 @@ def run(scenario, controllers=None, *, progress=True, fast=True,
         t0 = _time.perf_counter()
         resp = sc.simulate(
             progress=f'scenario {scenario} {c:<20}' if progress else False,
-            fast=fast)
+            backend=backend)
         seconds = _time.perf_counter() - t0
         m = metrics(resp, sc.window)
-        est = [s for s in sc.system.syslist if hasattr(s, 'model')
-               and hasattr(s.model, 'projections')]
+        est = [s for s in sc.system.syslist if s.name == 'nfn']
         if est:
+            model = nfn_model(est[0])
             start = sc.system.state_offset[sc.system.syslist.index(est[0])]
             W = resp.states[start:start + est[0].nstates]
-            proj = np.array([np.abs(est[0].model.projections(w)).max()
+            proj = np.array([np.abs(model.projections(w)).max()
                              for w in W.T])
             m['max_abs_projection'] = float(proj.max())
         results[c] = {'scenario': sc, 'response': resp, 'metrics': m,
-                      'seconds': seconds, 'nfev': getattr(resp, 'nfev', None)}
+                      'seconds': seconds, 'nfev': resp.nfev,
+                      'backend': resp.backend}
     return results
