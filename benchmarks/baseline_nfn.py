@@ -1,6 +1,6 @@
 """Hand-written baseline: the paper's NFN loop as one numpy function.
 
-Scenario 1 of the paper (SPEC §1, §2, §4, §5, §7): two-link arm, reference
+Scenario 1 of the paper (eqs. 11, 14, 17, 19, 24; section 6): two-link arm, reference
 ``q_d = [sin t, cos t]``, filtered error with ``Lambda = 5``, the NFN
 estimate of eq. (19) with first-order sigmoid terms and weight hopping
 (eq. 31), control
@@ -55,7 +55,7 @@ def make_rhs(m1=1.0, m2=1.0, a1=1.0, a2=1.0, g=9.8, Lambda=5.0, Kv=20.0,
     Mb = (np.zeros(n) + bound)[:, None]
     Lambda = np.zeros(n) + Lambda
     Kv = np.zeros(n) + Kv
-    # inertia / bias constants of the two-link arm (SPEC §1)
+    # inertia / bias constants of the two-link arm (eq. 11, section 6)
     c11 = (m1 + m2) * a1 ** 2 + m2 * a2 ** 2
     c12 = m2 * a2 ** 2
     h0 = m2 * a1 * a2
@@ -80,7 +80,7 @@ def make_rhs(m1=1.0, m2=1.0, a1=1.0, a2=1.0, g=9.8, Lambda=5.0, Kv=20.0,
         p = (W * Xf3).sum(axis=2)                        # p_il = Xf_i . W_il
         fhat = p @ s
         tau = fhat + Kv * r
-        # plant (eq. 11, SPEC §1 sign): ddq = M^-1 (tau - N)
+        # plant (eq. 11, the typo of its sign corrected): ddq = M^-1 (tau - N)
         s2, c2 = np.sin(q2), np.cos(q2)
         c12q = np.cos(q1 + q2)
         M11 = c11 + 2.0 * h0 * c2

@@ -1,4 +1,4 @@
-"""Speed of the Model Exchange FMU plant against the Python plant (issue 5).
+"""Speed of the Model Exchange FMU plant against the Python plant.
 
 Runs the paper's scenario 1 (NFN, no disturbance, v = 0) with the Python
 plant (nfblocks.arm_plant) and with the bundled FMU through

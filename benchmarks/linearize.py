@@ -12,7 +12,7 @@ grid), in this one process:
 
 and prints wall time, milliseconds per point, the ratio to (a), and the
 largest difference of A from (a) relative to max|A| (the finite-difference
-error of (b) and (c)).  Target of issue 4: (a) under 2 s.
+error of (b) and (c)).  Target: (a) under 2 s.
 
     python benchmarks/linearize.py [--points 200] [--horizon 30] [--numerical]
 """

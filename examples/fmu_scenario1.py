@@ -2,7 +2,7 @@
 Python plant.
 
 Three runs of the same loop (NFN estimator, filtered error, torque sum,
-sinusoid reference, no disturbance, v = 0; SPEC §8 scenario 1):
+sinusoid reference, no disturbance, v = 0: the paper's scenario 1):
 
 1. the Python plant (nfblocks.arm_plant),
 2. the bundled FMU as a Model Exchange block (nfblocks.fmu_plant) in the same

@@ -1,7 +1,7 @@
-"""FMU co-simulation: the plant as an FMI 2.0 FMU (issue 5).
+"""FMU co-simulation: the plant as an FMI 2.0 FMU.
 
 * :func:`bundled_arm_fmu` / :func:`build_arm_fmu` -- the two-link arm of
-  SPEC §1 as an FMU (Model Exchange and Co-Simulation), compiled from the C
+  the paper's section 6 (eq. 11) as an FMU (Model Exchange and Co-Simulation), compiled from the C
   source in ``nfblocks/fmu/sources/`` (a link to the repository's
   ``fmus/arm2/``) with the system C compiler.
 * :func:`fmu_plant` -- a Model Exchange FMU as a continuous python-control

@@ -91,7 +91,7 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     states      ``q[i]``, ``dq[i]``                its continuous states
     inputs      ``tau[i]``, ``tau_d[i]``           its Real inputs
     outputs     ``q[i]``, ``dq[i]``                its Real outputs
-    parameters  ``m1, m2, a1, a2, g`` (SPEC §1)    its parameters
+    parameters  ``m1, m2, a1, a2, g`` (eq. 11)     its parameters
     ==========  =================================  =========================
 
     Examples

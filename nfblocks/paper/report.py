@@ -1,4 +1,4 @@
-"""Reproduce the paper's section 6: every run of SPEC §8, its figures 3–9,
+"""Reproduce the paper's section 6: every run of its four scenarios, its figures 3–9,
 the MSE tables and a verdict on each claim (``nfblocks paper``).
 """
 
@@ -23,12 +23,12 @@ def _window_mse(resp, window):
     return sc.metrics(resp, window)['mse_window']
 
 
-#: Extra runs beside SPEC §8's: key -> (scenario, controllers, build
+#: Extra runs beside the paper's: key -> (scenario, controllers, build
 #: keywords, description).
 ALTERNATIVES = {
     '3-alt': (3, None, {'tau_d': 20.0},
               'scenario 3 with the tau_d = 20 of scenario 2 kept (an '
-              'alternative reading of SPEC §8)'),
+              'alternative reading of scenario 3)'),
     '1-on-reference': (1, None, {'start_on_reference': True},
                        'scenario 1 started on the reference, q(0) = qd(0), '
                        'dq(0) = dqd(0): no start-up transient'),
@@ -103,7 +103,8 @@ def _affected_claim(scenario, runs, ref, window, claim, joint2=True):
 
 
 def evaluate_claims(results):
-    """Each claim of SPEC §8 with a verdict and the numbers behind it.
+    """Each claim of the paper's section 6 with a verdict and the numbers
+    behind it.
 
     Parameters
     ----------
@@ -205,7 +206,7 @@ def evaluate_checks(results):
            for r in runs.values() if 'max_abs_projection' in r['metrics']]
     bound = sc.SETTINGS['nfn']['bound']
     checks.append({
-        'check': f'In the SPEC §8 runs the hopping bound M_fi = {bound:g} '
+        'check': f'In the paper\'s runs the hopping bound M_fi = {bound:g} '
                  f'is not reached, so they are runs of the ideal law (24).',
         'holds': bool(max(hop) < bound),
         'evidence': f"largest |Xf_i . W_il| over the NFN runs: "
@@ -364,9 +365,8 @@ def _report(results, claims, checks, seconds):
         L.append(f"- **{c['check']}** — *{verdict}*. {c['evidence']}")
     L += ['', '## Readings used', '',
           'Beyond what the paper states (see `nfblocks.paper.scenarios` and '
-          'SPEC.md for each):', '']
-    doc = sc.__doc__.split('Readings (beyond the paper; SPEC §7 unless '
-                           'marked *ours*):')[1]
+          'each docstring):', '']
+    doc = sc.__doc__.split('Readings (beyond the paper):')[1]
     L += [doc.strip(), '']
     L += ['Also: the plant is `ddq = M^-1 (tau - N - tau_d)` (the sign '
           'printed in the paper is a typo); the robustifying term adds '

@@ -1,4 +1,4 @@
-"""The paper's four simulation scenarios (section 6; SPEC §7–8) as data.
+"""The paper's four simulation scenarios (section 6) as data.
 
 >>> import nfblocks.paper.scenarios as sc
 >>> s = sc.build(1, 'nfn')
@@ -9,19 +9,22 @@
 
 Settings fixed by the paper (section 6): a1 = a2 = 1 m, m1 = m2 = 1 kg,
 no friction, q_d = [sin t, cos t], Kv = diag{20, 20}, Lambda = diag{5, 5},
-NFN with m = 5 output partitions (centres of SPEC §4), first-order sigmoid
+NFN with m = 5 output partitions (centres Xf_1 = [-35, -15, 30, 75, 100],
+Xf_2 = [10, 20, 75, 110, 170]: the only increasing ordering of the
+paper's garbled rows), first-order sigmoid
 terms (a, beta, gamma) = (0.5, 0.4, 0.3), Df = diag{1.8, 1.5}; one-layer NN
 with (0.6, 0.5, 0.4) and F = 50; CT-PD Kp = 100 (also 400), Kv = 20;
-v(t) = 300 e in scenarios 2–4 (restoring sign, SPEC §3).
+v(t) = 300 e in scenarios 2–4 (with the restoring sign: the paper's
+minus sign in eq. 18 would push against the error).
 
-Readings (beyond the paper; SPEC §7 unless marked *ours*):
+Readings (beyond the paper):
 
 * initial state q(0) = dq(0) = 0, all weights zero, horizon 30 s, MSE the
   mean of e_i(t)^2 over the uniform output grid ``0, 0.01, ..., 30`` s;
-* *ours*: the robustifying term ``v = 300 e`` of section 6.2 is kept for the
+* the robustifying term ``v = 300 e`` of section 6.2 is kept for the
   NFN in scenarios 3 and 4 (the paper says the NFN "was the same as in the
   previous experiments" and adds v in 6.2; nothing says it was removed);
-* *ours*: weight hopping is on, with ``M_fi = 2000`` N m and ``kappa = 10``
+* weight hopping is on, with ``M_fi = 2000`` N m and ``kappa = 10``
   on both joints (the paper gives no values; kappa is above the
   ``kappa_min`` that makes the bound forward invariant, 2.7 and 7.1).
   Under the ideal law the runs reach ``max |Xf_i W_il|`` of about 1140, so
@@ -30,13 +33,13 @@ Readings (beyond the paper; SPEC §7 unless marked *ours*):
   (``max_abs_projection``).  A bound below that (1000) makes hopping act:
   the report's ablation runs scenario 1 that way (joint-1 MSE about 15 %
   lower);
-* *ours*: scenario 4's disturbance ``10 + 5 sin(18 pi t)`` acts on both
+* scenario 4's disturbance ``10 + 5 sin(18 pi t)`` acts on both
   joints, as scenario 2's constant 20 does ("in both cases" read as both
   joints);
 * the event windows for the window MSE are scenario 2: t >= 5 s, scenario
-  3: t >= 5 s, scenario 4: 10 <= t <= 20 s (SPEC §8; the disturbance
+  3: t >= 5 s, scenario 4: 10 <= t <= 20 s (the disturbance
   itself acts for 10 <= t < 20 s); scenario 1 has none;
-* *ours*: "CT-PD seriously affected, the NFN only slightly" is judged by
+* "CT-PD seriously affected, the NFN only slightly" is judged by
   the rise of each controller's window MSE over its run without the event
   (scenario 2's undisturbed runs): it holds when CT-PD's rise is at least
   5 times the NFN's on every joint concerned (the factor is our choice;
@@ -64,7 +67,7 @@ from ..engine.simulation import simulate
 __all__ = ['CONTROLLERS', 'PAPER_MSE', 'SETTINGS', 'Scenario', 'build',
            'run', 'metrics']
 
-#: The controller runs of each scenario (SPEC §8), in report order.
+#: The controller runs of each scenario (section 6), in report order.
 CONTROLLERS = {
     1: ('nfn', 'nn'),
     2: ('nfn', 'ctpd', 'ctpd_kp400', 'nfn_no_disturbance',
@@ -192,7 +195,7 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
         Horizon and output grid spacing (default 30 s and 0.01 s).
     tau_d : float, optional
         Scenario 3 only: a constant disturbance kept on both joints, for
-        the alternative reading of SPEC §8 (default none).
+        the alternative reading of scenario 3 (default none).
     arm : TwoLinkArm, optional
         The true arm (default the paper's).
     bound : float, optional
@@ -200,7 +203,8 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
         ``SETTINGS['nfn']['bound']``, for ablations where hopping acts.
     start_on_reference : bool, optional
         Start the arm on the reference, ``q(0) = qd(0)``, ``dq(0) =
-        dqd(0)``, instead of at rest at zero (SPEC §7's reading): the check
+        dqd(0)``, instead of at rest at zero (our reading of the paper's
+        unstated initial state): the check
         that the comparisons do not hinge on the start-up transient.
 
     Returns
