@@ -44,18 +44,14 @@ Readings and decisions
 
 from __future__ import annotations
 
-import inspect
 import numbers
 from dataclasses import dataclass
 
 import numpy as np
 import control as ct
-from control.nlsys import InterconnectedSystem, NonlinearIOSystem
 from control.statesp import StateSpace
 
-from ..blocks._block import Block
-from ..engine.jacobian import FD_STEP, LoopJacobian as _Assembly, _METHODS, \
-    _numerical_jacobian  # noqa: F401
+from ..engine.jacobian import FD_STEP, LoopJacobian as _Assembly
 
 __all__ = ['FD_STEP', 'TrajectoryLinearization', 'linearize_along',
            'linearize_at', 'plot_frozen_poles', 'BlockTrajectory',

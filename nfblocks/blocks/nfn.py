@@ -30,7 +30,7 @@ import numpy as np
 from ._block import Block, param, _tuple_type
 from ._util import ScalarConvert, VectorConvert
 from .regressors import (_check_real, _default_terms, _gains,
-                         _initial_weights, _jitable, _signal_names,
+                         _estimator_ports, _jitable,
                          _terms_values, sigmoid_terms, terms_constants,
                          terms_from_constants)
 
@@ -420,7 +420,7 @@ def _nfn_jacobian(t, x, u, p):
     """Block Jacobian ``(A, B, C, D)`` at ``(x, u)`` with the params of
     ``p`` (active branch where the law switches)."""
     terms = terms_from_constants(p)
-    n, nx = p.n, p.nx
+    n = p.n
     A, Bx, Br = _update_jac(x, u, p, terms)
     C, Dx = _output_jac(x, u, p, terms)
     return A, np.hstack([Bx, Br]), C, np.hstack([Dx, np.zeros((n, n))])
@@ -983,15 +983,9 @@ def nfn_estimator(centres, Df, terms=None, *, sigmoid=None,
     model = NFN(centres, Df, terms, sigmoid=sigmoid,
                 modification=modification, bound=bound, kappa=kappa,
                 sigma=sigma, threshold=threshold, nu=nu, r0=r0)
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"name must be a non-empty string, got {name!r}")
+    in_names, out_names, x0 = _estimator_ports(model, name, inputs, outputs,
+                                               W0)
     n, nx = model.n, model.nx
-    in_names = _signal_names(
-        'inputs', inputs,
-        [f'x[{k}]' for k in range(nx)] + [f'r[{i}]' for i in range(n)])
-    out_names = _signal_names('outputs', outputs,
-                              [f'fhat[{i}]' for i in range(n)])
-    x0 = _initial_weights(W0, model.shape)
     mod = model.modification
     eqs = {None: '(24)', 'hopping': '(31) with the switch of Remark 2',
            'sigma': 'sigma-modification [29]',

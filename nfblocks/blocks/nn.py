@@ -18,8 +18,8 @@ import numpy as np
 
 from ._block import Block, param, _tuple_type
 from ._util import VectorConvert
-from .regressors import (_default_terms, _gains, _initial_weights,
-                         _signal_names, _terms_values, sigmoid_terms,
+from .regressors import (_default_terms, _estimator_ports, _gains,
+                         _terms_values, sigmoid_terms,
                          terms_constants, terms_from_constants)
 
 __all__ = ['OneLayerNN', 'nn_estimator', 'nn_model', 'nn_output',
@@ -315,15 +315,9 @@ def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
     [5.0, 5.0]
     """
     model = OneLayerNN(n, F, terms, sigmoid=sigmoid)
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"name must be a non-empty string, got {name!r}")
+    in_names, out_names, x0 = _estimator_ports(model, name, inputs, outputs,
+                                               W0)
     n, nx = model.n, model.nx
-    in_names = _signal_names(
-        'inputs', inputs,
-        [f'x[{k}]' for k in range(nx)] + [f'r[{i}]' for i in range(n)])
-    out_names = _signal_names('outputs', outputs,
-                              [f'fhat[{i}]' for i in range(n)])
-    x0 = _initial_weights(W0, model.shape)
     doc = {'summary': "Lewis's one-layer NN estimator of the robot "
                       "function: fhat = W^T phi(x), dW/dt = F phi r^T",
            'equations': 'output (2); update (38); regressor (17); '

@@ -689,6 +689,21 @@ def _terms_values(x, p):
 # --------------------------------------------------------------------------
 # Private helpers shared by the estimator factories (nfn.py, nn.py).
 
+def _estimator_ports(model, name, inputs, outputs, W0):
+    """(input names, output names, initial weights) of an estimator block
+    over ``model`` (the NFN and NN share their ports: x[k], r[i] -> fhat[i]).
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name must be a non-empty string, got {name!r}")
+    n, nx = model.n, model.nx
+    in_names = _signal_names(
+        'inputs', inputs,
+        [f'x[{k}]' for k in range(nx)] + [f'r[{i}]' for i in range(n)])
+    out_names = _signal_names('outputs', outputs,
+                              [f'fhat[{i}]' for i in range(n)])
+    return in_names, out_names, _initial_weights(W0, model.shape)
+
+
 def _signal_names(kind, value, default):
     """Validate a user override of a block's port names."""
     if value is None:

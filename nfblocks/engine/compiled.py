@@ -582,10 +582,10 @@ class _Codegen:
                 "@_njit",
                 "def interp(t, a, u):",
                 f"    nt = int(a[{_NT}])",
-                f"    if nt == 1:",
+                "    if nt == 1:",
                 f"        for i in range({NU}):",
                 f"            u[i] = a[{lay.G + 1} + i]",
-                f"        return",
+                "        return",
                 f"    g = a[{lay.G}:{lay.G} + nt]",
                 "    lo, hi = 0, nt",
                 "    while lo < hi:",
@@ -770,21 +770,6 @@ class CompiledLoop:
                 f"states, cache {self.cache}>")
 
 
-def _schedules(graph):
-    """The rhs and output schedules, seeded as
-    :func:`nfblocks.engine.scheduled.compile_interconnect` seeds them."""
-    flat = graph.flat
-    stateful = [lf for lf in graph.leaves if lf.nx > 0]
-    seed = np.zeros(graph.NY, dtype=bool)
-    for lf in stateful:
-        if lf.ni:
-            seed |= graph.Anz[lf.ui:lf.ui + lf.ni].any(axis=0)
-    rhs_steps = graph.schedule(graph.closure(seed))
-    out_seed = (flat.Cy != 0).any(axis=0)
-    out_steps = graph.schedule(graph.closure(out_seed))
-    return rhs_steps, [lf.index for lf in stateful], out_steps
-
-
 def _load(modname, path, source, inject):
     """Import the generated module (from ``path`` or, in memory, from
     ``source`` with the kernels ``inject``-ed)."""
@@ -854,7 +839,7 @@ def compile_loop(loop):
         cycle = graph.cycle_message()
         if cycle is not None:
             raise _graph.AlgebraicLoop(cycle)
-        rhs_steps, updates, out_steps = _schedules(graph)
+        rhs_steps, updates, out_steps = graph.schedules()
     except _graph.AlgebraicLoop as exc:
         raise NotCompilable(f"algebraic loop in {loop.name!r} ({exc})") \
             from None

@@ -46,7 +46,7 @@ import numpy as np
 from control.nlsys import InterconnectedSystem, NonlinearIOSystem
 from control.statesp import StateSpace
 
-from ..blocks._block import Block
+from ..blocks._block import Block, _check_feedthrough
 
 __all__ = ['AlgebraicLoopWarning', 'Flat', 'Graph', 'build',
            'declare_feedthrough', 'feedthrough_matrix', 'flatten', 'unwrap',
@@ -101,16 +101,7 @@ def _expandable(sys):
 
 
 def _check_feedthrough_value(value, sys):
-    shape = (sys.noutputs, sys.ninputs)
-    if isinstance(value, (bool, np.bool_)):
-        return np.full(shape, bool(value))
-    arr = np.asarray(value)
-    if arr.dtype.kind not in 'bui' or arr.shape != shape:
-        raise ValueError(
-            f"feedthrough of block {sys.name!r} must be a bool or a boolean "
-            f"array of shape (noutputs, ninputs) = {shape}, got "
-            f"{value!r} (shape {arr.shape}, dtype {arr.dtype})")
-    return arr.astype(bool)
+    return _check_feedthrough(value, sys.noutputs, sys.ninputs, sys.name)
 
 
 def feedthrough_matrix(sys):
@@ -380,6 +371,21 @@ class _Graph:
                         @ reach.astype(np.int64)) > 0)
         return ((y_from_leaf.astype(np.int64)
                  @ out_from_u.astype(np.int64)) > 0) | (self.flat.Dy != 0)
+
+    def schedules(self):
+        """``(rhs_steps, updates, out_steps)``: the output evaluations the
+        right-hand side needs (those feeding a stateful leaf), the stateful
+        leaves to update, and the output evaluations the system outputs
+        need; every backend evaluates a loop in this order."""
+        stateful = [lf for lf in self.leaves if lf.nx > 0]
+        seed = np.zeros(self.NY, dtype=bool)
+        for lf in stateful:
+            if lf.ni:
+                seed |= self.Anz[lf.ui:lf.ui + lf.ni].any(axis=0)
+        rhs_steps = self.schedule(self.closure(seed))
+        out_steps = self.schedule(self.closure((self.flat.Cy != 0).any(
+            axis=0)))
+        return rhs_steps, [lf.index for lf in stateful], out_steps
 
     def schedule(self, needed):
         """Ordered output evaluations (leaf index, gather inputs?) for

@@ -34,20 +34,15 @@ with an algebraic loop has no schedule: `compile_interconnect` returns None
 
 from __future__ import annotations
 
-import bisect
-import copy
 import warnings
 
 import numpy as np
-import scipy.integrate
 
-import control as ct
-from control.nlsys import InterconnectedSystem, NonlinearIOSystem
-from control.statesp import StateSpace
+from control.nlsys import NonlinearIOSystem
 
 from .graph import (AlgebraicLoopWarning, declare_feedthrough,  # noqa: F401
                     feedthrough_matrix, register_wrapper, _AlgebraicLoop,
-                    _Graph, _flatten, _blockdiag)
+                    _Graph, _flatten)
 
 __all__ = ['AlgebraicLoopWarning', 'FastSystem', 'compile_interconnect',
            'declare_feedthrough', 'feedthrough_matrix']
@@ -390,16 +385,8 @@ def compile_interconnect(sys, params=None, *, warn=True):
         loop = graph.cycle_message()
         if loop is not None:
             raise _AlgebraicLoop(loop)
-        stateful = [lf for lf in graph.leaves if lf.nx > 0]
-        seed = np.zeros(graph.NY, dtype=bool)
-        for lf in stateful:
-            if lf.ni:
-                seed |= graph.Anz[lf.ui:lf.ui + lf.ni].any(axis=0)
-        rhs_steps = graph.schedule(graph.closure(seed))
-        out_seed = (flat.Cy != 0).any(axis=0)
-        out_steps = graph.schedule(graph.closure(out_seed))
-        return FastSystem(sys, graph, rhs_steps,
-                          [lf.index for lf in stateful], out_steps, params)
+        rhs_steps, updates, out_steps = graph.schedules()
+        return FastSystem(sys, graph, rhs_steps, updates, out_steps, params)
     except _AlgebraicLoop as exc:
         if warn:
             warnings.warn(

@@ -5,7 +5,6 @@ from __future__ import annotations
 import ctypes
 
 import numpy as np
-import control as ct
 
 from ._fmi import ME, FMUError, Instance, load
 from ._names import loop_name, resolve_mapping, settable
