@@ -5,6 +5,11 @@
     fig3.png ... fig9.png into DIR (default ./nfblocks-paper).
 ``nfblocks fmu build [--out PATH]``
     Build the bundled two-link-arm FMU (needs fmpy and a C compiler).
+``nfblocks sweep SPEC.toml --out PATH [--workers N] [--scheduler ADDRESS]``
+    Run the parameter sweep or Monte Carlo study described by SPEC.toml
+    (docs/sweeps.md), appending one JSON record per run to the results
+    file (a rerun resumes), and print a summary table (``--plot PATH``:
+    a plot of a metric over a 1-D or 2-D grid).
 """
 
 from __future__ import annotations
@@ -37,6 +42,27 @@ def main(argv=None):
                         "with numba when every block compiles, else "
                         "scheduled), or one backend by name (same results "
                         "to round-off; for comparison)")
+    w = sub.add_parser(
+        'sweep', help='run a parameter sweep or Monte Carlo study from a '
+                      'TOML spec (docs/sweeps.md)')
+    w.add_argument('spec', metavar='SPEC.toml', help='the sweep spec')
+    w.add_argument('--out', metavar='PATH', required=True,
+                   help='results file (JSON lines, one record per run); '
+                        'an existing file is resumed')
+    w.add_argument('--workers', metavar='N', type=int, default=None,
+                   help='run on N local worker processes')
+    w.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                   help='run on the Dask cluster of this scheduler (e.g. '
+                        'tcp://host:8786; needs nfblocks[dask])')
+    w.add_argument('--plot', metavar='PATH', default=None,
+                   help='write a plot of --metric over a 1-D grid (line) '
+                        'or a 2-D grid (heat map)')
+    w.add_argument('--metric', default='mse',
+                   help="metric for the summary and the plot: 'mse' "
+                        "(joints summed), 'mse[0]', 'max_abs_e[1]', ... "
+                        "(default: mse)")
+    w.add_argument('--quiet', action='store_true',
+                   help='no progress output')
     sub.add_parser('fmu', help='the bundled FMU (nfblocks fmu build --help)',
                    add_help=False)
     if argv[:1] == ['fmu']:
@@ -57,6 +83,17 @@ def main(argv=None):
         paper_main(args.out, progress=not args.quiet,
                    backend=args.backend)
         return 0
+    if args.command == 'sweep':
+        if args.workers is not None and args.scheduler is not None:
+            parser.error('give --workers or --scheduler, not both')
+        if args.workers is not None and args.workers < 1:
+            parser.error('--workers must be >= 1')
+        from .sweep import cli as sweep_cli
+        try:
+            return sweep_cli(args)
+        except (ValueError, TypeError, ImportError, OSError) as exc:
+            print(f'nfblocks sweep: {exc}', file=sys.stderr)
+            return 1
     parser.print_help()
     return 2
 

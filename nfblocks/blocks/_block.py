@@ -480,11 +480,18 @@ class Jitted:
         Why not, when ``compiled`` is False.
     """
 
-    __slots__ = ('update', 'output', 'compiled', 'reason')
+    __slots__ = ('update', 'output', 'compiled', 'reason', 'update_entry',
+                 'output_entry')
 
-    def __init__(self, update, output, compiled, reason=''):
+    def __init__(self, update, output, compiled, reason='',
+                 entries=(None, None)):
         self.update, self.output = update, output
         self.compiled, self.reason = compiled, reason
+        # the compiled entry points for (float, C arrays, p, C array): a
+        # call from Python without numba's type dispatch (about 3x less
+        # overhead); the scheduled backend passes exactly those types
+        self.update_entry = entries[0] or update
+        self.output_entry = entries[1] or output
 
 
 _JIT_CACHE = {}
@@ -531,7 +538,20 @@ def jit_kernels(block):
         return Jitted(upd, out, False,
                       f"numba cannot compile its kernels "
                       f"({type(exc).__name__}: {first[0] if first else ''})")
-    return Jitted(ju, jo, True)
+    return Jitted(ju, jo, True, entries=(_entry(ju, x, u, p),
+                                         _entry(jo, x, u, p)))
+
+
+def _entry(disp, x, u, p):
+    """The entry point of ``disp`` for arguments typed as (float, x, u, p,
+    out): writable C-contiguous float64 vectors and ``p``."""
+    if disp is None:
+        return None
+    try:
+        sig = tuple(disp.typeof_pyval(a) for a in (0.1, x, u, p, x))
+        return disp.overloads[sig].entry_point
+    except (KeyError, AttributeError, TypeError):
+        return None
 
 
 def is_block(sys):

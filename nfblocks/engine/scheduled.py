@@ -75,13 +75,13 @@ class _Codegen:
         self.ns = {'SIG': self.sig, '_dot': np.dot, '_empty': np.empty,
                    '_flat': _flat1d, 'CYD': self.Cyd,
                    'XE': np.zeros(0), 'CNT': [0]}
-        self.ns['XE'].setflags(write=False)
         self.uses_ext = bool(g.flat.Dy.any())
         self.gather = {}
         for leaf in g.leaves:
             self.gather[leaf.index] = self._gather_expr(leaf)
-            self.ns[f'Z{leaf.index}'] = z = np.zeros(leaf.ni)
-            z.setflags(write=False)
+            # writable, so a block's kernel sees one argument type (the
+            # kernels never write their inputs)
+            self.ns[f'Z{leaf.index}'] = np.zeros(leaf.ni)
 
     def _gather_expr(self, leaf):
         """Python expression giving the input vector of `leaf`."""
@@ -142,7 +142,7 @@ class _Codegen:
                     uexpr = f'Z{b}'
                 if leaf.kind == 'block':
                     # the block's output kernel writes into its buffer
-                    self.ns[f'OUT{b}'] = leaf.sys._jitted().output
+                    self.ns[f'OUT{b}'] = leaf.sys._jitted().output_entry
                     self.ns[f'YB{b}'] = np.empty(leaf.no)
                     lines.append(f'OUT{b}(t, {xexpr}, {uexpr}, PT[{b}], '
                                  f'YB{b})')
@@ -171,7 +171,7 @@ class _Codegen:
                     uexpr = f'u{b}'
                 xd = f'xd[{leaf.xs}:{leaf.xs + leaf.nx}]'
                 if leaf.kind == 'block':
-                    self.ns[f'UPD{b}'] = leaf.sys._jitted().update
+                    self.ns[f'UPD{b}'] = leaf.sys._jitted().update_entry
                     lines.append(f'UPD{b}(t, {xexpr}, {uexpr}, PT[{b}], '
                                  f'{xd})')
                     continue

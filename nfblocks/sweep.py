@@ -1,0 +1,1325 @@
+"""Parameter sweeps and Monte Carlo studies of a loop: :func:`sweep`.
+
+One built loop serves a whole sweep: each run is
+``nfblocks.simulate(loop, ..., params=setting)``, so the compiled backend is
+built once (per process) and every setting only changes the params the
+blocks declare (the torque sum's ``Kv``, the NFN's ``Df``, the plant's
+``masses``, ...).
+
+* :func:`grid` -- the cartesian product of lists of values (deterministic
+  order: the last name varies fastest);
+* :func:`samples` -- ``n`` seeded random settings drawn from distributions
+  (:func:`uniform`, :func:`normal`, :func:`loguniform`, :func:`choice`); run
+  ``i`` is drawn from its own stream ``SeedSequence(seed, spawn_key=(i,))``,
+  so the settings do not depend on the number of workers, and the first
+  ``k`` of ``samples(n, ...)`` are those of ``samples(k, ...)``;
+* :func:`sweep` -- runs them serially, on any
+  :class:`concurrent.futures.Executor`, on its own process pool
+  (``workers=N``) or on a Dask cluster (a ``dask.distributed.Client``),
+  appends each record to a JSON-lines file as it arrives (``out=``) and
+  resumes from it;
+* :class:`SweepResult` -- the records, sorted by run index.
+
+Examples
+--------
+>>> import nfblocks as nfb
+>>> s = nfb.scenarios.build(2, 'ctpd', T=0.5)
+>>> res = nfb.sweep(s, nfb.grid(Kp=[100.0, 400.0]), backend='scheduled')
+>>> len(res), [r['status'] for r in res]
+(2, ['ok', 'ok'])
+>>> res.best('mse[0]')['setting']
+{'Kp': 400.0}
+"""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures as _cf
+import hashlib
+import itertools
+import json
+import math
+import os
+import pickle
+import sys as _sys
+import threading
+import time as _time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import control as ct
+
+from .io import plain as _plain, save as _save, save, load
+from .engine.simulation import simulate
+
+__all__ = ['sweep', 'grid', 'samples', 'uniform', 'normal', 'loguniform',
+           'choice', 'Grid', 'Samples', 'Distribution', 'SweepResult',
+           'tracking_metrics', 'read_records', 'load_spec', 'run_spec',
+           'plot_sweep']
+
+
+# ---------------------------------------------------------------------------
+# Settings
+# ---------------------------------------------------------------------------
+
+def _check_name(name):
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ValueError(f"setting names must be identifiers (param names), "
+                         f"got {name!r}")
+
+
+class Grid(Sequence):
+    """The cartesian product of lists of values (see :func:`grid`).
+
+    Attributes
+    ----------
+    axes : dict
+        ``{name: [values]}`` (plain Python values).
+    """
+
+    def __init__(self, axes):
+        self.axes = {}
+        for name, values in axes.items():
+            _check_name(name)
+            if isinstance(values, (str, bytes, Mapping)) or np.ndim(
+                    values) == 0 and not isinstance(values, (list, tuple)):
+                raise TypeError(f"grid axis {name!r} must be a list of values, "
+                                f"got {values!r}")
+            vals = [_plain(v) for v in (values.tolist() if isinstance(
+                values, np.ndarray) else values)]
+            if not vals:
+                raise ValueError(f"grid axis {name!r} is empty")
+            self.axes[name] = vals
+        self._shape = tuple(len(v) for v in self.axes.values())
+
+    @property
+    def shape(self):
+        """The number of values of each axis."""
+        return self._shape
+
+    def __len__(self):
+        return math.prod(self._shape) if self.axes else 0
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        n = len(self)
+        i = int(i)
+        if i < 0:
+            i += n
+        if not 0 <= i < n:
+            raise IndexError('grid index out of range')
+        idx = np.unravel_index(i, self._shape)
+        return {k: v[j] for (k, v), j in zip(self.axes.items(), idx)}
+
+    def __repr__(self):
+        body = ', '.join(f'{k}={v!r}' for k, v in self.axes.items())
+        return f'grid({body})'
+
+
+def grid(axes=None, /, **kwargs):
+    """The cartesian product of lists of param values.
+
+    Parameters
+    ----------
+    axes : dict, optional
+        ``{name: [values]}``; or give them as keywords.
+    **kwargs
+        ``name=[values]``: each value a number or an array (a nested list)
+        of the param's shape; a 2-D array gives one value per row.
+
+    Returns
+    -------
+    Grid
+        A sequence of setting dicts, in :func:`itertools.product` order (the
+        last name varies fastest).
+
+    Examples
+    --------
+    >>> g = grid(Kv=[10, 20], Df=[[1.8, 1.5], [3.6, 3.0]])
+    >>> len(g), g.shape
+    (4, (2, 2))
+    >>> g[1]
+    {'Kv': 10, 'Df': [3.6, 3.0]}
+    """
+    merged = dict(axes or {})
+    merged.update(kwargs)
+    return Grid(merged)
+
+
+class Distribution:
+    """A distribution of one param value (see :func:`uniform`, ...).
+
+    Subclasses implement ``draw(rng)`` with a :class:`numpy.random.Generator`
+    and ``spec()`` (a plain description, for records and ``repr``).
+    """
+
+    def draw(self, rng):                        # pragma: no cover
+        raise NotImplementedError
+
+    def spec(self):                             # pragma: no cover
+        raise NotImplementedError
+
+    def __repr__(self):
+        kind, args = self.spec()
+        return f"{kind}({', '.join(repr(a) for a in args)})"
+
+
+def _shape_of(size, *arrays):
+    if size is None:
+        return np.broadcast(*[np.asarray(a) for a in arrays]).shape
+    return (int(size),) if np.ndim(size) == 0 else tuple(size)
+
+
+class _Uniform(Distribution):
+    def __init__(self, low, high, size=None, log=False):
+        self.low = np.asarray(low, dtype=float)
+        self.high = np.asarray(high, dtype=float)
+        self.size, self.log = size, log
+        self.shape = _shape_of(size, self.low, self.high)
+        if not (np.all(np.isfinite(self.low)) and np.all(
+                np.isfinite(self.high)) and np.all(self.high >= self.low)):
+            raise ValueError(f"uniform needs finite low <= high, got "
+                             f"{low!r}, {high!r}")
+        if log and not np.all(self.low > 0):
+            raise ValueError(f"loguniform needs low > 0, got {low!r}")
+
+    def draw(self, rng):
+        lo, hi = (np.log(self.low), np.log(self.high)) if self.log else \
+            (self.low, self.high)
+        v = rng.uniform(lo, hi, size=self.shape)
+        return np.exp(v) if self.log else v
+
+    def spec(self):
+        return ('loguniform' if self.log else 'uniform',
+                [_plain(self.low), _plain(self.high)])
+
+
+class _Normal(Distribution):
+    def __init__(self, mean, std, size=None):
+        self.mean = np.asarray(mean, dtype=float)
+        self.std = np.asarray(std, dtype=float)
+        self.shape = _shape_of(size, self.mean, self.std)
+        if not (np.all(np.isfinite(self.mean)) and np.all(
+                np.isfinite(self.std)) and np.all(self.std >= 0)):
+            raise ValueError(f"normal needs a finite mean and std >= 0, got "
+                             f"{mean!r}, {std!r}")
+
+    def draw(self, rng):
+        return rng.normal(self.mean, self.std, size=self.shape)
+
+    def spec(self):
+        return 'normal', [_plain(self.mean), _plain(self.std)]
+
+
+class _Choice(Distribution):
+    def __init__(self, values):
+        self.values = [_plain(v) for v in values]
+        if not self.values:
+            raise ValueError("choice needs at least one value")
+
+    def draw(self, rng):
+        return self.values[int(rng.integers(len(self.values)))]
+
+    def spec(self):
+        return 'choice', [self.values]
+
+
+def uniform(low, high, size=None):
+    """Uniform on ``[low, high)``; ``size`` (or the shape of ``low``/``high``)
+    draws an array param entry by entry (e.g. ``masses``)."""
+    return _Uniform(low, high, size)
+
+
+def loguniform(low, high, size=None):
+    """Log-uniform on ``[low, high)`` (``low > 0``): for gains over decades."""
+    return _Uniform(low, high, size, log=True)
+
+
+def normal(mean, std, size=None):
+    """Normal with ``mean`` and standard deviation ``std``."""
+    return _Normal(mean, std, size)
+
+
+def choice(values):
+    """One of ``values``, each equally likely."""
+    return _Choice(values)
+
+
+class Samples(Sequence):
+    """``n`` seeded random settings (see :func:`samples`).
+
+    Attributes
+    ----------
+    n, seed : int
+    distributions : dict
+        ``{name: Distribution or fixed value}``.
+    """
+
+    def __init__(self, n, distributions, seed=0):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) \
+                or n < 0:
+            raise ValueError(f"samples needs a count n >= 0, got {n!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
+                or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        for name in distributions:
+            _check_name(name)
+        self.n, self.seed = int(n), int(seed)
+        self.distributions = dict(distributions)
+
+    def __len__(self):
+        return self.n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(self.n))]
+        i = int(i)
+        if i < 0:
+            i += self.n
+        if not 0 <= i < self.n:
+            raise IndexError('samples index out of range')
+        rng = np.random.default_rng(
+            np.random.SeedSequence(self.seed, spawn_key=(i,)))
+        return {k: _plain(d.draw(rng)) if isinstance(d, Distribution)
+                else _plain(d) for k, d in self.distributions.items()}
+
+    def __repr__(self):
+        body = ', '.join(f'{k}={v!r}' for k, v in self.distributions.items())
+        return f'samples({self.n}, {body}, seed={self.seed})'
+
+
+def samples(n, seed=0, **distributions):
+    """``n`` random settings, reproducible from ``seed``.
+
+    Parameters
+    ----------
+    n : int
+        Number of runs.
+    seed : int, optional
+        Run ``i`` draws from ``numpy.random.default_rng(SeedSequence(seed,
+        spawn_key=(i,)))``: the settings depend on ``seed`` and ``i`` only
+        (not on the worker count, nor on ``n``).
+    **distributions
+        ``name=`` a :class:`Distribution` (:func:`uniform`, :func:`normal`,
+        :func:`loguniform`, :func:`choice`), or a fixed value; drawn in the
+        order given.
+
+    Returns
+    -------
+    Samples
+
+    Examples
+    --------
+    >>> s = samples(3, masses=uniform(0.8, 1.2, size=2), seed=1)
+    >>> len(s), len(s[0]['masses'])
+    (3, 2)
+    >>> s[2] == samples(5, masses=uniform(0.8, 1.2, size=2), seed=1)[2]
+    True
+    """
+    return Samples(n, distributions, seed)
+
+
+# ---------------------------------------------------------------------------
+# Metrics
+# ---------------------------------------------------------------------------
+
+def tracking_metrics(resp, window=None, settle=0.0):
+    """Per-joint MSE and max ``|e|`` of the ``e[i]`` outputs of a run.
+
+    Parameters
+    ----------
+    resp : control.TimeResponseData
+    window : (float, float), optional
+        Only the points with ``window[0] <= t <= window[1]``.
+    settle : float, optional
+        Only the points with ``t >= settle`` (default 0: all).
+
+    Returns
+    -------
+    dict
+        ``{'mse': [per joint], 'max_abs_e': [per joint]}``; empty when the
+        response has no ``e[i]`` outputs.
+
+    Examples
+    --------
+    >>> import numpy as np, control as ct
+    >>> t = np.linspace(0, 1, 5)
+    >>> resp = ct.TimeResponseData(t, np.vstack([t, -t]), issiso=False,
+    ...                            output_labels=['e[0]', 'e[1]'])
+    >>> tracking_metrics(resp, settle=0.5)['max_abs_e']
+    [1.0, 1.0]
+    """
+    labels = list(resp.output_labels)
+    idx = [i for i, s in enumerate(labels) if s.startswith('e[')]
+    if not idx:
+        return {}
+    t = np.asarray(resp.time)
+    sel = t >= float(settle or 0.0) - 1e-12
+    if window is not None:
+        w0, w1 = (float(w) for w in window)
+        sel &= (t >= w0 - 1e-12) & (t <= w1 + 1e-12)
+    if not np.any(sel):
+        raise ValueError(f"no output points after settle={settle} within "
+                         f"window={window}")
+    e = np.asarray(resp.outputs)[idx][:, sel]
+    return {'mse': np.mean(e ** 2, axis=1).tolist(),
+            'max_abs_e': np.max(np.abs(e), axis=1).tolist()}
+
+
+def _metric_value(record, name):
+    """A scalar of a record's metric: ``'mse[1]'`` indexes, a per-joint
+    list is summed; None when missing."""
+    base, index = name, None
+    if name.endswith(']') and '[' in name:
+        base, rest = name.split('[', 1)
+        index = int(rest[:-1])
+    m = record.get('metrics') or {}
+    if base not in m:
+        return None
+    value = m[base]
+    if index is not None:
+        value = value[index] if isinstance(value, list) and \
+            index < len(value) else None
+    elif isinstance(value, list):
+        flat = np.asarray(value, dtype=float).ravel() if all(
+            v is not None for v in value) else None
+        value = None if flat is None else float(np.sum(flat))
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value)
+
+
+# ---------------------------------------------------------------------------
+# Results
+# ---------------------------------------------------------------------------
+
+def _flatten(name, value, out):
+    if isinstance(value, list):
+        for i, v in enumerate(value):
+            _flatten(f'{name}[{i}]', v, out)
+    else:
+        out[name] = value
+
+
+class SweepResult(list):
+    """The records of a sweep, sorted by run index (a list of dicts).
+
+    Each record holds ``index``, ``status`` (``'ok'`` or ``'failed'``),
+    ``setting`` (the params of the run), ``metrics``, ``error`` (None, or
+    ``{'type': ..., 'message': ...}``), ``wall_time`` (s, simulation and
+    metrics), ``backend``, ``nfev`` and ``trajectory`` (the saved
+    response's path, or None).
+
+    Attributes
+    ----------
+    settings : Grid, Samples or list
+        What was swept (for :func:`plot_sweep`).
+    wall_time : float
+        Seconds the whole :func:`sweep` call took.
+    """
+
+    def __init__(self, records=(), settings=None, wall_time=None):
+        super().__init__(sorted(records, key=lambda r: r['index']))
+        self.settings = settings
+        self.wall_time = wall_time
+
+    @property
+    def records(self):
+        """The records, as a plain list."""
+        return list(self)
+
+    @property
+    def ok(self):
+        """The records of the runs that succeeded."""
+        return [r for r in self if r['status'] == 'ok']
+
+    @property
+    def failed(self):
+        """The records of the runs that failed."""
+        return [r for r in self if r['status'] != 'ok']
+
+    def values(self, metric):
+        """One metric over the runs as an array (NaN where a run failed);
+        ``'mse[0]'`` picks a joint, ``'mse'`` sums the joints."""
+        return np.array([np.nan if (v := _metric_value(r, metric)) is None
+                         else v for r in self])
+
+    def best(self, metric='mse', mode='min'):
+        """The record of the successful run with the smallest (``mode='max'``:
+        largest) value of ``metric`` (``'mse[0]'`` picks a joint, ``'mse'``
+        sums the joints)."""
+        if mode not in ('min', 'max'):
+            raise ValueError(f"mode must be 'min' or 'max', got {mode!r}")
+        cands = [(v, r['index'], r) for r in self.ok
+                 if (v := _metric_value(r, metric)) is not None
+                 and not math.isnan(v)]
+        if not cands:
+            raise ValueError(f"no successful run has the metric {metric!r}")
+        sign = 1.0 if mode == 'min' else -1.0
+        return min(cands, key=lambda c: (sign * c[0], c[1]))[2]
+
+    def to_dataframe(self):
+        """The records as a :class:`pandas.DataFrame`, one row per run.
+
+        Columns: ``index``, ``status``, the setting's names, the metrics
+        (lists spread over ``name[i]`` columns; a metric named like a
+        setting becomes ``metrics.name``), ``wall_time``, ``backend``,
+        ``nfev``, ``error_type``, ``error_message``, ``trajectory``.
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError(
+                "SweepResult.to_dataframe needs pandas: pip install pandas "
+                "(or pip install 'nfblocks[dask]')") from None
+        rows = []
+        for r in self:
+            row = {'index': r['index'], 'status': r['status']}
+            setting = {}
+            _flatten_dict(r.get('setting') or {}, setting)
+            row.update(setting)
+            metrics = {}
+            _flatten_dict(r.get('metrics') or {}, metrics)
+            for k, v in metrics.items():
+                row[f'metrics.{k}' if k in row else k] = v
+            err = r.get('error') or {}
+            row.update(wall_time=r.get('wall_time'),
+                       backend=r.get('backend'), nfev=r.get('nfev'),
+                       error_type=err.get('type'),
+                       error_message=err.get('message'),
+                       trajectory=r.get('trajectory'))
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    def __repr__(self):
+        nok = len(self.ok)
+        return (f'<SweepResult: {len(self)} runs, {nok} ok, '
+                f'{len(self) - nok} failed>')
+
+
+def _flatten_dict(d, out):
+    for k, v in d.items():
+        _flatten(k, v, out)
+
+
+# ---------------------------------------------------------------------------
+# Running one setting
+# ---------------------------------------------------------------------------
+
+def _is_scenario(obj):
+    return all(hasattr(obj, a) for a in ('system', 'timepts', 'X0',
+                                         'window', 'U'))
+
+
+def _numeric(value):
+    if isinstance(value, (bool, str, bytes)) or value is None:
+        return False
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return arr.dtype.kind == 'f'
+
+
+class _Runner:
+    """Runs one setting and makes its record (pickled to the workers)."""
+
+    def __init__(self, system, T, metrics, window, settle, backend,
+                 trajectories, params, simulate_kwargs):
+        self.system, self.T = system, T
+        self.metrics, self.window, self.settle = metrics, window, settle
+        self.backend, self.trajectories = backend, trajectories
+        self.params, self.simulate_kwargs = params, simulate_kwargs
+        self.factory = not (isinstance(system, ct.InputOutputSystem)
+                            or _is_scenario(system))
+
+    def _resolve(self, setting):
+        obj = self.system(dict(setting)) if self.factory else self.system
+        if _is_scenario(obj):
+            sys, timepts = obj.system, obj.timepts
+            U, X0, window = obj.U, obj.X0, obj.window
+        elif isinstance(obj, ct.InputOutputSystem):
+            sys, timepts, U, X0, window = obj, None, 0.0, None, None
+        else:
+            raise TypeError(f"the system function returned "
+                            f"{type(obj).__name__}, not a system or a "
+                            f"Scenario")
+        if self.T is not None:
+            timepts = self.T
+        if timepts is None:
+            raise TypeError("sweep needs T (a horizon or time points) for a "
+                            "system that is not a Scenario")
+        if self.window is False:
+            window = None
+        elif self.window is not None:
+            window = self.window
+        return sys, timepts, U, X0, window
+
+    def run(self, index, setting):
+        start = _time.perf_counter()
+        rec = {'index': index, 'status': 'ok', 'setting': setting,
+               'metrics': {}, 'error': None, 'wall_time': None,
+               'backend': None, 'nfev': None, 'trajectory': None}
+        resp = None
+        try:
+            sys, timepts, U, X0, window = self._resolve(setting)
+            params = dict(self.params or {})
+            params.update(
+                {k: v for k, v in setting.items() if _numeric(v)}
+                if self.factory else setting)
+            resp = simulate(sys, timepts, U, X0, params,
+                            backend=self.backend, **self.simulate_kwargs)
+            rec['backend'], rec['nfev'] = resp.backend, int(resp.nfev)
+            m = tracking_metrics(resp, window, self.settle)
+            if callable(self.metrics):
+                extra = self.metrics(resp)
+                if not isinstance(extra, Mapping):
+                    raise TypeError(f"the metrics function returned "
+                                    f"{type(extra).__name__}, not a dict")
+                m.update(extra)
+            elif self.metrics:
+                for name, fn in self.metrics.items():
+                    m[name] = fn(resp)
+            rec['metrics'] = _plain(dict(m))
+        except Exception as exc:
+            rec['status'] = 'failed'
+            rec['metrics'] = {}
+            rec['error'] = {'type': type(exc).__name__,
+                            'message': str(exc)}
+        if resp is not None and self.trajectories is not None:
+            path = os.path.join(self.trajectories, f'run-{index:06d}.npz')
+            try:
+                _save(resp, path)
+                rec['trajectory'] = path
+            except Exception as exc:
+                if rec['status'] == 'ok':
+                    rec['status'] = 'failed'
+                    rec['error'] = {'type': type(exc).__name__,
+                                    'message': f'saving the trajectory: '
+                                               f'{exc}'}
+        rec['wall_time'] = _time.perf_counter() - start
+        return rec
+
+
+class _Payload:
+    """The pickled runner and its digest: a worker unpickles it once (per
+    thread) and keeps it, with its compiled backend, for later chunks."""
+
+    __slots__ = ('digest', 'blob')
+
+    def __init__(self, digest, blob):
+        self.digest, self.blob = digest, blob
+
+    def __getstate__(self):
+        return (self.digest, self.blob)
+
+    def __setstate__(self, state):
+        self.digest, self.blob = state
+
+
+_LOCAL = threading.local()
+
+
+def _runner_for(payload):
+    cache = getattr(_LOCAL, 'runners', None)
+    if cache is None:
+        cache = _LOCAL.runners = collections.OrderedDict()
+    runner = cache.get(payload.digest)
+    if runner is None:
+        runner = pickle.loads(payload.blob)
+        cache[payload.digest] = runner
+        while len(cache) > 2:
+            cache.popitem(last=False)
+    else:
+        cache.move_to_end(payload.digest)
+    return runner
+
+
+def _run_chunk(payload, chunk):
+    """The task a worker runs: many settings on one (cached) loop."""
+    runner = _runner_for(payload)
+    return [runner.run(i, s) for i, s in chunk]
+
+
+def _payload(runner):
+    try:
+        blob = pickle.dumps(runner, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as exc:
+        try:
+            import cloudpickle
+            blob = cloudpickle.dumps(runner,
+                                     protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:
+            raise TypeError(
+                f"sweep: cannot send the loop, metrics or system function to "
+                f"other processes ({type(exc).__name__}: {exc}); define "
+                f"functions at module level, or run serially") from None
+    return _Payload(hashlib.blake2b(blob, digest_size=16).hexdigest(), blob)
+
+
+# ---------------------------------------------------------------------------
+# The results file
+# ---------------------------------------------------------------------------
+
+def read_records(path):
+    """The records of a JSON-lines results file written by :func:`sweep`.
+
+    A last line cut short (the process was killed while writing it) is
+    ignored; a damaged line elsewhere raises ValueError.
+    """
+    with open(path, 'rb') as f:
+        data = f.read()
+    return _parse_lines(data, path)[0]
+
+
+def _parse_lines(data, path):
+    records, lines = [], data.split(b'\n')
+    good_end = 0
+    pos = 0
+    for k, line in enumerate(lines):
+        end = pos + len(line)
+        last = k == len(lines) - 1
+        if line.strip():
+            try:
+                rec = json.loads(line)
+                if not isinstance(rec, dict) or 'index' not in rec or \
+                        'setting' not in rec:
+                    raise ValueError('not a sweep record')
+            except ValueError:
+                if last:               # cut short by a crash: drop it
+                    break
+                raise ValueError(f"{os.fspath(path)}: line {k + 1} is not a "
+                                 f"sweep record") from None
+            records.append(rec)
+        good_end = end + (0 if last else 1)
+        pos = end + 1
+    return records, good_end
+
+
+def _open_out(path, settings):
+    """Load the records already in ``path`` (checked against ``settings``)
+    and open it for appending."""
+    done = {}
+    if os.path.exists(path):
+        with open(path, 'rb') as f:
+            data = f.read()
+        records, good_end = _parse_lines(data, path)
+        for rec in records:
+            i = rec['index']
+            if not isinstance(i, int) or i < 0 or i >= len(settings):
+                raise ValueError(
+                    f"{path} holds the results of a different sweep: it has "
+                    f"run {i!r}, this sweep has runs 0 to "
+                    f"{len(settings) - 1}; use another out file (or delete "
+                    f"this one to start over)")
+            if rec['setting'] != settings[i]:
+                raise ValueError(
+                    f"{path} holds the results of a different sweep: run {i} "
+                    f"there has setting {rec['setting']}, in this sweep it is "
+                    f"{settings[i]}; use another out file (or delete this "
+                    f"one to start over)")
+            done.setdefault(i, rec)
+        if good_end < len(data) or (data and not data.endswith(b'\n')):
+            with open(path, 'r+b') as f:        # drop a cut-short line
+                f.truncate(good_end)
+                if good_end and data[good_end - 1:good_end] != b'\n':
+                    f.seek(good_end)
+                    f.write(b'\n')
+    else:
+        folder = os.path.dirname(os.path.abspath(path))
+        os.makedirs(folder, exist_ok=True)
+    return done, open(path, 'a', encoding='utf-8')
+
+
+# ---------------------------------------------------------------------------
+# Progress
+# ---------------------------------------------------------------------------
+
+class _Progress:
+    """``sweep: done/total runs, failures, time left`` on stderr: in place on
+    a terminal, one line per 10 % otherwise."""
+
+    def __init__(self, total, before, label='sweep', stream=None):
+        self.total, self.before, self.label = total, before, label
+        self.stream = stream or _sys.stderr
+        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
+        self.start = _time.perf_counter()
+        self.done = self.failed = 0
+        self.next = 0.1
+        self.last = 0.0
+
+    def _text(self):
+        n = self.before + self.done
+        el = _time.perf_counter() - self.start
+        todo = self.total - n
+        left = f', about {el / self.done * todo:.1f} s left' \
+            if self.done and todo else ''
+        return (f'{self.label}: {n}/{self.total} runs, {self.failed} failed, '
+                f'{el:.1f} s{left}')
+
+    def update(self, record):
+        self.done += 1
+        self.failed += record['status'] != 'ok'
+        frac = (self.before + self.done) / max(self.total, 1)
+        now = _time.perf_counter()
+        if self.tty:
+            if now - self.last > 0.1 or frac >= 1:
+                self.last = now
+                print('\r' + self._text(), end='', file=self.stream,
+                      flush=True)
+        elif frac >= self.next - 1e-12:
+            while self.next <= frac + 1e-12:
+                self.next += 0.1
+            print(self._text(), file=self.stream, flush=True)
+
+    def close(self):
+        if self.tty:
+            print('\r' + self._text(), file=self.stream, flush=True)
+        elif self.done == 0:
+            print(self._text(), file=self.stream, flush=True)
+
+
+# ---------------------------------------------------------------------------
+# Executors
+# ---------------------------------------------------------------------------
+
+def _is_dask_client(executor):
+    if isinstance(executor, _cf.Executor):
+        return False
+    return all(callable(getattr(executor, a, None))
+               for a in ('submit', 'gather', 'scatter'))
+
+
+def _process_context():
+    """'forkserver' with nfblocks preloaded where available (workers start
+    in about a second and do not inherit numba's state), else 'spawn'."""
+    import multiprocessing as mp
+    try:
+        ctx = mp.get_context('forkserver')
+    except ValueError:                        # pragma: no cover - Windows
+        return mp.get_context('spawn')
+    try:
+        ctx.set_forkserver_preload(['nfblocks'])
+    except Exception:                         # pragma: no cover
+        pass
+    return ctx
+
+
+def _worker_count(executor):
+    if _is_dask_client(executor):
+        try:
+            return max(1, sum(executor.nthreads().values()))
+        except Exception:                     # pragma: no cover
+            return os.cpu_count() or 1
+    return int(getattr(executor, '_max_workers', 0) or os.cpu_count() or 1)
+
+
+def _chunks(todo, size):
+    it = iter(todo)
+    while True:
+        chunk = list(itertools.islice(it, size))
+        if not chunk:
+            return
+        yield chunk
+
+
+def _lost(chunk, exc):
+    """Records for the runs of a task that did not come back (not written to
+    ``out``: a rerun retries them)."""
+    return [{'index': i, 'status': 'failed', 'setting': s, 'metrics': {},
+             'error': {'type': type(exc).__name__,
+                       'message': f'the task running this run failed: {exc}'},
+             'wall_time': None, 'backend': None, 'nfev': None,
+             'trajectory': None, 'lost': True} for i, s in chunk]
+
+
+def _kill_pool(pool):
+    """Stop a process pool we started, without waiting for running runs."""
+    procs = list(getattr(pool, '_processes', {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.terminate()
+        except Exception:                     # pragma: no cover
+            pass
+
+
+class SweepTimeout(TimeoutError):
+    """:func:`sweep` ran out of time; ``.result`` holds the finished runs."""
+
+    def __init__(self, message, result):
+        super().__init__(message)
+        self.result = result
+
+
+# ---------------------------------------------------------------------------
+# sweep
+# ---------------------------------------------------------------------------
+
+def sweep(system, settings, T=None, *, metrics=None, executor=None,
+          workers=None, out=None, window=None, settle=None, backend='auto',
+          save_trajectories=None, progress=False, timeout=None,
+          chunksize=None, params=None, **simulate_kwargs):
+    """Run a loop once per setting and record what each run gives.
+
+    Parameters
+    ----------
+    system : InterconnectedSystem, Scenario or callable
+        The loop; or a :class:`nfblocks.paper.scenarios.Scenario` (its
+        ``system``, ``timepts``, ``U``, ``X0`` and ``window`` are used); or
+        a function ``setting -> system or Scenario`` for changes params
+        cannot express (the structure of the estimator).  With a function
+        the setting goes to the function, and its numeric entries also to
+        :func:`~nfblocks.simulate` as params; each run then builds (and,
+        on the compiled backend, loads) its own loop.
+    settings : Grid, Samples or sequence of dict
+        One dict of params per run (:func:`grid`, :func:`samples`).  Each
+        run is ``simulate(loop, T, U, X0, params={**params, **setting})``.
+    T : float or array_like, optional
+        Horizon (s) or output time points; default the Scenario's grid.
+    metrics : callable or dict of callables, optional
+        Besides the default metrics (:func:`tracking_metrics`: per-joint
+        ``mse`` and ``max_abs_e`` of the ``e[i]`` outputs after ``settle``
+        and within ``window``): ``metrics(response) -> dict`` merged into
+        the record's metrics, or ``{name: fn}`` with ``fn(response) ->
+        value``.  Values must be numbers, lists of numbers or JSON data;
+        non-finite floats are recorded as None.
+    executor : concurrent.futures.Executor or dask.distributed.Client, optional
+        Where to run; default serially in this process.  A Dask client is
+        recognized by its ``submit``/``gather``/``scatter`` methods.
+    workers : int, optional
+        Shorthand for a process pool of ``workers`` processes started for
+        this call ('forkserver' with nfblocks preloaded, 'spawn' where
+        there is no forkserver).  Not together with ``executor``.
+    out : str or os.PathLike, optional
+        JSON-lines file: each finished run's record is appended (and
+        flushed) as it arrives.  If the file exists, the runs already in it
+        (same index and same setting) are not run again; a file from a
+        different sweep (another setting at some index) is refused with
+        ValueError.
+    window : (float, float) or False, optional
+        Time window of the default metrics; default the Scenario's window
+        (whole run for a plain loop); False: the whole run.
+    settle : float, optional
+        Leave out the points before ``settle`` s (default 0).
+    backend : str, optional
+        The backend of :func:`~nfblocks.simulate` (default 'auto').
+    save_trajectories : str or os.PathLike, optional
+        Folder where each run's response is saved with :func:`nfblocks.save`
+        as ``run-<index>.npz`` (written by the workers: on a remote cluster
+        it must be a folder they share).
+    progress : bool, optional
+        Runs done, failures and time left on stderr.
+    timeout : float, optional
+        Seconds for the whole sweep; then the runs not finished are cancelled
+        and :class:`SweepTimeout` (a TimeoutError, with the finished runs as
+        ``.result``) is raised.  Serially it is checked between runs; a
+        run in progress on an executor that is not ours is not interrupted.
+    chunksize : int, optional
+        Runs per task on an executor (default: about four tasks per
+        worker).  Each task carries the pickled loop once; a worker
+        unpickles it once and keeps it (with its compiled code) for later
+        tasks.
+    params : dict, optional
+        Params given to every run (the setting overrides them).
+    **simulate_kwargs
+        Further keywords for :func:`~nfblocks.simulate` (``rtol``,
+        ``method``, ``dt``, ...).
+
+    Returns
+    -------
+    SweepResult
+        Every run's record, sorted by index (the runs of ``out`` included).
+        A run that raises is recorded with ``status='failed'`` and the
+        error's type and message; the sweep goes on.
+
+    Notes
+    -----
+    With an executor, records come back one task (``chunksize`` runs) at a
+    time; a crash loses at most the tasks in flight.  Runs whose task
+    failed (a worker died) are returned as failed with ``'lost': True``
+    but not written to ``out``, so a rerun retries them.  Run scripts that
+    use process pools under ``if __name__ == '__main__':``.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> s = nfb.scenarios.build(2, 'ctpd', T=0.5)
+    >>> def final_error(resp):
+    ...     return {'final_e0': float(resp.outputs[6, -1])}
+    >>> res = nfb.sweep(s, nfb.grid(Kp=[100.0, -1.0]), metrics=final_error,
+    ...                 backend='scheduled')
+    >>> [r['status'] for r in res], sorted(res[0]['metrics'])
+    (['ok', 'failed'], ['final_e0', 'max_abs_e', 'mse'])
+    >>> res[1]['error']['type']
+    'ValueError'
+    """
+    t_start = _time.perf_counter()
+    if executor is not None and workers is not None:
+        raise TypeError("give executor or workers, not both")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(
+            workers, (int, np.integer)) or workers < 1):
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if chunksize is not None and (not isinstance(
+            chunksize, (int, np.integer)) or chunksize < 1):
+        raise ValueError(f"chunksize must be an integer >= 1, got "
+                         f"{chunksize!r}")
+    if metrics is not None and not callable(metrics) and not (
+            isinstance(metrics, Mapping) and all(
+                callable(f) for f in metrics.values())):
+        raise TypeError("metrics must be a function response -> dict or a "
+                        "dict {name: function response -> value}")
+    if window is not None and window is not False:
+        try:
+            w0, w1 = (float(w) for w in window)
+        except (TypeError, ValueError):
+            raise ValueError(f"window must be a pair (start, end) or False, "
+                             f"got {window!r}") from None
+        if not w1 > w0:
+            raise ValueError(f"window must have end > start, got {window!r}")
+        window = (w0, w1)
+    settle = 0.0 if settle is None else float(settle)
+    if params is not None and not isinstance(params, Mapping):
+        raise TypeError(f"params must be a dict, got {params!r}")
+    if 'progress' in simulate_kwargs:       # pragma: no cover
+        raise TypeError("progress is the sweep's; simulate runs quietly")
+    if not (isinstance(system, ct.InputOutputSystem) or _is_scenario(system)
+            or callable(system)):
+        raise TypeError(f"system must be a loop, a Scenario or a function "
+                        f"setting -> loop, got {type(system).__name__}")
+    setting_list = []
+    for s in settings:
+        if not isinstance(s, Mapping):
+            raise TypeError(f"each setting must be a dict of params, got "
+                            f"{s!r}")
+        for k in s:
+            _check_name(k)
+        setting_list.append(_plain(dict(s)))
+    traj = None
+    if save_trajectories is not None:
+        traj = os.path.abspath(os.fspath(save_trajectories))
+        os.makedirs(traj, exist_ok=True)
+    runner = _Runner(system, T, metrics, window, settle, backend, traj,
+                     _plain(dict(params)) if params else None,
+                     dict(simulate_kwargs))
+    if T is None and not _is_scenario(system) and not runner.factory:
+        raise TypeError("sweep needs T (a horizon or time points) for a "
+                        "system that is not a Scenario")
+
+    done, fh = {}, None
+    if out is not None:
+        out = os.fspath(out)
+        done, fh = _open_out(out, setting_list)
+    records = dict(done)
+    todo = [(i, s) for i, s in enumerate(setting_list) if i not in done]
+    prog = _Progress(len(setting_list), len(done)) if progress else None
+    deadline = None if timeout is None else t_start + float(timeout)
+
+    def finish(rec):
+        records[rec['index']] = rec
+        if fh is not None and not rec.get('lost'):
+            fh.write(json.dumps(rec) + '\n')
+            fh.flush()
+        if prog is not None:
+            prog.update(rec)
+
+    def timed_out():
+        res = SweepResult(records.values(), settings,
+                          _time.perf_counter() - t_start)
+        return SweepTimeout(
+            f"sweep: timeout after {timeout} s with {len(records)} of "
+            f"{len(setting_list)} runs finished; the rest were cancelled"
+            + (f" (rerun with out={out!r} to finish them)" if out else ''),
+            res)
+
+    own = None
+    try:
+        if todo and executor is None and workers is None:
+            for i, s in todo:
+                if deadline is not None and _time.perf_counter() > deadline:
+                    raise timed_out()
+                finish(runner.run(i, s))
+        elif todo:
+            payload = _payload(runner)
+            if workers is not None:
+                own = executor = _cf.ProcessPoolExecutor(
+                    int(workers), mp_context=_process_context())
+            size = chunksize or max(1, math.ceil(
+                len(todo) / (4 * _worker_count(executor))))
+            chunks = list(_chunks(todo, size))
+            if _is_dask_client(executor):
+                _run_dask(executor, payload, chunks, finish, deadline,
+                          timed_out)
+            else:
+                futs = {executor.submit(_run_chunk, payload, c): c
+                        for c in chunks}
+                try:
+                    left = None if deadline is None else max(
+                        0.0, deadline - _time.perf_counter())
+                    for fut in _cf.as_completed(futs, timeout=left):
+                        try:
+                            recs = fut.result()
+                        except Exception as exc:
+                            recs = _lost(futs[fut], exc)
+                        for rec in recs:
+                            finish(rec)
+                except _cf.TimeoutError:
+                    for fut in futs:
+                        fut.cancel()
+                    if own is not None:
+                        _kill_pool(own)
+                        own = None
+                    raise timed_out() from None
+    finally:
+        if own is not None:
+            own.shutdown(wait=True, cancel_futures=True)
+        if fh is not None:
+            fh.close()
+        if prog is not None:
+            prog.close()
+    return SweepResult(records.values(), settings,
+                       _time.perf_counter() - t_start)
+
+
+def _run_dask(client, payload, chunks, finish, deadline, timed_out):
+    from distributed import as_completed
+    remote = client.scatter(payload, broadcast=True)
+    futs = {}
+    for c in chunks:
+        fut = client.submit(_run_chunk, remote, c, pure=False)
+        futs[fut.key] = (fut, c)
+    left = None if deadline is None else max(
+        0.0, deadline - _time.perf_counter())
+    try:
+        for fut in as_completed([f for f, _ in futs.values()],
+                                timeout=left):
+            try:
+                recs = fut.result()
+            except Exception as exc:
+                recs = _lost(futs[fut.key][1], exc)
+            for rec in recs:
+                finish(rec)
+    except TimeoutError:
+        client.cancel([f for f, _ in futs.values()])
+        raise timed_out() from None
+
+
+# ---------------------------------------------------------------------------
+# TOML specs and the command line
+# ---------------------------------------------------------------------------
+
+_SPEC_KEYS = {'scenario', 'controller', 'T', 'dt', 'backend', 'params',
+              'grid', 'samples', 'metrics', 'chunksize'}
+_DISTS = {'uniform': uniform, 'normal': normal, 'loguniform': loguniform}
+
+
+def _read_toml(path):
+    try:
+        import tomllib
+    except ImportError:                                # Python 3.10
+        try:
+            import tomli as tomllib
+        except ImportError:
+            raise ImportError(
+                "reading a sweep spec needs Python >= 3.11 (tomllib) or the "
+                "tomli package on Python 3.10: pip install tomli") from None
+    with open(path, 'rb') as f:
+        return tomllib.load(f)
+
+
+def _distribution(name, spec):
+    if not isinstance(spec, Mapping):
+        return spec                                  # a fixed value
+    kinds = [k for k in spec if k in _DISTS or k == 'choice']
+    extra = set(spec) - set(kinds) - {'size'}
+    if len(kinds) != 1 or extra:
+        raise ValueError(
+            f"[samples] {name}: give one of uniform = [lo, hi], normal = "
+            f"[mean, std], loguniform = [lo, hi], choice = [values] (and "
+            f"optionally size = k), got {dict(spec)}")
+    kind = kinds[0]
+    if kind == 'choice':
+        return choice(spec['choice'])
+    args = spec[kind]
+    if not isinstance(args, list) or len(args) != 2:
+        raise ValueError(f"[samples] {name}: {kind} needs two values, got "
+                         f"{args!r}")
+    return _DISTS[kind](args[0], args[1], spec.get('size'))
+
+
+def load_spec(path):
+    """Read a sweep spec (TOML, see ``docs/sweeps.md``) into the keywords of
+    :func:`run_spec`: ``{'scenario', 'settings', 'sweep_kwargs', ...}``."""
+    raw = _read_toml(path)
+    unknown = set(raw) - _SPEC_KEYS
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {sorted(unknown)}; allowed: "
+                         f"{sorted(_SPEC_KEYS)}")
+    for key in ('scenario', 'controller'):
+        if key not in raw:
+            raise ValueError(f"{path}: missing {key!r}")
+    if ('grid' in raw) == ('samples' in raw):
+        raise ValueError(f"{path}: give exactly one of [grid] and [samples]")
+    if 'grid' in raw:
+        settings = grid(raw['grid'])
+    else:
+        s = dict(raw['samples'])
+        n = s.pop('n', None)
+        seed = s.pop('seed', 0)
+        if n is None:
+            raise ValueError(f"{path}: [samples] needs n")
+        settings = samples(n, seed=seed, **{k: _distribution(k, v)
+                                            for k, v in s.items()})
+    met = dict(raw.get('metrics', {}))
+    unknown = set(met) - {'window', 'settle'}
+    if unknown:
+        raise ValueError(f"{path}: [metrics] takes window and settle, got "
+                         f"{sorted(unknown)}")
+    kwargs = {'backend': raw.get('backend', 'auto'),
+              'window': met.get('window'), 'settle': met.get('settle'),
+              'params': raw.get('params'), 'chunksize': raw.get('chunksize')}
+    return {'scenario': raw['scenario'], 'controller': raw['controller'],
+            'T': raw.get('T'), 'dt': raw.get('dt'), 'settings': settings,
+            'sweep_kwargs': kwargs}
+
+
+def run_spec(spec, out, *, workers=None, executor=None, progress=True):
+    """Run a spec from :func:`load_spec`; returns the :class:`SweepResult`."""
+    from .paper import scenarios as _sc
+    scen = _sc.build(spec['scenario'], spec['controller'], T=spec['T'],
+                     dt=spec['dt'])
+    return sweep(scen, spec['settings'], out=out, workers=workers,
+                 executor=executor, progress=progress, **spec['sweep_kwargs'])
+
+
+def _fmt(value):
+    if isinstance(value, float):
+        return f'{value:.4g}'
+    if isinstance(value, list):
+        return '[' + ', '.join(_fmt(v) for v in value) + ']'
+    return str(value)
+
+
+def summary(result, metric='mse', rows=20):
+    """A text table of a sweep: counts, the best run, and the runs (the
+    ``rows // 2`` best when there are more than ``rows``)."""
+    ok, failed = result.ok, result.failed
+    lines = [f'{len(result)} runs: {len(ok)} ok, {len(failed)} failed; '
+             f'{sum(r["wall_time"] or 0 for r in result):.1f} s of runs']
+    try:
+        b = result.best(metric)
+        lines.append(f"best {metric}: run {b['index']} "
+                     + ', '.join(f'{k}={_fmt(v)}'
+                                 for k, v in b['setting'].items())
+                     + f" -> {_fmt(_metric_value(b, metric))}")
+    except ValueError:
+        pass
+    shown = list(result)
+    note = ''
+    if len(shown) > rows:
+        keep = sorted(ok, key=lambda r: (_metric_value(r, metric) is None,
+                                         _metric_value(r, metric) or 0.0))
+        shown = keep[:rows // 2] + failed[:rows // 2]
+        note = (f'(the {min(len(keep), rows // 2)} best runs by {metric} and '
+                f'{min(len(failed), rows // 2)} failed of {len(result)})')
+    names = []
+    for r in result:
+        for k in r['setting']:
+            if k not in names:
+                names.append(k)
+    mnames = []
+    for r in ok:
+        for k, v in r['metrics'].items():
+            if k not in mnames and (isinstance(v, (int, float)) or (
+                    isinstance(v, list) and len(v) <= 4)):
+                mnames.append(k)
+    header = ['run'] + names + mnames[:4] + ['status']
+    table = [header]
+    for r in shown:
+        row = [str(r['index'])] + [_fmt(r['setting'].get(k, ''))
+                                   for k in names]
+        row += [_fmt(r['metrics'].get(k, '')) for k in mnames[:4]]
+        err = r.get('error') or {}
+        status = r['status'] if r['status'] == 'ok' else \
+            f"failed: {err.get('type')}: {str(err.get('message'))[:60]}"
+        table.append(row + [status])
+    widths = [max(len(t[c]) for t in table) for c in range(len(header))]
+    if note:
+        lines.append(note)
+    for t in table:
+        lines.append('  '.join(c.ljust(w) for c, w in zip(t, widths))
+                     .rstrip())
+    return '\n'.join(lines)
+
+
+def plot_sweep(result, metric, path):
+    """Plot ``metric`` over a 1-D grid (a line per joint) or a 2-D grid (a
+    heat map, joints summed unless ``metric`` picks one like ``'mse[0]'``)
+    and write it to ``path``."""
+    settings = result.settings
+    if not isinstance(settings, Grid) or len(settings.axes) not in (1, 2):
+        raise ValueError("plot_sweep plots a 1-D or 2-D grid sweep")
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(6.4, 4.8))
+    ax = fig.subplots()
+    names = list(settings.axes)
+
+    def ticks(vals):
+        if all(isinstance(v, (int, float)) for v in vals):
+            return np.asarray(vals, dtype=float), None
+        return np.arange(len(vals), dtype=float), [_fmt(v) for v in vals]
+    if len(names) == 1:
+        x, labels = ticks(settings.axes[names[0]])
+        first = next((r for r in result.ok), None)
+        value = (first or {}).get('metrics', {}).get(metric)
+        if '[' not in metric and isinstance(value, list):
+            for j in range(len(value)):
+                ax.plot(x, result.values(f'{metric}[{j}]'), 'o-',
+                        label=f'{metric}[{j}]')
+            ax.legend()
+        else:
+            ax.plot(x, result.values(metric), 'o-', label=metric)
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(metric)
+        if labels:
+            ax.set_xticks(x, labels)
+    else:
+        Z = result.values(metric).reshape(settings.shape)
+        (x, xl), (y, yl) = (ticks(settings.axes[n]) for n in names)
+        im = ax.imshow(Z.T, origin='lower', aspect='auto', cmap='viridis')
+        ax.set_xticks(range(len(x)), xl or [_fmt(v) for v in x.tolist()])
+        ax.set_yticks(range(len(y)), yl or [_fmt(v) for v in y.tolist()])
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
+        fig.colorbar(im, ax=ax, label=metric + ('' if '[' in metric
+                                                  else ' (joints summed)'))
+    ax.set_title(f'{metric} over the sweep')
+    fig.tight_layout()
+    fig.savefig(path)
+    return path
+
+
+def cli(args):
+    """``nfblocks sweep`` (the parsed arguments of :mod:`nfblocks.cli`)."""
+    spec = load_spec(args.spec)
+    executor = client = None
+    if args.scheduler:
+        try:
+            from distributed import Client
+        except ImportError:
+            print("nfblocks sweep: --scheduler needs dask: pip install "
+                  "'nfblocks[dask]'", file=_sys.stderr)
+            return 1
+        client = executor = Client(args.scheduler)
+    try:
+        result = run_spec(spec, args.out, workers=args.workers,
+                          executor=executor, progress=not args.quiet)
+    finally:
+        if client is not None:
+            client.close()
+    print(summary(result, args.metric))
+    if args.plot:
+        plot_sweep(result, args.metric, args.plot)
+        print(f'plot: {args.plot}')
+    return 0
