@@ -24,7 +24,9 @@ array                         content
                               ``attributes``: the extra attributes
                               :func:`nfblocks.simulate` sets (``backend``,
                               ``nfev``, ``wall_time``, ``segments``,
-                              ``solver``)
+                              ``solver``); non-finite numbers as Python's
+                              :mod:`json` writes them (``Infinity``,
+                              ``NaN``)
 ============================  ================================================
 
 The file is written under a temporary name in the target folder and renamed
@@ -66,10 +68,11 @@ VERSION = 1
 _ATTRIBUTES = ('backend', 'nfev', 'wall_time', 'segments', 'solver')
 
 
-def plain(value):
+def plain(value, nonfinite=None):
     """``value`` as plain JSON data: numpy arrays and tuples become lists,
-    numpy scalars Python numbers, non-finite floats None, dict keys str;
-    anything else JSON cannot hold becomes its ``repr``.
+    numpy scalars Python numbers, non-finite floats ``nonfinite`` (default
+    None: strict JSON; ``nonfinite='keep'`` keeps them as floats), dict keys
+    str; anything else JSON cannot hold becomes its ``repr``.
 
     >>> plain({'a': np.array([1.5, np.inf]), 'b': (np.int64(2), None)})
     {'a': [1.5, None], 'b': [2, None]}
@@ -82,13 +85,15 @@ def plain(value):
         return int(value)
     if isinstance(value, (float, np.floating)):
         v = float(value)
-        return v if math.isfinite(v) else None
+        if math.isfinite(v) or nonfinite == 'keep':
+            return v
+        return nonfinite
     if isinstance(value, np.ndarray):
-        return plain(value.tolist())
+        return plain(value.tolist(), nonfinite)
     if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
+        return {str(k): plain(v, nonfinite) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
+        return [plain(v, nonfinite) for v in value]
     return repr(value)
 
 
@@ -134,9 +139,9 @@ def save(response, path, *, compress=False):
         'trace_types': plain(getattr(response, 'trace_types', None)),
         'success': bool(getattr(response, 'success', True)),
         'message': getattr(response, 'message', None),
-        'params': plain(getattr(response, 'params', None)),
-        'attributes': {k: plain(getattr(response, k)) for k in _ATTRIBUTES
-                       if hasattr(response, k)},
+        'params': plain(getattr(response, 'params', None), 'keep'),
+        'attributes': {k: plain(getattr(response, k), 'keep')
+                       for k in _ATTRIBUTES if hasattr(response, k)},
     }
     arrays = {'time': np.asarray(response.t, dtype=float),
               'outputs': np.asarray(response.y, dtype=float),

@@ -539,6 +539,8 @@ class _Runner:
         if _is_scenario(obj):
             sys, timepts = obj.system, obj.timepts
             U, X0, window = obj.U, obj.X0, obj.window
+            if window is not None and not window[1] > window[0]:
+                window = None       # a horizon that ends before the window
         elif isinstance(obj, ct.InputOutputSystem):
             sys, timepts, U, X0, window = obj, None, 0.0, None, None
         else:
@@ -800,7 +802,7 @@ def _process_context():
     except ValueError:                        # pragma: no cover - Windows
         return mp.get_context('spawn')
     try:
-        ctx.set_forkserver_preload(['nfblocks'])
+        ctx.set_forkserver_preload(['__main__', 'nfblocks'])
     except Exception:                         # pragma: no cover
         pass
     return ctx
@@ -900,7 +902,8 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
         ValueError.
     window : (float, float) or False, optional
         Time window of the default metrics; default the Scenario's window
-        (whole run for a plain loop); False: the whole run.
+        (whole run for a plain loop, or when the horizon ends before the
+        Scenario's window starts); False: the whole run.
     settle : float, optional
         Leave out the points before ``settle`` s (default 0).
     backend : str, optional
@@ -1323,3 +1326,17 @@ def cli(args):
         plot_sweep(result, args.metric, args.plot)
         print(f'plot: {args.plot}')
     return 0
+
+
+class _SweepModule(type(_sys)):
+    """``nfblocks.sweep`` is both this module and the function
+    :func:`sweep` (``nfblocks`` exports the function under the module's
+    name); calling the module calls the function, so code that ends up with
+    the module where it expected the function (an import of the file by
+    path, as pytest's importlib mode does) still works."""
+
+    def __call__(self, *args, **kwargs):
+        return self.__dict__['sweep'](*args, **kwargs)
+
+
+_sys.modules[__name__].__class__ = _SweepModule

@@ -485,6 +485,11 @@ def test_block_kernels_are_called_in_the_schedule():
         x = rng.normal(size=loop.nstates)
         assert_close(fast.rhs(0.2, x, [0.0, 0.0]),
                      loop._rhs(0.2, x, np.zeros(2)), 1e-12)
+        # a solver may pass a strided column of its states
+        col = np.repeat(x[:, None], 3, axis=1)[:, 1]
+        assert not col.flags['C_CONTIGUOUS']
+        assert_close(fast.fast_rhs(0.2, col, np.zeros(2)),
+                     loop._rhs(0.2, x, np.zeros(2)), 1e-12)
 
 
 def test_fmu_plant_loop_equal_python_control():

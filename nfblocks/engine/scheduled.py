@@ -74,6 +74,7 @@ class _Codegen:
         self.Cyd[:, NY:NY + NU] = g.flat.Dy
         self.ns = {'SIG': self.sig, '_dot': np.dot, '_empty': np.empty,
                    '_flat': _flat1d, 'CYD': self.Cyd,
+                   '_asc': np.ascontiguousarray,
                    'XE': np.zeros(0), 'CNT': [0]}
         self.uses_ext = bool(g.flat.Dy.any())
         self.gather = {}
@@ -195,12 +196,15 @@ class _Codegen:
             ret = 'xd' if kind == 'rhs' else '_dot(CYD, SIG)'
             safe = self.body(steps, upd, True)
             fast = self.body(steps, upd, False)
+            # the blocks' compiled entry points take C-contiguous vectors
+            # (a solver may hand over a strided column of its states)
+            contig = "    x = _asc(x)\n"
             src.append(
-                f"def _{kind}_safe(t, x, u=XE):\n    "
+                f"def _{kind}_safe(t, x, u=XE):\n{contig}    "
                 + '\n    '.join(safe + [f'return {ret}']) + '\n')
             count = "    CNT[0] += 1\n" if kind == 'rhs' else ''
             src.append(
-                f"def _{kind}_fast(t, x, u=XE):\n{count}    try:\n        "
+                f"def _{kind}_fast(t, x, u=XE):\n{count}{contig}    try:\n        "
                 + ind.join(fast + [f'return {ret}'])
                 + f"\n    except (ValueError, TypeError):\n"
                 f"        return _{kind}_safe(t, x, u)\n")

@@ -521,7 +521,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
             raise RuntimeError(
                 f"the solver failed on the interval [{a}, {b}] s at t = "
                 f"{reached} s: {message}")
-        x = ys[:, -1]
+        x = np.ascontiguousarray(ys[:, -1])
         X[:, sel] = ys if last else ys[:, :-1]
         segments.append((a, b))
         if prog is not None and be.name == 'compiled':
