@@ -12,9 +12,11 @@ the same process:
    second run in that process (the cost of loading the cached code);
 3. a 64-setting Kv sweep of scenario 1 on one compiled loop vs the same
    sweep on the scheduled backend;
-4. the stiff loop (scenario-1 NFN with Lambda = 1e4, Kv = 1e5, 1 s):
-   Radau with the loop Jacobian assembled from the blocks' Jacobians vs
-   RK45, and the difference of their final states.
+4. stiff loops: Radau with the loop Jacobian assembled from the blocks'
+   Jacobians vs RK45, and the difference of their final states: the
+   scenario-1 NFN with Lambda = 1e4, Kv = 1e5 (over 0.01 s: RK45 needs
+   about 3.3 million evaluations per second of it, and Radau is slower
+   still, see the README) and the CT-PD loop with Kp = 1e8, Kv = 2e4 (1 s).
 
 `nfblocks paper` end to end is timed from the shell (see README.md):
 ``nfblocks paper --backend scheduled`` vs the default.
@@ -125,22 +127,32 @@ def bench_sweep(T, n):
            'target <= 1/15', 'max state diff'))
 
 
-def bench_stiff():
-    loop = sc.build(1, 'nfn', T=1.0).system
-    params = {'Lambda': 1e4, 'Kv': 1e5}
-    tr, rr = _best(lambda: nfb.simulate(loop, 1.0, params=params,
-                                        backend='scheduled'), 1)
-    ti, ri = _best(lambda: nfb.simulate(loop, 1.0, params=params,
-                                        backend='scheduled',
-                                        solve_ivp_method='Radau'), 1)
-    diff = np.abs(rr.states[:, -1] - ri.states[:, -1]).max()
-    table('4. stiff loop (scenario-1 NFN, Lambda = 1e4, Kv = 1e5, 1 s), '
-          'scheduled backend',
-          [(f'{tr:.2f}', rr.nfev, f'{ti:.3f}', ri.nfev, f'1/{tr / ti:.0f}',
-            'met' if ti <= tr / 20 else 'NOT met', f'{diff:.1e}',
-            'met' if diff <= 1e-6 else 'NOT met')],
-          ('RK45 s', 'RK45 evals', 'Radau+jac s', 'Radau evals',
-           'Radau/RK45', 'target <= 1/20', 'final state diff',
+def bench_stiff(T_nfn):
+    rows = []
+    arm = nfb.TwoLinkArm()
+    cases = (
+        (f'scenario-1 NFN, Lambda 1e4, Kv 1e5, {T_nfn:g} s',
+         sc.build(1, 'nfn', T=1.0).system, {'Lambda': 1e4, 'Kv': 1e5},
+         T_nfn),
+        ('CT-PD, Kp 1e8, Kv 2e4, 1 s',
+         nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm)),
+         {'Kp': 1e8, 'Kv': 2e4}, 1.0))
+    for name, loop, params, T in cases:
+        dt = min(0.01, T / 10)
+        tr, rr = _best(lambda: nfb.simulate(loop, T, params=params, dt=dt,
+                                            backend='scheduled'), 1)
+        ti, ri = _best(lambda: nfb.simulate(loop, T, params=params, dt=dt,
+                                            backend='scheduled',
+                                            solve_ivp_method='Radau'), 1)
+        diff = np.abs(rr.states[:, -1] - ri.states[:, -1]).max() / max(
+            np.abs(rr.states[:, -1]).max(), 1.0)
+        rows.append((name, f'{tr:.2f}', rr.nfev, f'{ti:.3f}', ri.nfev,
+                     f'{ti / tr:.3g}', 'met' if ti <= tr / 20 else 'NOT met',
+                     f'{diff:.1e}', 'met' if diff <= 1e-6 else 'NOT met'))
+    table('4. stiff loops on the scheduled backend: Radau with the loop '
+          'Jacobian vs RK45', rows,
+          ('loop', 'RK45 s', 'RK45 evals', 'Radau+jac s', 'Radau evals',
+           'Radau/RK45', 'target <= 1/20', 'final state rel diff',
            'target <= 1e-6'))
 
 
@@ -153,7 +165,7 @@ def main(argv=None):
     bench_backends(T, 2 if args.quick else 3)
     bench_warm_cache()
     bench_sweep(T, 16 if args.quick else 64)
-    bench_stiff()
+    bench_stiff(0.01)
 
 
 if __name__ == '__main__':

@@ -92,13 +92,24 @@ def test_workers_same_records(scen, mc_settings, serial):
     assert _strip(res) == _strip(serial)
 
 
-def test_dask_same_records(scen, mc_settings, serial):
+def test_dask_same_records(scen, mc_settings, serial, tmp_path, capsys):
     distributed = pytest.importorskip('distributed')
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1,
                                   processes=True, dashboard_address=None) \
-            as cluster, distributed.Client(cluster) as client:
-        res = nfb.sweep(scen, mc_settings, executor=client)
-    assert _strip(res) == _strip(serial)
+            as cluster:
+        with distributed.Client(cluster) as client:
+            res = nfb.sweep(scen, mc_settings, executor=client)
+        assert _strip(res) == _strip(serial)
+        # the command line on the same cluster, by scheduler address
+        spec = tmp_path / 'spec.toml'
+        spec.write_text('scenario = 1\ncontroller = "nfn"\nT = 1.0\n'
+                        '[grid]\nKv = [10.0, 20.0, 30.0]\n')
+        out = tmp_path / 'res.jsonl'
+        assert cli_main(['sweep', str(spec), '--out', str(out), '--quiet',
+                         '--scheduler', cluster.scheduler_address]) == 0
+    assert '3 runs: 3 ok, 0 failed' in capsys.readouterr().out
+    recs = sorted(read_records(out), key=lambda r: r['index'])  # by arrival
+    assert [r['setting']['Kv'] for r in recs] == [10.0, 20.0, 30.0]
 
 
 def test_thread_pool_executor(scen, mc_settings, serial):

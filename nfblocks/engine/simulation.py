@@ -247,6 +247,7 @@ class _SolveIvpBackend:
         self._update(params)
         self._ufun = input_function(tgrid, U)
         self._params = params
+        self._jac = None            # the loop Jacobian follows the params
 
     def loop_jacobian(self):
         """``jac(t, x)`` for implicit solvers, from the blocks' Jacobians."""
