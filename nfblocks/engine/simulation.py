@@ -488,7 +488,14 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         bps = tuple(sorted(set(bps) | set(extra.tolist())))
     if max_step is None:
         max_step = hint
+    t_build = _time.perf_counter()
     be = _select_backend(sys, backend)
+    t_build = _time.perf_counter() - t_build
+    if progress and t_build > 1.0:
+        label = progress if isinstance(progress, str) else sys.name
+        print(f'{label}: prepared the {be.name} backend in {t_build:.1f} s '
+              f'(a loop shape seen before loads from the disk cache)',
+              file=_sys.stderr, flush=True)
     be.prepare(params, ugrid, uvals)
     kwargs = dict(solve_ivp_kwargs or {})
     for key in ('method', 'rtol', 'atol', 'max_step', 't_eval'):
