@@ -15,7 +15,9 @@ A 64-run Kv x Df sweep (8 x 8) of scenario 1 (NFN) on one compiled loop:
    extrapolated linearly to 64 (the output says so).
 
 Compilation is excluded (a warm-up run first); the records of every
-parallel sweep are checked equal to the serial ones.
+parallel sweep are checked equal to the serial ones.  A machine check runs
+plain CPU work in one and in two processes: on shared or oversubscribed
+cores it shows how far two workers can go at best.
 """
 
 import argparse
@@ -27,7 +29,7 @@ import control as ct
 
 import nfblocks as nfb
 import nfblocks.paper.scenarios as sc
-from nfblocks.sweep import _process_context
+from nfblocks.sweeps import _process_context
 
 
 def _strip(result):
@@ -47,6 +49,23 @@ def table(title, rows, header):
     print('  '.join(str(h).ljust(w) for h, w in zip(header, widths)))
     for r in rows:
         print('  '.join(str(c).ljust(w) for c, w in zip(r, widths)))
+
+
+def _busy(n):
+    """Plain CPU work, for the machine check."""
+    t0, acc = time.perf_counter(), 0
+    for i in range(n):
+        acc += i * i
+    return time.perf_counter() - t0
+
+
+def machine_check(pool, n=2_000_000):
+    """How much slower each of two CPU-bound processes runs than one alone
+    (1.0 on two free cores)."""
+    list(pool.map(_busy, [10, 10]))
+    alone = min(pool.submit(_busy, n).result() for _ in range(2))
+    both = max(pool.map(_busy, [n, n]))
+    return both / alone
 
 
 def hand_written(scen, settings):
@@ -88,6 +107,7 @@ def main(argv=None):
         nfb.sweep(scen, g[:8], executor=ex, chunksize=1)  # load the loop
         t_warm, warm = _timed(lambda: nfb.sweep(scen, g, executor=ex))
         t_warm2, _ = _timed(lambda: nfb.sweep(scen, g, executor=ex))
+        slow = machine_check(ex)
     t_warm = min(t_warm, t_warm2)
     assert _strip(warm) == _strip(serial)
 
@@ -114,8 +134,10 @@ def main(argv=None):
     per_run = sum(r['wall_time'] for r in warm) / sum(
         r['wall_time'] for r in serial)
     print(f'\neach run took {per_run:.2f}x as long in the two workers as '
-          f'serially (1.0x on two free cores; more when the cores are '
-          f'shared with other work)')
+          f'serially (1.0x on two free cores)')
+    print(f'machine check: two CPU-bound Python processes each run '
+          f'{slow:.2f}x slower than one alone, so 2 workers can be at most '
+          f'about {2 / slow:.2f}x faster than serial on this machine now')
     print(f'largest relative MSE difference, hand-written vs sweep (first '
           f'{n_hand} runs): {dev:.1e}')
 

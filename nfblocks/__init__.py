@@ -29,7 +29,7 @@ from .fmu import fmu_plant, cosimulate
 from .analysis import (linearize_along, linearize_at, TrajectoryLinearization,
                        plot_frozen_poles, lyapunov_monitor, LyapunovMonitor,
                        plot_lyapunov, fit_reference_weights, robot_function)
-from .sweep import (sweep, grid, samples, uniform, normal, loguniform, choice,
+from .sweeps import (sweep, grid, samples, uniform, normal, loguniform, choice,
                     SweepResult, save, load)
 
 __version__ = '0.2.0'

@@ -88,7 +88,7 @@ def main(argv=None):
             parser.error('give --workers or --scheduler, not both')
         if args.workers is not None and args.workers < 1:
             parser.error('--workers must be >= 1')
-        from .sweep import cli as sweep_cli
+        from .sweeps import cli as sweep_cli
         try:
             return sweep_cli(args)
         except (ValueError, TypeError, ImportError, OSError) as exc:

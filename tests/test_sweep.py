@@ -14,7 +14,7 @@ import pytest
 
 import nfblocks as nfb
 import nfblocks.paper.scenarios as sc
-from nfblocks.sweep import (SweepTimeout, load_spec, read_records,
+from nfblocks.sweeps import (SweepTimeout, load_spec, read_records,
                             tracking_metrics)
 from nfblocks.cli import main as cli_main
 
@@ -161,6 +161,36 @@ def test_failures_are_recorded(scen):
     assert res.best('mse')['index'] == 0
     assert len(res.failed) == 2 and len(res.ok) == 1
     assert np.isnan(res.values('mse[0]')[1])
+
+
+_CRASHY = textwrap.dedent('''
+    import os, signal
+
+    def metric(resp):
+        if resp.params['Kv'] == 30.0:
+            os.kill(os.getpid(), signal.SIGKILL)     # the worker dies
+        return {}
+''')
+
+
+def test_worker_crash_is_not_written(scen, tmp_path, monkeypatch):
+    (tmp_path / 'crashy_metric.py').write_text(_CRASHY)
+    monkeypatch.syspath_prepend(str(tmp_path))     # the workers import it
+    import crashy_metric
+    out = tmp_path / 'runs.jsonl'
+    g = nfb.grid(Kv=[10.0, 20.0, 30.0, 40.0, 50.0, 60.0])
+    res = nfb.sweep(scen, g, workers=2, chunksize=1, out=out,
+                    metrics=crashy_metric.metric)
+    assert len(res) == 6
+    crashed = res[2]
+    assert crashed['status'] == 'failed' and crashed['lost']
+    assert crashed['error']['type'] == 'BrokenProcessPool'
+    written = read_records(out)
+    assert all(r['status'] == 'ok' for r in written)
+    assert {r['index'] for r in written} == {r['index'] for r in res.ok}
+    again = nfb.sweep(scen, g, out=out)             # retries the lost runs
+    assert all(r['status'] == 'ok' for r in again)
+    assert sorted(r['index'] for r in read_records(out)) == list(range(6))
 
 
 def test_timeout(scen):

@@ -33,6 +33,7 @@ Examples
 
 from __future__ import annotations
 
+import asyncio
 import collections
 import concurrent.futures as _cf
 import hashlib
@@ -49,13 +50,14 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import control as ct
 
-from .io import plain as _plain, save as _save, save, load
+from .io import plain as _plain, save as _save
+from .io import save, load  # noqa: F401  (exported by nfblocks)
 from .engine.simulation import simulate
 
 __all__ = ['sweep', 'grid', 'samples', 'uniform', 'normal', 'loguniform',
            'choice', 'Grid', 'Samples', 'Distribution', 'SweepResult',
-           'tracking_metrics', 'read_records', 'load_spec', 'run_spec',
-           'plot_sweep']
+           'SweepTimeout', 'tracking_metrics', 'read_records', 'load_spec',
+           'run_spec', 'summary', 'plot_sweep', 'save', 'load']
 
 
 # ---------------------------------------------------------------------------
@@ -83,8 +85,8 @@ class Grid(Sequence):
             _check_name(name)
             if isinstance(values, (str, bytes, Mapping)) or np.ndim(
                     values) == 0 and not isinstance(values, (list, tuple)):
-                raise TypeError(f"grid axis {name!r} must be a list of values, "
-                                f"got {values!r}")
+                raise TypeError(f"grid axis {name!r} must be a list of "
+                                f"values, got {values!r}")
             vals = [_plain(v) for v in (values.tolist() if isinstance(
                 values, np.ndarray) else values)]
             if not vals:
@@ -644,6 +646,19 @@ def _run_chunk(payload, chunk):
     return [runner.run(i, s) for i, s in chunk]
 
 
+_INSTALLED = {}
+
+
+def _install(payload):
+    """Process-pool initializer: the payload arrives once per worker, with
+    the process, not with every task."""
+    _INSTALLED[payload.digest] = payload
+
+
+def _run_installed(digest, chunk):
+    return _run_chunk(_INSTALLED[digest], chunk)
+
+
 def _payload(runner):
     try:
         blob = pickle.dumps(runner, protocol=pickle.HIGHEST_PROTOCOL)
@@ -838,13 +853,13 @@ def _lost(chunk, exc):
 
 def _kill_pool(pool):
     """Stop a process pool we started, without waiting for running runs."""
-    procs = list(getattr(pool, '_processes', {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
+    procs = list((getattr(pool, '_processes', None) or {}).values())
+    for p in procs:                 # first: the pool then sees them broken
         try:
             p.terminate()
         except Exception:                     # pragma: no cover
             pass
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 class SweepTimeout(TimeoutError):
@@ -917,11 +932,14 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
     timeout : float, optional
         Seconds for the whole sweep; then the runs not finished are cancelled
         and :class:`SweepTimeout` (a TimeoutError, with the finished runs as
-        ``.result``) is raised.  Serially it is checked between runs; a
-        run in progress on an executor that is not ours is not interrupted.
+        ``.result``) is raised.  Serially it is checked between runs; the
+        pool ``workers=N`` started is stopped at once; on other executors a
+        task already running finishes in the background.
     chunksize : int, optional
         Runs per task on an executor (default: about four tasks per
-        worker).  Each task carries the pickled loop once; a worker
+        worker).  The pickled loop goes once to each worker of the pool
+        ``workers=N`` starts (as its initializer argument) and of a Dask
+        cluster (scattered), and once per task to other executors; a worker
         unpickles it once and keeps it (with its compiled code) for later
         tasks.
     params : dict, optional
@@ -1047,7 +1065,8 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
             payload = _payload(runner)
             if workers is not None:
                 own = executor = _cf.ProcessPoolExecutor(
-                    int(workers), mp_context=_process_context())
+                    int(workers), mp_context=_process_context(),
+                    initializer=_install, initargs=(payload,))
             size = chunksize or max(1, math.ceil(
                 len(todo) / (4 * _worker_count(executor))))
             chunks = list(_chunks(todo, size))
@@ -1055,8 +1074,11 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
                 _run_dask(executor, payload, chunks, finish, deadline,
                           timed_out)
             else:
-                futs = {executor.submit(_run_chunk, payload, c): c
-                        for c in chunks}
+                if own is not None:
+                    task, head = _run_installed, payload.digest
+                else:
+                    task, head = _run_chunk, payload
+                futs = {executor.submit(task, head, c): c for c in chunks}
                 try:
                     left = None if deadline is None else max(
                         0.0, deadline - _time.perf_counter())
@@ -1103,7 +1125,7 @@ def _run_dask(client, payload, chunks, finish, deadline, timed_out):
                 recs = _lost(futs[fut.key][1], exc)
             for rec in recs:
                 finish(rec)
-    except TimeoutError:
+    except (TimeoutError, _cf.TimeoutError, asyncio.TimeoutError):
         client.cancel([f for f, _ in futs.values()])
         raise timed_out() from None
 
@@ -1326,17 +1348,3 @@ def cli(args):
         plot_sweep(result, args.metric, args.plot)
         print(f'plot: {args.plot}')
     return 0
-
-
-class _SweepModule(type(_sys)):
-    """``nfblocks.sweep`` is both this module and the function
-    :func:`sweep` (``nfblocks`` exports the function under the module's
-    name); calling the module calls the function, so code that ends up with
-    the module where it expected the function (an import of the file by
-    path, as pytest's importlib mode does) still works."""
-
-    def __call__(self, *args, **kwargs):
-        return self.__dict__['sweep'](*args, **kwargs)
-
-
-_sys.modules[__name__].__class__ = _SweepModule
