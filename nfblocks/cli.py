@@ -33,6 +33,11 @@ def main(argv=None):
     p = sub.add_parser('paper', help="reproduce the paper's section 6")
     p.add_argument('--out', metavar='DIR', default='nfblocks-paper',
                    help='output directory (default: ./nfblocks-paper)')
+    p.add_argument('--save-trajectories', action='store_true',
+                   help="also save every run's response (states, inputs, "
+                        "outputs, signal names) as DIR/trajectories/"
+                        "<scenario>_<controller>.npz; nfblocks.load reads "
+                        "them back")
     p.add_argument('--quiet', action='store_true',
                    help='no progress output')
     p.add_argument('--backend', choices=('auto', 'compiled', 'scheduled',
@@ -81,7 +86,8 @@ def main(argv=None):
     if args.command == 'paper':
         from .paper import main as paper_main
         paper_main(args.out, progress=not args.quiet,
-                   backend=args.backend)
+                   backend=args.backend,
+                   save_trajectories=args.save_trajectories)
         return 0
     if args.command == 'sweep':
         if args.workers is not None and args.scheduler is not None:

@@ -245,3 +245,16 @@ def test_cli_paper_help_and_version(capsys):
         cli_main(['paper', '--help'])
     assert '--out' in capsys.readouterr().out
     assert cli_main([]) == 2
+
+
+def test_paper_trajectories_are_saved_and_load_back(results, tmp_path):
+    paths = paper.write_trajectories(results, str(tmp_path / 'traj'))
+    assert len(paths) == sum(len(r) for r in results.values())
+    resp = results[4]['ctpd']['response']
+    back = nfb.load(str(tmp_path / 'traj' / '4_ctpd.npz'))
+    np.testing.assert_array_equal(back.time, resp.time)
+    np.testing.assert_array_equal(back.states, resp.states)
+    np.testing.assert_array_equal(back.outputs, resp.outputs)
+    assert back.output_labels == resp.output_labels
+    assert back.state_labels == resp.state_labels
+    assert sc.metrics(back, (10.0, 20.0)) == sc.metrics(resp, (10.0, 20.0))

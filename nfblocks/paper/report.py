@@ -421,13 +421,40 @@ def write_outputs(results, out, seconds, figures=True):
     return data, paths
 
 
-def main(out='nfblocks-paper', progress=True, stream=None, backend='auto'):
-    """Run the paper's scenarios and write the outputs (the CLI's job)."""
+def write_trajectories(results, folder):
+    """Save every run's response as ``<folder>/<scenario>_<controller>.npz``
+    (:func:`nfblocks.save`; :func:`nfblocks.load` reads them back).
+
+    Returns
+    -------
+    list of str
+        The files written.
+    """
+    from ..io import save
+    os.makedirs(folder, exist_ok=True)
+    paths = []
+    for k, runs in results.items():
+        for c, r in runs.items():
+            path = os.path.join(folder, f'{k}_{c}.npz')
+            save(r['response'], path)
+            paths.append(path)
+    return paths
+
+
+def main(out='nfblocks-paper', progress=True, stream=None, backend='auto',
+         save_trajectories=False):
+    """Run the paper's scenarios and write the outputs (the CLI's job);
+    with ``save_trajectories``, also every run's response into
+    ``<out>/trajectories/``."""
     stream = stream or _sys.stderr
     t0 = _time.perf_counter()
     results = run_all(progress=progress, stream=stream, backend=backend)
     seconds = _time.perf_counter() - t0
     data, paths = write_outputs(results, out, seconds)
+    if save_trajectories:
+        saved = write_trajectories(results, os.path.join(out, 'trajectories'))
+        print(f'wrote {len(saved)} trajectories into '
+              f'{os.path.join(out, "trajectories")}', file=stream)
     total = _time.perf_counter() - t0
     print(f'wrote {os.path.join(out, "results.json")}, '
           f'{os.path.join(out, "report.md")} and {len(paths)} figures',
