@@ -361,3 +361,41 @@ def test_simulate_takes_python_controls_keywords_and_order():
                                    solve_ivp_kwargs={'rtol': 1e-7,
                                                      'atol': 1e-9})
     np.testing.assert_allclose(a.states, ref.states, rtol=1e-8, atol=1e-10)
+
+
+def test_colliding_param_names_are_reported():
+    """python-control merges a loop's params: two blocks declaring one name
+    with different defaults would silently share one value."""
+    from nfblocks.engine.simulation import ParamCollisionWarning, \
+        param_collisions
+    own = _own()
+    arm = nfb.TwoLinkArm()
+    pid = own.pid(Kp=50.0, name='pid')
+    # a second block with a param of the same name and another default
+    probe = nfb.Block(None, _kp_output, inputs=['e[0]'], outputs=['w[0]'],
+                      params={'Kp': 80.0}, name='probe')
+    loop = ct.interconnect(
+        [nfb.arm_plant(arm), nfb.sinusoid_reference(), nfb.filtered_error(),
+         pid, probe], inputs=['tau_d[0]', 'tau_d[1]'],
+        inplist=['plant.tau_d[0]', 'plant.tau_d[1]'],
+        outlist=['q[0]', 'w[0]'], check_unused=False, name='both')
+    assert param_collisions(loop) == {'Kp': ['pid', 'probe']}
+    with pytest.warns(ParamCollisionWarning, match="'Kp'"):
+        nfb.simulate(loop, 0.1, backend='scheduled')
+    # a collision of shapes is refused by the block's converter
+    ctpd = nfb.ctpd_controller(arm, outputs=['w[0]', 'w[1]'], name='ctpd')
+    bad = ct.interconnect(
+        [nfb.arm_plant(arm), nfb.sinusoid_reference(), nfb.filtered_error(),
+         own.pid(), ctpd], inputs=['tau_d[0]', 'tau_d[1]'],
+        inplist=['plant.tau_d[0]', 'plant.tau_d[1]'],
+        outlist=['q[0]', 'w[0]'], check_unused=False, name='bad')
+    with pytest.warns(ParamCollisionWarning), \
+            pytest.raises(ValueError, match="block 'pid': param 'Kp'"):
+        nfb.simulate(bad, 0.1, backend='scheduled')
+    for k, ctrls in sc.CONTROLLERS.items():
+        for c in ctrls:
+            assert param_collisions(sc.build(k, c, T=1.0).system) == {}
+
+
+def _kp_output(t, x, u, p, y):
+    y[0] = p.Kp * u[0]

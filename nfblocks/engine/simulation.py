@@ -40,7 +40,8 @@ import control as ct
 from . import graph as _graph
 from ..blocks._block import Block, initial_state, leaves
 
-__all__ = ['simulate', 'solver_hints', 'BackendNotice', 'DEFAULT_RTOL',
+__all__ = ['simulate', 'solver_hints', 'BackendNotice',
+           'ParamCollisionWarning', 'param_collisions', 'DEFAULT_RTOL',
            'DEFAULT_ATOL', 'DEFAULT_DT', 'BACKENDS']
 
 #: Default relative tolerance of :func:`simulate`.
@@ -51,6 +52,29 @@ DEFAULT_ATOL = 1e-9
 DEFAULT_DT = 0.01
 #: Accepted values of ``backend``.
 BACKENDS = ('auto', 'compiled', 'scheduled', 'python-control')
+
+
+class ParamCollisionWarning(UserWarning):
+    """Two blocks of a loop declare the same param name with different
+    defaults: python-control merges a loop's params into one dict, so both
+    blocks see one value."""
+
+
+def param_collisions(sys):
+    """``{name: [block names]}`` of the params that several blocks of
+    ``sys`` declare with different defaults."""
+    seen = {}
+    for leaf in leaves(sys):
+        if isinstance(leaf, Block):
+            for key, spec in leaf.param_specs.items():
+                seen.setdefault(key, []).append((leaf.name, spec.default))
+    out = {}
+    for key, users in seen.items():
+        first = users[0][1]
+        if any(np.shape(v) != np.shape(first) or not np.array_equal(v, first)
+               for _, v in users[1:]):
+            out[key] = [name for name, _ in users]
+    return out
 
 
 class BackendNotice(UserWarning):
@@ -338,6 +362,16 @@ def _select_backend(sys, backend):
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got "
                          f"{backend!r}")
+    cache = sys.__dict__.setdefault(_BACKEND_CACHE_ATTR, {})
+    if 'checked' not in cache:
+        cache['checked'] = True
+        for key, names in param_collisions(sys).items():
+            warnings.warn(
+                f"nfblocks.simulate: blocks {names} of {sys.name!r} declare "
+                f"the param {key!r} with different defaults; python-control "
+                f"gives every block one params dict, so they all see one "
+                f"value (rename the param of one block)",
+                ParamCollisionWarning, stacklevel=3)
     if backend == 'python-control' or not isinstance(
             _graph.unwrap(sys), ct.InterconnectedSystem) and \
             not isinstance(sys, ct.NonlinearIOSystem):
