@@ -20,14 +20,16 @@ import numpy as np
 
 def settings_from_loop(loop):
     """The keyword arguments of `make_rhs` for an nfblocks NFN loop."""
+    from nfblocks.blocks.nfn import nfn_model
+    from nfblocks.blocks.plant import plant_model
     blocks = {s.name: s for s in loop.syslist}
-    arm = blocks['plant'].model
-    Lam = np.asarray(blocks['error'].Lambda)
-    Kv = np.asarray(blocks['torque'].Kv)
+    arm = plant_model(blocks['plant'])(0.0)
+    Lam = np.asarray(blocks['error'].params['Lambda'])
+    Kv = np.asarray(blocks['torque'].params['Kv'])
     for name, mat in (('Lambda', Lam), ('Kv', Kv)):
         if not np.allclose(mat, np.diag(np.diag(mat))):
             raise ValueError(f"the baseline needs a diagonal {name}")
-    nfn = blocks['nfn'].model
+    nfn = nfn_model(blocks['nfn'])
     if nfn.modification != 'hopping' or not nfn.terms.is_first_order:
         raise ValueError("the baseline is the first-order NFN with hopping")
     return dict(m1=arm.m1, m2=arm.m2, a1=arm.a1, a2=arm.a2, g=arm.g,
