@@ -97,19 +97,26 @@ def _error_output(t, x, u, p, y):
 
 
 def _error_linear_part(n, L):
-    """The outputs' derivative except the sin q / cos q rows' q columns."""
+    """The outputs' derivative except the sin q / cos q rows' q columns.
+
+    Rows e, de, r, z1, z2, sin q, cos q, dq; columns q, dq, qd, dqd, ddqd::
+
+        e  = [-I,  0,  I,  0,  0]       z1 = [ 0, -L,  0,  L,  I]
+        de = [ 0, -I,  0,  I,  0]       z2 = [-L,  0,  L,  I,  0]
+        r  = [-L, -I,  L,  I,  0]       dq = [ 0,  I,  0,  0,  0]
+    """
+    D = np.zeros((8 * n, 5 * n))
     I = np.eye(n)
-    Z = np.zeros((n, n))
-    return np.block([
-        [-I, Z, I, Z, Z],            # e
-        [Z, -I, Z, I, Z],            # de
-        [-L, -I, L, I, Z],           # r
-        [Z, -L, Z, L, I],            # z1
-        [-L, Z, L, I, Z],            # z2
-        [Z, Z, Z, Z, Z],             # sin q
-        [Z, Z, Z, Z, Z],             # cos q
-        [Z, I, Z, Z, Z],             # dq
-    ])
+
+    def put(row, col, value):
+        D[row * n:(row + 1) * n, col * n:(col + 1) * n] = value
+    put(0, 0, -I), put(0, 2, I)
+    put(1, 1, -I), put(1, 3, I)
+    put(2, 0, -L), put(2, 1, -I), put(2, 2, L), put(2, 3, I)
+    put(3, 1, -L), put(3, 3, L), put(3, 4, I)
+    put(4, 0, -L), put(4, 2, L), put(4, 3, I)
+    put(7, 1, I)
+    return D
 
 
 def _error_jacobian(t, x, u, p):
