@@ -227,3 +227,17 @@ def test_simulate_rejects_bad_tolerances():
         nfb.simulate(loop, 1.0, rtol=-1.0)
     with pytest.raises(ValueError, match='atol'):
         nfb.simulate(loop, 1.0, atol=0.0)
+
+
+def test_a_response_of_a_loop_without_inputs_plots():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm),
+                           disturbance=nfb.constant_disturbance(5.0))
+    assert loop.ninputs == 0
+    resp = nfb.simulate(loop, 0.5)
+    cplt = resp.plot()
+    assert len(cplt.axes.ravel()) == loop.noutputs
+    plt.close('all')

@@ -579,7 +579,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         timepts, Y, X, Uout, output_labels=sys.output_labels,
         state_labels=sys.state_labels, input_labels=sys.input_labels,
         title=f'nfblocks.simulate of {sys.name}', sysname=sys.name,
-        issiso=sys.issiso(), return_x=True, params=params)
+        issiso=sys.issiso(), return_x=True, params=params,
+        plot_inputs=sys.ninputs > 0)
     resp.backend = be.name
     resp.nfev = nfev
     resp.wall_time = _time.perf_counter() - start
