@@ -53,7 +53,33 @@ def _decorate(ax, i, tag, ylabel, window):
 
 
 def _joints(resp):
-    return sum(1 for s in resp.output_labels if s.startswith('q['))
+    """Joint count from whichever of ``q[i]``, ``e[i]``, ``tau[i]`` the
+    response has."""
+    for base in ('q', 'e', 'tau'):
+        n = sum(1 for s in resp.output_labels if s.startswith(base + '['))
+        if n:
+            return n
+    raise ValueError(f"the response has no outputs q[i], e[i] or tau[i]; it "
+                     f"has {resp.output_labels}")
+
+
+def _labelled(responses):
+    """``{label: response}`` from one response, a list of them or a dict."""
+    import control as ct
+    if isinstance(responses, ct.TimeResponseData):
+        return {getattr(responses, 'sysname', None) or 'run': responses}
+    if isinstance(responses, dict):
+        out = dict(responses)
+    else:
+        out = {}
+        for k, r in enumerate(responses):
+            name = getattr(r, 'sysname', None) or f'run {k}'
+            out[name if name not in out else f'{name} ({k})'] = r
+    if not out or not all(isinstance(r, ct.TimeResponseData)
+                          for r in out.values()):
+        raise TypeError("responses must be a TimeResponseData, a list of "
+                        "them or a dict of labelled ones")
+    return out
 
 
 def plot_tracking(responses, title='Trajectory tracking', joints=None,
@@ -62,9 +88,9 @@ def plot_tracking(responses, title='Trajectory tracking', joints=None,
 
     Parameters
     ----------
-    responses : dict of str -> TimeResponseData
-        Labelled runs (each with outputs ``q[i]`` and ``qd[i]``); the
-        desired trajectory is drawn from the first.
+    responses : TimeResponseData, list of them, or dict of str -> them
+        Runs (each with outputs ``q[i]`` and ``qd[i]``); the desired
+        trajectory is drawn from the first.
     title : str, optional
     joints : sequence of int, optional
         Joints to plot (default all).
@@ -75,6 +101,7 @@ def plot_tracking(responses, title='Trajectory tracking', joints=None,
     -------
     matplotlib.figure.Figure
     """
+    responses = _labelled(responses)
     first = next(iter(responses.values()))
     joints = range(_joints(first)) if joints is None else joints
     fig, axes = _axes(len(joints), title)
@@ -96,8 +123,8 @@ def plot_errors(responses, title='Tracking errors', joints=None,
 
     Parameters
     ----------
-    responses : dict of str -> TimeResponseData
-        Labelled runs with outputs ``e[i]``.
+    responses : TimeResponseData, list of them, or dict of str -> them
+        Runs with outputs ``e[i]``.
     title : str, optional
     joints : sequence of int, optional
     window : (float, float), optional
@@ -110,6 +137,7 @@ def plot_errors(responses, title='Tracking errors', joints=None,
     -------
     matplotlib.figure.Figure
     """
+    responses = _labelled(responses)
     first = next(iter(responses.values()))
     joints = range(_joints(first)) if joints is None else joints
     fig, axes = _axes(len(joints), title)
@@ -130,10 +158,12 @@ def plot_errors(responses, title='Tracking errors', joints=None,
     return fig
 
 
-def plot_weights(resp, prefix='nfn.W', title='Estimator weights',
+def plot_weights(resp, prefix='nfn_W', title='Estimator weights',
                  max_lines=100):
     """Weight trajectories of an estimator (states whose name starts with
-    ``prefix``).
+    ``prefix``: python-control names a block's states inside a loop
+    ``<block>_<state>``, so the NFN's are ``nfn_W[i,l,k]``, the NN's
+    ``nn_W[l,i]``).
 
     Returns
     -------
