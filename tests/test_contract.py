@@ -399,3 +399,18 @@ def test_colliding_param_names_are_reported():
 
 def _kp_output(t, x, u, p, y):
     y[0] = p.Kp * u[0]
+
+
+def test_the_catalogue_is_generated_from_the_declarations():
+    """docs/catalogue.md is the output of catalogue(), not written by hand:
+    regenerate it with
+    ``python -c "from nfblocks.blocks.catalogue import catalogue;
+    open('docs/catalogue.md', 'w').write(catalogue())"``."""
+    from nfblocks.blocks.catalogue import catalogue, describe
+    text = catalogue()
+    assert (ROOT / 'docs' / 'catalogue.md').read_text() == text
+    for title, block in [('torque', nfb.torque_sum())]:
+        part = describe(block, title)
+        assert '`Kv`' in part and '(18)' in part
+    own = _own()
+    assert '`Kd`' in describe(own.pid())          # a user's block too
