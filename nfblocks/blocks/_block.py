@@ -156,6 +156,16 @@ def _freeze(value):
     return value
 
 
+def _frozen_copy(value):
+    """A read-only copy of an array (as the defaults are, so a kernel sees
+    one argument type whether a param is its default or given at run
+    time); other values unchanged."""
+    if isinstance(value, np.ndarray):
+        value = np.array(value, order='C')
+        value.setflags(write=False)
+    return value
+
+
 def _check_feedthrough(value, noutputs, ninputs, name):
     shape = (noutputs, ninputs)
     if isinstance(value, (bool, np.bool_)):
@@ -361,7 +371,7 @@ class Block(ct.NonlinearIOSystem):
                     out[key] = value
                 else:
                     try:
-                        out[key] = spec.convert(value)
+                        out[key] = _frozen_copy(spec.convert(value))
                     except (TypeError, ValueError) as exc:
                         raise type(exc)(f"block {self.name!r}: {exc}") \
                             from None
