@@ -414,3 +414,15 @@ def test_the_catalogue_is_generated_from_the_declarations():
         assert '`Kv`' in part and '(18)' in part
     own = _own()
     assert '`Kd`' in describe(own.pid())          # a user's block too
+
+
+def test_kernels_from_code_without_a_file_compile():
+    """Kernels typed at a prompt, in ``python -c`` or ``exec`` have no
+    source file for numba's disk cache: they compile without it."""
+    ns = {}
+    exec("def out(t, x, u, p, y):\n    y[0] = p.k * u[0]\n", ns)
+    blk = nfb.Block(None, ns['out'], inputs=['a'], outputs=['b'],
+                    params={'k': 3.0}, name='typed')
+    jit = jit_kernels(blk)
+    assert jit.compiled, jit.reason
+    assert blk.output(0.0, [], [2.0]).tolist() == [6.0]

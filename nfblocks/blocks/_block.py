@@ -60,7 +60,9 @@ A proportional-derivative controller as a user block, tuned at run time:
 from __future__ import annotations
 
 import collections
+import inspect
 import math
+import os
 import numbers
 
 import numpy as np
@@ -512,10 +514,23 @@ def _njit(fn):
     functions)."""
     disp = _JIT_CACHE.get(fn)
     if disp is None:
-        cacheable = '<locals>' not in getattr(fn, '__qualname__', '<locals>')
-        disp = _numba.njit(cache=cacheable, nogil=True)(fn)
+        disp = _numba.njit(cache=_cacheable(fn), nogil=True)(fn)
         _JIT_CACHE[fn] = disp
     return disp
+
+
+def _cacheable(fn):
+    """Whether numba can cache ``fn`` on disk: a module-level function of a
+    real source file, or of an IPython cell (numba has a locator for
+    those); not a closure, nor code run by ``exec`` or ``python -c``."""
+    if '<locals>' in getattr(fn, '__qualname__', '<locals>'):
+        return False
+    try:
+        path = inspect.getsourcefile(fn) or inspect.getfile(fn)
+    except TypeError:
+        return False
+    return os.path.isfile(path) or 'ipykernel' in path or \
+        path.startswith('<ipython-input')
 
 
 def jit_kernels(block):
