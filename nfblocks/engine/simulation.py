@@ -468,6 +468,14 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         ``segments`` (integration intervals), ``solver`` (the settings
         used) and ``params``.
 
+    Notes
+    -----
+    The backends are built once per loop object and kept on it (a loop
+    seen again compiles nothing); they hold buffers, so do not simulate one
+    loop object from several threads at once: give each thread its own
+    copy (``copy.deepcopy(loop)`` or a pickle round trip, which drop the
+    kept backends; :func:`nfblocks.sweep` does this for its workers).
+
     Examples
     --------
     >>> import nfblocks as nfb
