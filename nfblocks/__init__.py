@@ -22,7 +22,9 @@ from .blocks.loops import torque_sum, closed_loop
 from .blocks.regressors import sigmoid, SigmoidTerms
 from .blocks.nfn import NFN, nfn_estimator
 from .blocks.nn import OneLayerNN, nn_estimator
-from .engine.simulation import simulate, BackendNotice
+from .engine.simulation import (simulate, BackendNotice, SimulationError,
+                                SimulationDiverged, SimulationTimeout,
+                                SimulationInterrupted)
 from .engine.compiled import compile_loop
 from .paper import scenarios
 from .fmu import fmu_plant, cosimulate

@@ -40,7 +40,9 @@ import control as ct
 from . import graph as _graph
 from ..blocks._block import Block, initial_state, leaves
 
-__all__ = ['simulate', 'solver_hints', 'BackendNotice',
+__all__ = ['simulate', 'solver_hints', 'BackendNotice', 'SimulationError',
+           'SimulationDiverged', 'SimulationTimeout',
+           'SimulationInterrupted',
            'ParamCollisionWarning', 'param_collisions', 'DEFAULT_RTOL',
            'DEFAULT_ATOL', 'DEFAULT_DT', 'BACKENDS']
 
@@ -52,6 +54,49 @@ DEFAULT_ATOL = 1e-9
 DEFAULT_DT = 0.01
 #: Accepted values of ``backend``.
 BACKENDS = ('auto', 'compiled', 'scheduled', 'python-control')
+
+
+class SimulationError(RuntimeError):
+    """A run that could not finish; ``err.response`` is the response up to
+    the last output time reached (a ``TimeResponseData``, possibly with no
+    time points), ``err.time`` the time the solver reached."""
+
+    def __init__(self, message, time=None, response=None):
+        super().__init__(message)
+        self.time, self.response = time, response
+
+
+class SimulationDiverged(SimulationError):
+    """A state became non-finite or larger than ``max_state``;
+    ``err.signals`` names the offending states."""
+
+    def __init__(self, message, time=None, response=None, signals=()):
+        super().__init__(message, time, response)
+        self.signals = list(signals)
+
+
+class SimulationTimeout(SimulationError):
+    """The run took longer than ``max_wall_time`` or more right-hand-side
+    evaluations than ``max_nfev``."""
+
+
+class SimulationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a run: ``err.response`` keeps what was computed (a
+    ``KeyboardInterrupt``, so a script still stops)."""
+
+    def __init__(self, message, time=None, response=None):
+        super().__init__(message)
+        self.time, self.response = time, response
+
+
+class _Stopped(Exception):
+    """Internal: a backend ended a segment early (kind, time, message,
+    partial states at the first ``ncols`` evaluation times, nfev)."""
+
+    def __init__(self, kind, time, message, Y, nfev, signals=()):
+        super().__init__(message)
+        self.kind, self.time, self.Y, self.nfev = kind, time, Y, nfev
+        self.signals = signals
 
 
 class ParamCollisionWarning(UserWarning):
@@ -287,7 +332,11 @@ class _SolveIvpBackend:
         return self._jac
 
     def integrate(self, a, b, x0, t_eval, tcap, method, rtol, atol,
-                  max_step, *, prog=None, use_jac=False, **kwargs):
+                  max_step, *, prog=None, use_jac=False, limits=None,
+                  **kwargs):
+        """solve_ivp's stepping loop (the same solver objects and dense
+        output, so the same numbers), checking after every step the limits
+        of :func:`simulate` (``limits``: max_state, deadline, max_nfev)."""
         rhs, ufun = self._rhs, self._ufun
         nfev = [0]
 
@@ -300,11 +349,57 @@ class _SolveIvpBackend:
         if use_jac and 'jac' not in kwargs:
             jac = self.loop_jacobian()
             kwargs['jac'] = lambda t, x: jac(min(t, tcap), x)
-        sol = scipy.integrate.solve_ivp(
-            fun, (a, b), x0, t_eval=t_eval, method=method, rtol=rtol,
-            atol=atol, max_step=max_step, **kwargs)
-        reached = float(sol.t[-1]) if sol.t.size else a
-        return sol.y, nfev[0], bool(sol.success), sol.message, reached
+        cls = _SOLVERS.get(method, method) if isinstance(method, str) \
+            else method
+        if isinstance(cls, str) or not (isinstance(cls, type) and issubclass(
+                cls, scipy.integrate.OdeSolver)):
+            raise ValueError(f"solve_ivp_method must be one of "
+                             f"{sorted(_SOLVERS)} or an OdeSolver class, got "
+                             f"{method!r}")
+        max_state, deadline, max_nfev = limits or (math.inf, math.inf,
+                                                   math.inf)
+        t_eval = np.asarray(t_eval, dtype=float)
+        Y = np.empty((np.size(x0), t_eval.size))
+        done = 0
+        solver = cls(fun, a, np.asarray(x0, dtype=float), b, rtol=rtol,
+                     atol=atol, max_step=max_step, **kwargs)
+        try:
+            while True:
+                message = solver.step()
+                if solver.status == 'failed':
+                    if not np.all(np.abs(solver.y) < _HUGE):
+                        # the step control failed because the stages
+                        # overflowed: the run diverged
+                        raise _Stopped('diverged', solver.t, f'the state '
+                                       f'grew past {_HUGE:g} and the '
+                                       f'solver failed ({message})',
+                                       Y[:, :done], nfev[0], np.flatnonzero(
+                                           ~(np.abs(solver.y) < _HUGE)))
+                    return Y[:, :done], nfev[0], False, message, solver.t
+                y = solver.y
+                bad = ~np.isfinite(y) | (np.abs(y) > max_state)
+                if bad.any():
+                    raise _Stopped('diverged', solver.t, 'the state became '
+                                   'non-finite' if not np.isfinite(y).all()
+                                   else f'|x| exceeded max_state = '
+                                   f'{max_state:g}', Y[:, :done], nfev[0],
+                                   np.flatnonzero(bad))
+                new = int(np.searchsorted(t_eval, solver.t, side='right'))
+                if new > done:
+                    Y[:, done:new] = solver.dense_output()(t_eval[done:new])
+                    done = new
+                if solver.status == 'finished':
+                    return Y, nfev[0], True, message, solver.t
+                if nfev[0] > max_nfev:
+                    raise _Stopped('timeout', solver.t, f'more than '
+                                   f'max_nfev = {max_nfev:g} right-hand-side '
+                                   f'evaluations', Y[:, :done], nfev[0])
+                if _time.perf_counter() > deadline:
+                    raise _Stopped('timeout', solver.t, 'the run exceeded '
+                                   'max_wall_time', Y[:, :done], nfev[0])
+        except KeyboardInterrupt:
+            raise _Stopped('interrupted', solver.t, 'interrupted',
+                           Y[:, :done], nfev[0]) from None
 
     def outputs(self, times, X, U):
         Y = np.empty((self.sys.noutputs, times.size))
@@ -399,13 +494,20 @@ def _select_backend(sys, backend):
 
 
 _IMPLICIT = ('Radau', 'BDF', 'LSODA')
+#: A solver failure at a state this large (or non-finite) counts as
+#: divergence: the stages of the next step overflow.
+_HUGE = 1e100
+_SOLVERS = {'RK23': scipy.integrate.RK23, 'RK45': scipy.integrate.RK45,
+            'DOP853': scipy.integrate.DOP853, 'Radau': scipy.integrate.Radau,
+            'BDF': scipy.integrate.BDF, 'LSODA': scipy.integrate.LSODA}
 
 
 def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
              *, backend='auto', solve_ivp_method=None, solve_ivp_kwargs=None,
              rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, max_step=None,
-             breakpoints=None, dt=DEFAULT_DT, progress=False, T=None, U=None,
-             X0=None, method=None):
+             breakpoints=None, dt=DEFAULT_DT, progress=False,
+             max_state=1e8, max_wall_time=None, max_nfev=None, T=None,
+             U=None, X0=None, method=None):
     """Simulate a (closed-loop) system and return its time response.
 
     A front end to the backends of :mod:`nfblocks.engine` with
@@ -458,6 +560,15 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         Output grid spacing when ``timepts`` is a horizon (default 0.01 s).
     progress : bool or str, optional
         Print progress to stderr (a string is used as the label).
+    max_state : float or None, optional
+        The run stops with :class:`SimulationDiverged` when a state becomes
+        non-finite or larger than this in magnitude (default 1e8; None: no
+        bound: non-finite states, and a solver failure at a state larger
+        than 1e100, still stop it as diverged).
+    max_wall_time, max_nfev : float, optional
+        Stop with :class:`SimulationTimeout` after this many seconds or
+        right-hand-side evaluations (default: no limit).  The compiled
+        backend checks them between integration segments only.
 
     Returns
     -------
@@ -467,6 +578,16 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         name), ``nfev`` (right-hand-side evaluations), ``wall_time`` (s),
         ``segments`` (integration intervals), ``solver`` (the settings
         used) and ``params``.
+
+    Raises
+    ------
+    SimulationDiverged, SimulationTimeout, SimulationError
+        The run could not finish (diverged, a limit reached, the solver
+        failed); ``err.response`` is the response up to the last output
+        time reached and ``err.time`` the time the solver reached.
+    SimulationInterrupted
+        Ctrl-C during the run (a ``KeyboardInterrupt``), with the partial
+        response in ``err.response``.
 
     Notes
     -----
@@ -561,25 +682,95 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         raise ValueError(f"the compiled backend takes no solve_ivp_kwargs "
                          f"(got {sorted(kwargs)}); pass "
                          f"backend='scheduled'")
+    for name, value in (('max_state', max_state),
+                        ('max_wall_time', max_wall_time),
+                        ('max_nfev', max_nfev)):
+        if value is not None and (isinstance(value, bool) or not (
+                np.ndim(value) == 0 and float(value) > 0)):
+            raise ValueError(f"{name} must be a positive number or None, got "
+                             f"{value!r}")
+    max_state = math.inf if max_state is None else float(max_state)
+    deadline = math.inf if max_wall_time is None else \
+        start + float(max_wall_time)
+    nfev_limit = math.inf if max_nfev is None else float(max_nfev)
+    ufun = input_function(ugrid, uvals)
+    done = 0                          # grid points filled so far
+
+    def partial():
+        """The response up to the last grid point reached."""
+        Uo = np.empty((sys.ninputs, done))
+        for i in range(done):
+            Uo[:, i] = ufun(timepts[i])
+        Yo = be.outputs(timepts[:done], X[:, :done], Uo) if done else \
+            np.empty((sys.noutputs, 0))
+        resp = ct.TimeResponseData(
+            timepts[:done], Yo, X[:, :done], Uo,
+            output_labels=sys.output_labels, state_labels=sys.state_labels,
+            input_labels=sys.input_labels, sysname=sys.name,
+            title=f'nfblocks.simulate of {sys.name} (partial)',
+            issiso=sys.issiso(), return_x=True, params=params,
+            plot_inputs=sys.ninputs > 0, success=False)
+        resp.backend, resp.nfev = be.name, nfev
+        resp.wall_time = _time.perf_counter() - start
+        resp.segments = list(segments)
+        return resp
+
+    def stop(kind, when, message, Ypart, signals=()):
+        nonlocal done
+        k = Ypart.shape[1]
+        idx = np.flatnonzero(sel)[:k]
+        X[:, idx] = Ypart[:, :idx.size]
+        done = int(idx[-1]) + 1 if idx.size else done
+        names = [sys.state_labels[i] for i in signals]
+        text = (f"nfblocks.simulate of {sys.name!r} stopped at t = "
+                f"{when:.6g} s ({be.name} backend): {message}"
+                + (f"; states {names[:8]}" if names else '')
+                + f"; err.response holds the run up to t = "
+                f"{timepts[done - 1] if done else t0:.6g} s")
+        resp = partial()
+        if kind == 'diverged':
+            raise SimulationDiverged(text, when, resp, names)
+        if kind == 'timeout':
+            raise SimulationTimeout(text, when, resp)
+        if kind == 'interrupted':
+            raise SimulationInterrupted(text, when, resp)
+        raise SimulationError(text, when, resp)
+
+    if be.name != 'compiled':
+        extra['limits'] = (max_state, deadline, nfev_limit)
     for a, b, sel, teval, last in _segments(timepts, bps):
         tcap = float(np.nextafter(b, a)) if not last or b in bps \
             else math.inf
-        ys, nf, ok, message, reached = be.integrate(
-            a, b, x, teval, tcap, method, rtol, atol, max_step, **extra)
+        try:
+            ys, nf, ok, message, reached = be.integrate(
+                a, b, x, teval, tcap, method, rtol, atol, max_step, **extra)
+        except _Stopped as exc:
+            nfev += exc.nfev
+            stop(exc.kind, exc.time, str(exc), exc.Y, exc.signals)
         nfev += nf
+        if be.name == 'compiled':        # the limits, checked per segment
+            bad = ~np.isfinite(ys) | (np.abs(ys) > max_state)
+            if bad.any():
+                col = int(np.flatnonzero(bad.any(axis=0))[0])
+                stop('diverged', float(teval[col]), 'the state became '
+                     'non-finite or exceeded max_state', ys[:, :col],
+                     np.flatnonzero(bad[:, col]))
         if not ok:
-            raise RuntimeError(
-                f"the solver failed on the interval [{a}, {b}] s at t = "
-                f"{reached} s: {message}")
+            stop('failed', reached, f"the solver failed on the interval "
+                 f"[{a}, {b}] s: {message}", ys)
         x = np.ascontiguousarray(ys[:, -1])
         X[:, sel] = ys if last else ys[:, :-1]
+        done = int(np.flatnonzero(sel)[-1]) + 1 if sel.any() else done
         segments.append((a, b))
         if prog is not None and be.name == 'compiled':
             prog(b)
+        if not last and (nfev > nfev_limit
+                         or _time.perf_counter() > deadline):
+            stop('timeout', b, 'the run exceeded max_nfev or '
+                 'max_wall_time', np.empty((sys.nstates, 0)))
     if prog is not None:
         prog.done()
     Uout = np.empty((sys.ninputs, timepts.size))
-    ufun = input_function(ugrid, uvals)
     for i, t in enumerate(timepts):
         Uout[:, i] = ufun(t)
     Y = be.outputs(timepts, X, Uout)
