@@ -30,6 +30,7 @@ import control as ct
 import nfblocks as nfb
 import nfblocks.paper.scenarios as sc
 from nfblocks.sweeps import _process_context
+from backends import table                      # noqa: E402  (same folder)
 
 
 def _strip(result):
@@ -41,14 +42,6 @@ def _timed(fn):
     out = fn()
     return time.perf_counter() - t0, out
 
-
-def table(title, rows, header):
-    print(f'\n{title}')
-    widths = [max(len(str(r[i])) for r in rows + [header])
-              for i in range(len(header))]
-    print('  '.join(str(h).ljust(w) for h, w in zip(header, widths)))
-    for r in rows:
-        print('  '.join(str(c).ljust(w) for c, w in zip(r, widths)))
 
 
 def _busy(n):

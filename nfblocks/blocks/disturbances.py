@@ -249,7 +249,7 @@ def disturbance(signal, n=2, *, name='disturbance', outputs=None):
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
+    sys : nfblocks.Block
         A static block with no inputs; ``sys.breakpoints`` and
         ``sys.max_step`` carry the signal's solver hints.
 

@@ -30,7 +30,7 @@ def filtered_error(Lambda=5.0, n=2, *, name='error', inputs=None,
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
+    sys : nfblocks.Block
         A static block.
 
     Notes

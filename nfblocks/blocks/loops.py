@@ -33,7 +33,7 @@ def torque_sum(Kv=20.0, n=2, *, robust=True, name='torque', inputs=None,
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
+    sys : nfblocks.Block
         A static block.
 
     Notes

@@ -82,7 +82,7 @@ def sinusoid_reference(amplitude=1.0, omega=1.0, phase=None,
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
+    sys : nfblocks.Block
         Outputs ``qd[i]``, ``dqd[i]``, ``ddqd[i]`` (rad, rad/s, rad/s^2).
 
     Examples

@@ -48,7 +48,7 @@ def robust_term(kind='linear', gain=300.0, n=2, *, width=0.05,
 
     Returns
     -------
-    sys : control.NonlinearIOSystem
+    sys : nfblocks.Block
         A static block.  For no robustifying term at all, leave it out of
         :func:`~nfblocks.closed_loop` (``robust=None``).
 
