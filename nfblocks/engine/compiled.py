@@ -451,6 +451,17 @@ class _Codegen:
         cls = self.tuple_class(sp.fields)
         return f"{cls}({', '.join(vals)}{',' if len(vals) == 1 else ''})"
 
+    def ss_lines(self, leaf, Mx, Mu, target, offset):
+        """Literal sums ``target[offset + i] = (Mx x + Mu U)_i`` of a
+        StateSpace leaf (``U = G [Y, u]``): its outputs (C, D) or its state
+        derivative (A, B)."""
+        g = self.g
+        MG = Mu @ self.G[leaf.ui:leaf.ui + leaf.ni] if leaf.ni \
+            else np.zeros((Mx.shape[0], self.G.shape[1]))
+        return [f"{target}[{offset + i}] = "
+                f"{_sum_expr(MG[i], g.NY, Mx[i], leaf.xs)}"
+                for i in range(Mx.shape[0])]
+
     def gather(self, leaf, lines):
         """Input expression of ``leaf`` (lines appended when it gathers
         into the input workspace)."""
@@ -496,12 +507,8 @@ class _Codegen:
             ys = f"W[{leaf.yo}:{leaf.yo + leaf.no}]"
             if sp.ss is not None:
                 # y = C x + D U, U = G [Y, u]: one literal sum per output
-                Cm, Dm = sp.ss[2], sp.ss[3]
-                DG = Dm @ self.G[leaf.ui:leaf.ui + leaf.ni] if leaf.ni \
-                    else np.zeros((leaf.no, self.G.shape[1]))
-                for i in range(leaf.no):
-                    lines.append(f"W[{leaf.yo + i}] = "
-                                 f"{_sum_expr(DG[i], g.NY, Cm[i], leaf.xs)}")
+                lines += self.ss_lines(leaf, sp.ss[2], sp.ss[3], 'W',
+                                       leaf.yo)
             elif sp.stateout:
                 lines.append(f"{ys} = x[{leaf.xs}:{leaf.xs + leaf.no}]")
             elif sp.output is not None:
@@ -522,12 +529,8 @@ class _Codegen:
         for b in updates or ():
             leaf, sp = g.leaves[b], specs[b]
             if sp.ss is not None:
-                Am, Bm = sp.ss[0], sp.ss[1]
-                BG = Bm @ self.G[leaf.ui:leaf.ui + leaf.ni] if leaf.ni \
-                    else np.zeros((leaf.nx, self.G.shape[1]))
-                for i in range(leaf.nx):
-                    lines.append(f"{dy}[{leaf.xs + i}] = "
-                                 f"{_sum_expr(BG[i], g.NY, Am[i], leaf.xs)}")
+                # dx = A x + B U: one literal sum per state
+                lines += self.ss_lines(leaf, sp.ss[0], sp.ss[1], dy, leaf.xs)
                 continue
             xs = f"x[{leaf.xs}:{leaf.xs + leaf.nx}]"
             uexpr = uexpr_final.get(b)
