@@ -1,10 +1,15 @@
 """Runs that go wrong stop with an exception that keeps the partial
 response, on every backend."""
 
+import os
+import signal
+import threading
+
 import numpy as np
 import pytest
 
 import nfblocks as nfb
+from nfblocks.engine import compiled
 import nfblocks.paper.scenarios as sc
 
 
@@ -22,8 +27,10 @@ def _unstable():
 def test_a_diverging_run_raises_with_the_partial_response(backend):
     import control as ct
     loop = ct.interconnect([_unstable()], outlist=['y'], name='grow')
+    # within 5 s: the divergence, not the wall-time limit, stops the run
     with pytest.raises(nfb.SimulationDiverged, match='max_state') as info:
-        nfb.simulate(loop, 30.0, backend=backend, max_state=1e6)
+        nfb.simulate(loop, 30.0, backend=backend, max_state=1e6,
+                     max_wall_time=5.0)
     err = info.value
     resp = err.response
     # |x| = e^t passes 1e6 at t = ln(1e6) = 13.8 s
@@ -42,26 +49,61 @@ def test_non_finite_states_stop_the_run_even_without_a_bound():
                      params={'rate': 2.0}, dt=1.0)
 
 
-def test_max_nfev_stops_a_stiff_run_with_what_it_computed():
+BACKENDS = ['compiled', 'scheduled', 'python-control']
+STIFF = {'Lambda': 1e4, 'Kv': 1e5}      # RK45 then needs steps of ~1e-5 s
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
+def test_max_nfev_stops_a_stiff_run_with_what_it_computed(backend):
     loop = sc.build(1, 'nfn', T=1.0).system
-    stiff = {'Lambda': 1e4, 'Kv': 1e5}
     with pytest.raises(nfb.SimulationTimeout, match='max_nfev') as info:
-        nfb.simulate(loop, 1.0, params=stiff, backend='scheduled',
-                     max_nfev=5000, dt=1e-4)
-    resp = info.value.response
-    assert 0 < resp.time[-1] < 1.0
-    # the partial run is the beginning of the full one
-    ref = nfb.simulate(loop, resp.time, params=stiff, backend='scheduled')
-    np.testing.assert_allclose(resp.states, ref.states, rtol=1e-6,
-                               atol=1e-9)
+        nfb.simulate(loop, 1.0, params=STIFF, backend=backend,
+                     max_nfev=20000, dt=1e-4)
+    err = info.value
+    resp = err.response
+    assert 0 < resp.time[-1] <= err.time < 1.0
+    # the compiled backend checks every SLICE_STEPS steps (of <= 12
+    # evaluations each, with the initial-step estimate), the others after
+    # every step
+    over = 12 * compiled.SLICE_STEPS + 2 if backend == 'compiled' else 40
+    assert 20000 < resp.nfev <= 20000 + over
+    # the partial run is the beginning of the full one: the solvers' first
+    # step depends on the span, so a run to another end agrees to the
+    # solver's tolerance (rtol=1e-7), not to round-off
+    ref = nfb.simulate(loop, resp.time, params=STIFF, backend=backend)
+    np.testing.assert_allclose(resp.states, ref.states, rtol=1e-5,
+                               atol=1e-7)
 
 
-def test_max_wall_time_stops_a_run():
-    loop = sc.build(1, 'nfn', T=1.0).system
+@pytest.mark.parametrize('backend', BACKENDS)
+def test_a_wall_time_limit_of_1s_stops_a_stiff_run_within_2s(backend):
+    loop = sc.build(1, 'nfn', T=20.0).system
+    nfb.simulate(loop, 0.01, backend=backend)     # built and compiled
     with pytest.raises(nfb.SimulationTimeout, match='max_wall_time') as info:
-        nfb.simulate(loop, 1.0, params={'Lambda': 1e4, 'Kv': 1e5},
-                     backend='scheduled', max_wall_time=0.2)
-    assert info.value.response.time[-1] < 1.0
+        nfb.simulate(loop, 20.0, params=STIFF, backend=backend,
+                     max_wall_time=1.0)
+    resp = info.value.response
+    assert 1.0 <= resp.wall_time < 2.0
+    assert resp.time[-1] < 20.0 and not resp.success
+
+
+def test_ctrl_c_stops_a_compiled_run_with_what_it_computed():
+    loop = sc.build(1, 'nfn', T=20.0).system
+    nfb.simulate(loop, 0.01, backend='compiled')  # compiled beforehand
+    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(nfb.SimulationInterrupted) as info:
+            nfb.simulate(loop, 20.0, params=STIFF, backend='compiled')
+    finally:
+        timer.cancel()
+    resp = info.value.response
+    assert 0 < resp.time[-1] < 20.0 and resp.backend == 'compiled'
+    # Python's handler is back: a later Ctrl-C raises as usual
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    ref = nfb.simulate(loop, resp.time, params=STIFF, backend='compiled')
+    np.testing.assert_allclose(resp.states, ref.states, rtol=1e-5,
+                               atol=1e-7)
 
 
 class _Interrupt:

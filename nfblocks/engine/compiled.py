@@ -107,8 +107,11 @@ import importlib.util
 import inspect
 import math
 import os
+import signal
 import sys
 import threading
+import time as _time
+from contextlib import contextmanager
 
 import numpy as np
 from control.statesp import StateSpace
@@ -134,6 +137,14 @@ METHODS = ('RK23', 'RK45', 'DOP853', 'Radau', 'BDF', 'LSODA')
 
 _HEADER = 5                        # nfev, tcap, nt, error flag, error time
 _NFEV, _TCAP, _NT, _ERR, _ERRT = 0, 1, 2, 3, 4
+
+#: Steps per CyRK call of :meth:`CompiledBackend.integrate`: between calls
+#: the limits of :func:`nfblocks.simulate` are checked and Ctrl-C is seen.
+SLICE_STEPS = 2000
+_MAX_STEPS = -52                   # CyRK: MAX_STEPS_USER_EXCEEDED
+_RAISED = -1000                    # ours: a block raised in the rhs
+#: A solver failure at a state this large counts as divergence.
+_HUGE = 1e100
 
 
 class NotCompilable(Exception):
@@ -982,6 +993,23 @@ def _schedule_names(graph, rhs_steps, updates):
 # The backend
 # ---------------------------------------------------------------------------
 
+@contextmanager
+def _sigint_deferred():
+    """Within the block, Ctrl-C appends to the yielded list instead of
+    raising (in the main thread, when Python's default handler is
+    installed; elsewhere the list stays empty and nothing changes)."""
+    hits = []
+    swap = threading.current_thread() is threading.main_thread() and \
+        signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    if swap:
+        signal.signal(signal.SIGINT, lambda signum, frame: hits.append(1))
+    try:
+        yield hits
+    finally:
+        if swap:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 class CompiledBackend:
     """The compiled backend of :func:`nfblocks.simulate`.
 
@@ -1024,8 +1052,25 @@ class CompiledBackend:
         self.args = self.loop.pack(params, tgrid, U)
 
     def integrate(self, a, b, x0, t_eval, tcap, method, rtol, atol,
-                  max_step):
+                  max_step, *, limits=None, prog=None):
         """Integrate from ``a`` to ``b`` (> a) from ``x0``.
+
+        CyRK integrates in slices of at most :data:`SLICE_STEPS` steps,
+        each resuming from the last accepted step of the one before (the
+        same state; the step size is chosen afresh), so that between
+        slices the limits of :func:`nfblocks.simulate` are checked and
+        Ctrl-C is seen (during a slice, CyRK runs in C).
+
+        Parameters
+        ----------
+        limits : tuple (max_state, deadline, max_nfev), optional
+            The run stops (:class:`~nfblocks.engine.simulation._Stopped`,
+            with the columns of ``t_eval`` reached) when a state is
+            non-finite or larger than ``max_state``, when
+            ``time.perf_counter()`` passes ``deadline`` or after more than
+            ``max_nfev`` right-hand-side evaluations.
+        prog : callable, optional
+            Called with the time reached after each slice.
 
         Returns
         -------
@@ -1039,6 +1084,7 @@ class CompiledBackend:
         t_reached : float
             The last time the solver reached.
         """
+        from .simulation import _Stopped
         cy, find_method, max_size = _cyrk()
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got "
@@ -1062,19 +1108,77 @@ class CompiledBackend:
             raise ValueError(f"max_step must be > 0, got {max_step!r}")
         if not math.isfinite(ms):
             ms = max_size
+        max_state, deadline, max_nfev = limits or (math.inf, math.inf,
+                                                   math.inf)
+        args = self.args
+        args[_TCAP] = math.inf if tcap is None else float(tcap)
+        mcode = int(find_method(method))
+        Y = np.empty((nx, te.size))
+        done, nfev, t, x = 0, 0, a, x0
+        with _sigint_deferred() as interrupted:
+            while True:
+                Ys, nf, status, message, t, x = self._slice(
+                    cy, t, b, x, te[done:], mcode, rt, at, ms)
+                nfev += nf
+                k = Ys.shape[1]
+                bad = ~np.isfinite(Ys) | (np.abs(Ys) > max_state)
+                if bad.any():
+                    col = int(np.flatnonzero(bad.any(axis=0))[0])
+                    Y[:, done:done + col] = Ys[:, :col]
+                    raise _Stopped(
+                        'diverged', float(te[done + col]), 'the state '
+                        'became non-finite' if not np.isfinite(
+                            Ys[:, col]).all() else f'|x| exceeded '
+                        f'max_state = {max_state:g}', Y[:, :done + col],
+                        nfev, np.flatnonzero(bad[:, col]))
+                Y[:, done:done + k] = Ys
+                done += k
+                if prog is not None:
+                    prog(t)
+                if status != _MAX_STEPS:
+                    ok = status >= 0 and t >= b
+                    if not ok and status != _RAISED and \
+                            not np.all(np.abs(x) < _HUGE):
+                        raise _Stopped(
+                            'diverged', t, f'the state grew past {_HUGE:g} '
+                            f'and the solver failed ({message})',
+                            Y[:, :done], nfev,
+                            np.flatnonzero(~(np.abs(x) < _HUGE)))
+                    return Y[:, :done], nfev, ok, message, t
+                bad = ~np.isfinite(x) | (np.abs(x) > max_state)
+                if bad.any():
+                    raise _Stopped('diverged', t, 'the state became '
+                                   'non-finite' if not np.isfinite(x).all()
+                                   else f'|x| exceeded max_state = '
+                                   f'{max_state:g}', Y[:, :done], nfev,
+                                   np.flatnonzero(bad))
+                if interrupted:
+                    raise _Stopped('interrupted', t, 'interrupted',
+                                   Y[:, :done], nfev)
+                if nfev > max_nfev:
+                    raise _Stopped('timeout', t, f'more than max_nfev = '
+                                   f'{max_nfev:g} right-hand-side '
+                                   f'evaluations', Y[:, :done], nfev)
+                if _time.perf_counter() > deadline:
+                    raise _Stopped('timeout', t, 'the run exceeded '
+                                   'max_wall_time', Y[:, :done], nfev)
+
+    def _slice(self, cy, a, b, x0, te, mcode, rt, at, ms):
+        """One CyRK call of at most :data:`SLICE_STEPS` steps: the states at
+        the points of ``te`` reached, nfev, CyRK's status code and message,
+        the time reached and the state there."""
+        nx = self.loop.nstates
         args = self.args
         args[_NFEV] = 0.0
-        args[_TCAP] = math.inf if tcap is None else float(tcap)
         ptr = cy.c_numba_cysolve_ivp(
-            self.loop.rhs_address, a, b, x0.ctypes.data, nx,
-            int(find_method(method)), 0, 0, args.ctypes.data, args.nbytes,
-            0, 2000, False, te.ctypes.data if te.size else None, te.size,
-            None, None, 0, rt.ctypes.data, rt.size, at.ctypes.data, at.size,
-            ms, 0.0, True)
+            self.loop.rhs_address, a, b, x0.ctypes.data, nx, mcode, 0, 0,
+            args.ctypes.data, args.nbytes, SLICE_STEPS, 2000, False,
+            te.ctypes.data if te.size else None, te.size, None, None, 0,
+            rt.ctypes.data, rt.size, at.ctypes.data, at.size, ms, 0.0, True)
         if not ptr:
             raise RuntimeError("CyRK returned no result")
         try:
-            ok = bool(cy.c_get_success(ptr))
+            status = int(cy.c_get_status(ptr))
             size = int(cy.c_get_size(ptr))
             ndy = int(cy.c_get_num_dy(ptr))
             if size:
@@ -1086,6 +1190,11 @@ class CompiledBackend:
             if not a <= t_reached <= b:           # failed before a step
                 t_reached = float(np.ctypeslib.as_array(
                     cy.c_get_t_ptr(ptr), shape=(size,))[-1]) if size else a
+            ynow = cy.c_get_y_now(ptr)
+            if ynow:
+                x = np.ctypeslib.as_array(ynow, shape=(nx,)).copy()
+            else:                                 # pragma: no cover
+                x = Y[:, -1].copy() if size else x0.copy()
             argp = ctypes.cast(cy.c_get_args_ptr(ptr),
                                ctypes.POINTER(ctypes.c_double))
             nfev = int(argp[_NFEV])
@@ -1093,13 +1202,13 @@ class CompiledBackend:
             cy.c_get_msg_buf(ptr, ctypes.addressof(buf), 512)
             message = buf.value.decode('utf-8', 'replace')
             if argp[_ERR]:
-                ok = False
+                status = _RAISED
                 message = (f"a block raised an exception in the right-hand "
                            f"side at t = {argp[_ERRT]!r} (call rhs() there "
                            f"to see it); solver: {message}")
         finally:
             cy.c_free(ptr)
-        return Y, nfev, ok, message, t_reached
+        return Y, nfev, status, message, t_reached, x
 
     def outputs(self, times, X, U):
         """System outputs (noutputs, len(times)) at states ``X`` (nstates,

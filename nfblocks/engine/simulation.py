@@ -567,8 +567,9 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         than 1e100, still stop it as diverged).
     max_wall_time, max_nfev : float, optional
         Stop with :class:`SimulationTimeout` after this many seconds or
-        right-hand-side evaluations (default: no limit).  The compiled
-        backend checks them between integration segments only.
+        right-hand-side evaluations (default: no limit).  The scipy
+        backends check every limit after each step, the compiled backend
+        every 2000 steps (``nfblocks.engine.compiled.SLICE_STEPS``).
 
     Returns
     -------
@@ -673,9 +674,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     x = X0
     segments = []
     nfev = 0
-    extra = {}
+    extra = {'prog': prog}
     if be.name != 'compiled':
-        extra['prog'] = prog
         extra['use_jac'] = method in _IMPLICIT
         extra.update(kwargs)
     elif kwargs:
@@ -736,8 +736,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
             raise SimulationInterrupted(text, when, resp)
         raise SimulationError(text, when, resp)
 
-    if be.name != 'compiled':
-        extra['limits'] = (max_state, deadline, nfev_limit)
+    extra['limits'] = (max_state, deadline, nfev_limit)
     for a, b, sel, teval, last in _segments(timepts, bps):
         tcap = float(np.nextafter(b, a)) if not last or b in bps \
             else math.inf
@@ -748,13 +747,6 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
             nfev += exc.nfev
             stop(exc.kind, exc.time, str(exc), exc.Y, exc.signals)
         nfev += nf
-        if be.name == 'compiled':        # the limits, checked per segment
-            bad = ~np.isfinite(ys) | (np.abs(ys) > max_state)
-            if bad.any():
-                col = int(np.flatnonzero(bad.any(axis=0))[0])
-                stop('diverged', float(teval[col]), 'the state became '
-                     'non-finite or exceeded max_state', ys[:, :col],
-                     np.flatnonzero(bad[:, col]))
         if not ok:
             stop('failed', reached, f"the solver failed on the interval "
                  f"[{a}, {b}] s: {message}", ys)
@@ -762,8 +754,6 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         X[:, sel] = ys if last else ys[:, :-1]
         done = int(np.flatnonzero(sel)[-1]) + 1 if sel.any() else done
         segments.append((a, b))
-        if prog is not None and be.name == 'compiled':
-            prog(b)
         if not last and (nfev > nfev_limit
                          or _time.perf_counter() > deadline):
             stop('timeout', b, 'the run exceeded max_nfev or '
