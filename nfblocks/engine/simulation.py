@@ -35,6 +35,7 @@ import warnings
 
 import numpy as np
 import scipy.integrate
+import scipy.optimize
 import control as ct
 
 from . import graph as _graph
@@ -299,6 +300,87 @@ class _Progress:
               file=self.stream, flush=True)
 
 
+class _Events:
+    """solve_ivp's events for :func:`simulate`: located after every step of
+    the scipy backends on the step's dense output, carried across
+    segments."""
+
+    def __init__(self, events):
+        if callable(events):
+            events = [events]
+        try:
+            events = list(events)
+        except TypeError:
+            raise TypeError(f"events must be a callable event(t, x) or a "
+                            f"list of them, got {events!r}") from None
+        self.fns, self.left, self.dirs = [], [], []
+        for k, ev in enumerate(events):
+            if not callable(ev):
+                raise TypeError(f"events[{k}] must be a callable event(t, "
+                                f"x), got {ev!r}")
+            term = getattr(ev, 'terminal', False)
+            if isinstance(term, bool) or term is None:
+                term = 1 if term else math.inf
+            elif isinstance(term, (int, np.integer)) and term > 0:
+                term = int(term)
+            else:
+                raise ValueError(f"events[{k}].terminal must be a bool or "
+                                 f"a positive int, got {term!r}")
+            direction = getattr(ev, 'direction', 0)
+            if direction not in (-1, 0, 1) and not (
+                    isinstance(direction, (int, float)) and
+                    math.isfinite(direction)):
+                raise ValueError(f"events[{k}].direction must be a number "
+                                 f"(its sign is used), got {direction!r}")
+            self.fns.append(ev)
+            self.left.append(term)
+            self.dirs.append(float(np.sign(direction)))
+        self.t_events = [[] for _ in self.fns]
+        self.x_events = [[] for _ in self.fns]
+        self.g = None
+        self.terminated = None
+
+    def _values(self, t, x):
+        return np.array([float(ev(t, x)) for ev in self.fns])
+
+    def start(self, t, x):
+        """The values at the start of a segment."""
+        self.g = self._values(t, x)
+
+    def after_step(self, t_old, t_new, x_new, sol):
+        """Record the crossings in (t_old, t_new]; the time of a terminal
+        one (then later crossings are dropped), else None."""
+        g_new = self._values(t_new, x_new)
+        g_old, self.g = self.g, g_new
+        hits = []
+        for k, d in enumerate(self.dirs):
+            a, b = g_old[k], g_new[k]
+            up, down = a < 0 <= b, a > 0 >= b
+            if not ((up and d >= 0) or (down and d <= 0)):
+                continue
+            if b == 0:
+                root = t_new
+            else:
+                fn = self.fns[k]
+                root = scipy.optimize.brentq(
+                    lambda s: float(fn(s, sol(s))), t_old, t_new,
+                    xtol=4 * np.finfo(float).eps, rtol=4 * np.finfo(float).eps)
+            hits.append((root, k))
+        for root, k in sorted(hits):
+            self.t_events[k].append(root)
+            self.x_events[k].append(np.asarray(sol(root), dtype=float))
+            self.left[k] -= 1
+            if self.left[k] <= 0:
+                self.terminated = root
+                return root
+        return None
+
+    def results(self, nx):
+        return ([np.array(t, dtype=float) for t in self.t_events],
+                [np.array(x, dtype=float).reshape(-1, nx)
+                 for x in self.x_events])
+
+
 # ---------------------------------------------------------------------------
 # Backends
 # ---------------------------------------------------------------------------
@@ -333,10 +415,12 @@ class _SolveIvpBackend:
 
     def integrate(self, a, b, x0, t_eval, tcap, method, rtol, atol,
                   max_step, *, prog=None, use_jac=False, limits=None,
-                  **kwargs):
+                  events=None, **kwargs):
         """solve_ivp's stepping loop (the same solver objects and dense
         output, so the same numbers), checking after every step the limits
-        of :func:`simulate` (``limits``: max_state, deadline, max_nfev)."""
+        of :func:`simulate` (``limits``: max_state, deadline, max_nfev) and
+        locating ``events`` (an :class:`_Events`); a terminal event ends
+        the integration there (the columns of ``t_eval`` up to it)."""
         rhs, ufun = self._rhs, self._ufun
         nfev = [0]
 
@@ -363,8 +447,11 @@ class _SolveIvpBackend:
         done = 0
         solver = cls(fun, a, np.asarray(x0, dtype=float), b, rtol=rtol,
                      atol=atol, max_step=max_step, **kwargs)
+        if events is not None:
+            events.start(a, np.asarray(x0, dtype=float))
         try:
             while True:
+                t_old = solver.t
                 message = solver.step()
                 if solver.status == 'failed':
                     if not np.all(np.abs(solver.y) < _HUGE):
@@ -384,9 +471,22 @@ class _SolveIvpBackend:
                                    else f'|x| exceeded max_state = '
                                    f'{max_state:g}', Y[:, :done], nfev[0],
                                    np.flatnonzero(bad))
+                sol = None
+                if events is not None:
+                    sol = solver.dense_output()
+                    t_end = events.after_step(t_old, solver.t, y, sol)
+                    if t_end is not None:
+                        new = int(np.searchsorted(t_eval, t_end,
+                                                  side='right'))
+                        if new > done:
+                            Y[:, done:new] = sol(t_eval[done:new])
+                        return (Y[:, :new], nfev[0], True,
+                                'A termination event occurred.', t_end)
                 new = int(np.searchsorted(t_eval, solver.t, side='right'))
                 if new > done:
-                    Y[:, done:new] = solver.dense_output()(t_eval[done:new])
+                    if sol is None:
+                        sol = solver.dense_output()
+                    Y[:, done:new] = sol(t_eval[done:new])
                     done = new
                 if solver.status == 'finished':
                     return Y, nfev[0], True, message, solver.t
@@ -506,8 +606,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
              *, backend='auto', solve_ivp_method=None, solve_ivp_kwargs=None,
              rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, max_step=None,
              breakpoints=None, dt=DEFAULT_DT, progress=False,
-             max_state=1e8, max_wall_time=None, max_nfev=None, T=None,
-             U=None, X0=None, method=None):
+             max_state=1e8, max_wall_time=None, max_nfev=None, events=None,
+             T=None, U=None, X0=None, method=None):
     """Simulate a (closed-loop) system and return its time response.
 
     A front end to the backends of :mod:`nfblocks.engine` with
@@ -570,6 +670,21 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         right-hand-side evaluations (default: no limit).  The scipy
         backends check every limit after each step, the compiled backend
         every 2000 steps (``nfblocks.engine.compiled.SLICE_STEPS``).
+    events : callable or list of callables, optional
+        :func:`scipy.integrate.solve_ivp`'s events: functions
+        ``event(t, x)`` of the time and the loop's state vector (in
+        ``sys.state_labels`` order) whose zero crossings are located (to
+        ``4 * eps`` in time, on the solver's dense output), with optional
+        attributes ``terminal`` (True, or the number of crossings after
+        which the run ends) and ``direction`` (> 0: only upward
+        crossings, < 0: only downward).  Crossings are located across
+        breakpoints; an event that is zero at the start is not counted.
+        A terminal event ends the run there: the response then stops at
+        the last output time before it, with ``resp.terminated_at``
+        set.  The crossings are in ``resp.t_events`` and ``resp.x_events``
+        (one array per event, as in solve_ivp).  The compiled backend does
+        not locate events: ``backend='auto'`` then runs the scheduled
+        one.
 
     Returns
     -------
@@ -578,7 +693,9 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         attributes, the same whatever ran: ``backend`` (the backend's
         name), ``nfev`` (right-hand-side evaluations), ``wall_time`` (s),
         ``segments`` (integration intervals), ``solver`` (the settings
-        used) and ``params``.
+        used), ``params``, ``t_events`` and ``x_events`` (with
+        ``events``; else None) and ``terminated_at`` (the time of a
+        terminal event; else None).
 
     Raises
     ------
@@ -652,6 +769,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         bps = tuple(sorted(set(bps) | set(extra.tolist())))
     if max_step is None:
         max_step = hint
+    evs = None if events is None else _Events(events)
+    if evs is not None and backend in ('auto', 'compiled'):
+        if backend == 'compiled':
+            raise ValueError("backend='compiled' does not locate events; "
+                             "pass backend='scheduled' (or 'auto')")
+        backend = 'scheduled'
     t_build = _time.perf_counter()
     be = _select_backend(sys, backend)
     t_build = _time.perf_counter() - t_build
@@ -662,10 +785,15 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
               file=_sys.stderr, flush=True)
     be.prepare(params, ugrid, uvals)
     kwargs = dict(solve_ivp_kwargs or {})
-    for key in ('method', 'rtol', 'atol', 'max_step', 't_eval'):
+    for key in ('method', 'rtol', 'atol', 'max_step', 't_eval', 'events'):
         if key in kwargs:
             raise TypeError(f"pass {key} to simulate() itself, not in "
                             f"solve_ivp_kwargs")
+    for key in ('dense_output', 'args', 'vectorized'):
+        if key in kwargs:
+            raise TypeError(f"solve_ivp_kwargs: simulate() does not take "
+                            f"{key!r} (the response holds the states at "
+                            f"timepts; params go in params=)")
     prog = None
     if progress:
         prog = _Progress(progress if isinstance(progress, str)
@@ -677,6 +805,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     extra = {'prog': prog}
     if be.name != 'compiled':
         extra['use_jac'] = method in _IMPLICIT
+        extra['events'] = evs
         extra.update(kwargs)
     elif kwargs:
         raise ValueError(f"the compiled backend takes no solve_ivp_kwargs "
@@ -713,6 +842,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         resp.backend, resp.nfev = be.name, nfev
         resp.wall_time = _time.perf_counter() - start
         resp.segments = list(segments)
+        _attach_events(resp, evs, sys.nstates)
         return resp
 
     def stop(kind, when, message, Ypart, signals=()):
@@ -750,6 +880,13 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         if not ok:
             stop('failed', reached, f"the solver failed on the interval "
                  f"[{a}, {b}] s: {message}", ys)
+        if evs is not None and evs.terminated is not None:
+            idx = np.flatnonzero(sel)[:ys.shape[1]]
+            X[:, idx] = ys[:, :idx.size]
+            done = int(idx[-1]) + 1 if idx.size else done
+            timepts, X = timepts[:done], X[:, :done]
+            segments.append((a, reached))
+            break
         x = np.ascontiguousarray(ys[:, -1])
         X[:, sel] = ys if last else ys[:, :-1]
         done = int(np.flatnonzero(sel)[-1]) + 1 if sel.any() else done
@@ -776,4 +913,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     resp.segments = segments
     resp.solver = dict(kwargs, method=method, rtol=rtol, atol=atol,
                        max_step=max_step)
+    _attach_events(resp, evs, sys.nstates)
     return resp
+
+
+def _attach_events(resp, evs, nx):
+    resp.t_events = resp.x_events = resp.terminated_at = None
+    if evs is not None:
+        resp.t_events, resp.x_events = evs.results(nx)
+        resp.terminated_at = evs.terminated

@@ -1,0 +1,127 @@
+"""simulate(events=...): solve_ivp's events, located on every scipy backend
+and across breakpoints, against the crossing times of analytic
+solutions."""
+
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+import nfblocks as nfb
+
+
+def _osc(t, x, u, p, dx):
+    dx[0] = x[1]
+    dx[1] = -p.w ** 2 * x[0]
+
+
+def _oscillator():
+    """x0 = cos(w t), x1 = -w sin(w t) from x(0) = (1, 0)."""
+    blk = nfb.Block(_osc, None, inputs=0, outputs=['p', 'v'], states=['p', 'v'],
+                    params={'w': 1.0}, x0=[1.0, 0.0], name='osc')
+    return ct.interconnect([blk], outlist=['osc.p'], outputs=['p'],
+                           name='osc_loop')
+
+
+def _position(t, x):
+    return x[0]
+
+
+@pytest.mark.parametrize('backend', ['auto', 'scheduled', 'python-control'])
+def test_every_crossing_is_located_across_breakpoints(backend):
+    loop = _oscillator()
+    resp = nfb.simulate(loop, 10.0, events=_position, backend=backend,
+                        breakpoints=[1.0, math.pi / 2 + 1e-3, 7.0])
+    # cos t = 0 at pi/2 + k pi
+    expect = math.pi / 2 + math.pi * np.arange(3)
+    np.testing.assert_allclose(resp.t_events[0], expect, atol=1e-7)
+    np.testing.assert_allclose(resp.x_events[0][:, 0], 0, atol=1e-7)
+    np.testing.assert_allclose(resp.x_events[0][:, 1],
+                               -np.sin(expect), atol=1e-6)
+    assert resp.terminated_at is None and resp.time[-1] == 10.0
+    # events never go to the compiled backend
+    assert resp.backend != 'compiled'
+
+
+def test_direction_and_a_terminal_count():
+    loop = _oscillator()
+
+    def falling(t, x):
+        return x[0]
+    falling.direction = -1
+    falling.terminal = 2
+
+    def rising(t, x):
+        return x[0]
+    rising.direction = 1
+    resp = nfb.simulate(loop, 20.0, events=[falling, rising],
+                        params={'w': 2.0})
+    # cos 2t falls through zero at pi/4 + k pi and rises at 3 pi/4 + k pi;
+    # the second fall ends the run
+    t_end = math.pi / 4 + math.pi
+    np.testing.assert_allclose(resp.t_events[0], [math.pi / 4, t_end],
+                               atol=1e-7)
+    np.testing.assert_allclose(resp.t_events[1], [3 * math.pi / 4],
+                               atol=1e-7)
+    assert resp.terminated_at == pytest.approx(t_end, abs=1e-7)
+    assert resp.time[-1] <= t_end < resp.time[-1] + 0.01
+    np.testing.assert_allclose(resp.states[0], np.cos(2 * resp.time),
+                               atol=1e-6)
+
+
+def test_an_event_that_is_zero_at_the_start_is_not_counted():
+    loop = _oscillator()
+
+    def velocity(t, x):
+        return x[1]                     # zero at t = 0, then at k pi
+    resp = nfb.simulate(loop, 4.0, events=velocity)
+    np.testing.assert_allclose(resp.t_events[0], [math.pi], atol=1e-7)
+
+
+def test_events_on_the_paper_loop():
+    arm = nfb.TwoLinkArm()
+    loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+    i = loop.state_labels.index('plant_q[0]')
+
+    def q1_hits_half(t, x):
+        return x[i] - 0.5
+    q1_hits_half.terminal = True
+    resp = nfb.simulate(loop, 10.0, events=q1_hits_half)
+    (t_hit,), = resp.t_events
+    assert resp.terminated_at == t_hit
+    assert resp.x_events[0][0, i] == pytest.approx(0.5, abs=1e-9)
+    # the trajectory up to the hit is the one of the run without events
+    # (step for step, up to the last output point, where the run without
+    # events clips its last step to end there)
+    ref = nfb.simulate(loop, resp.time, backend='scheduled')
+    np.testing.assert_allclose(resp.states[:, :-1], ref.states[:, :-1],
+                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(resp.states[:, -1], ref.states[:, -1],
+                               rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize('bad, exc, phrase', [
+    (3.0, TypeError, 'events must be a callable'),
+    ([_position, 'x'], TypeError, r'events\[1\] must be a callable'),
+])
+def test_bad_events(bad, exc, phrase):
+    with pytest.raises(exc, match=phrase):
+        nfb.simulate(_oscillator(), 1.0, events=bad)
+
+
+def test_compiled_refuses_events_and_solve_ivp_kwargs_events_is_refused():
+    loop = _oscillator()
+    with pytest.raises(ValueError, match='does not locate events'):
+        nfb.simulate(loop, 1.0, events=_position, backend='compiled')
+    with pytest.raises(TypeError, match='pass events to simulate'):
+        nfb.simulate(loop, 1.0, backend='scheduled',
+                     solve_ivp_kwargs={'events': _position})
+
+
+def test_bad_terminal():
+    def ev(t, x):
+        return x[0]
+    ev.terminal = -1
+    with pytest.raises(ValueError, match='terminal must be'):
+        nfb.simulate(_oscillator(), 1.0, events=ev)
