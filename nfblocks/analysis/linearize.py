@@ -140,8 +140,12 @@ def _pick(sys, t, X, Uu, Y, labels):
         if not missing:
             cols.append(np.column_stack(picked))
         elif prim is not None and prim.shape[1] == n and \
-                len(missing) == n:
-            cols.append(prim)                       # positional
+                len(missing) == n and (not primlab or primlab == [
+                    f'{"x" if what == "state" else "u"}[{i}]'
+                    for i in range(n)]):
+            # a response without signal names (a tuple, or python-control's
+            # generic x[i] / u[i]): taken by position
+            cols.append(prim)
         else:
             raise ValueError(
                 f"the response does not give the {what}s {missing} of "

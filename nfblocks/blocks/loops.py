@@ -118,7 +118,7 @@ def _check_block(sys, argname):
 
 
 def closed_loop(plant, controller, reference=None, *, disturbance=None,
-                robust=None, Kv=20.0, Lambda=5.0, error=None,
+                robust=None, Kv=None, Lambda=5.0, error=None,
                 name='closed_loop', outputs=None):
     """Wire the paper's loop with :func:`control.interconnect`.
 
@@ -152,7 +152,9 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
         ``'sign'``) or a pair ``(kind, gain)`` builds
         :func:`~nfblocks.robust_term` with the plant's joint count.
     Kv : float, array_like or (n, n) array, optional
-        Outer PD gain of the torque sum (default 20; estimator loops only).
+        Outer PD gain of the torque sum (default 20; estimator loops only:
+        a controller with outputs ``tau`` has its own gains, and passing
+        ``Kv`` with one is an error).
     Lambda : float, array_like or (n, n) array, optional
         Filter gain of eq. 14 (default 5), unless ``error`` is given.
     error : control.InputOutputSystem, optional
@@ -215,13 +217,19 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
             raise ValueError(
                 f"{arg} has {m} joints (outputs {base}[0..{m - 1}]) but the "
                 f"plant has {n}: build it with n={n}")
+    if Kv is not None and not estimator:
+        raise ValueError(
+            f"Kv={Kv!r} is the gain of the torque sum of estimator loops; "
+            f"the controller {controller.name!r} outputs tau itself (give "
+            f"it its gains, e.g. ctpd_controller(..., Kv=...))")
     if robust is not None and not estimator:
         raise ValueError(
             "robust is only used with an estimator (a controller with "
             "outputs tau drives the plant directly)")
     syslist = [plant, reference, error, controller]
     if estimator:
-        syslist.append(torque_sum(Kv, n, robust=robust is not None))
+        syslist.append(torque_sum(20.0 if Kv is None else Kv, n,
+                                  robust=robust is not None))
     if robust is not None:
         syslist.append(_check_block(robust, 'robust'))
     if disturbance is not None:

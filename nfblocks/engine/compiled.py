@@ -140,7 +140,7 @@ _NFEV, _TCAP, _NT, _ERR, _ERRT = 0, 1, 2, 3, 4
 
 #: Steps per CyRK call of :meth:`CompiledBackend.integrate`: between calls
 #: the limits of :func:`nfblocks.simulate` are checked and Ctrl-C is seen.
-SLICE_STEPS = 2000
+SLICE_STEPS = 10000
 _MAX_STEPS = -52                   # CyRK: MAX_STEPS_USER_EXCEEDED
 _RAISED = -1000                    # ours: a block raised in the rhs
 #: A solver failure at a state this large counts as divergence.

@@ -123,6 +123,23 @@ def param_collisions(sys):
     return out
 
 
+def _check_param_names(sys, params):
+    """Refuse a params key that no block declares (a typo would otherwise
+    run the defaults without a word), when every nonlinear leaf is a
+    :class:`~nfblocks.Block` (other systems may read undeclared params)."""
+    known = set()
+    for leaf in leaves(sys):
+        if isinstance(leaf, Block):
+            known.update(leaf.params)
+        elif isinstance(leaf, ct.NonlinearIOSystem):
+            return
+    unknown = sorted(k for k in params if k not in known)
+    if unknown:
+        raise ValueError(
+            f"params {unknown} are not params of any block of {sys.name!r}; "
+            f"its blocks declare {sorted(known)}")
+
+
 class BackendNotice(UserWarning):
     """``backend='auto'`` could not use the fastest backend (the message
     says which block kept it from compiling)."""
@@ -637,7 +654,9 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     params : dict, optional
         Parameters passed to the blocks (python-control's params: one dict
         for every block; each :class:`~nfblocks.Block` takes the names it
-        declares).  One built loop serves a whole sweep.
+        declares).  One built loop serves a whole sweep.  When every
+        nonlinear block is a :class:`~nfblocks.Block`, a name that no block
+        declares is an error.
     backend : {'auto', 'compiled', 'scheduled', 'python-control'}
         See the module docstring.
     solve_ivp_method : str, optional
@@ -657,7 +676,9 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     breakpoints : sequence of float, optional
         Extra restart times, added to those the blocks declare.
     dt : float, optional
-        Output grid spacing when ``timepts`` is a horizon (default 0.01 s).
+        Output grid spacing when ``timepts`` is a horizon (default 0.01 s);
+        when it does not divide the horizon the last interval is shorter:
+        the grid always ends exactly at ``T``.
     progress : bool or str, optional
         Print progress to stderr (a string is used as the label).
     max_state : float or None, optional
@@ -669,7 +690,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         Stop with :class:`SimulationTimeout` after this many seconds or
         right-hand-side evaluations (default: no limit).  The scipy
         backends check every limit after each step, the compiled backend
-        every 2000 steps (``nfblocks.engine.compiled.SLICE_STEPS``).
+        every 10000 steps (``nfblocks.engine.compiled.SLICE_STEPS``; a
+        run shorter than that takes the same steps as the scheduled one).
     events : callable or list of callables, optional
         :func:`scipy.integrate.solve_ivp`'s events: functions
         ``event(t, x)`` of the time and the loop's state vector (in
@@ -752,6 +774,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         raise ValueError("sys has no states; use sys.output() directly")
     if params is not None and not isinstance(params, dict):
         raise TypeError(f"params must be a dict, got {params!r}")
+    if params:
+        _check_param_names(sys, params)
     timepts = _time_grid(timepts, dt)
     t0, tf = timepts[0], timepts[-1]
     X0 = _initial_state(sys, initial_state)
