@@ -45,14 +45,14 @@ import pickle
 import sys as _sys
 import threading
 import time as _time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import control as ct
 
 from .io import plain as _plain, save as _save
 from .io import save, load  # noqa: F401  (exported by nfblocks)
-from .engine.simulation import simulate
+from .engine.simulation import simulate, _check_param_names
 
 __all__ = ['sweep', 'grid', 'samples', 'uniform', 'normal', 'loguniform',
            'choice', 'Grid', 'Samples', 'Distribution', 'SweepResult',
@@ -319,6 +319,9 @@ def samples(n, seed=0, **distributions):
     >>> s[2] == samples(5, masses=uniform(0.8, 1.2, size=2), seed=1)[2]
     True
     """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be a positive integer (the number of "
+                         f"settings), got {n!r}")
     return Samples(n, distributions, seed)
 
 
@@ -1009,6 +1012,10 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
             or callable(system)):
         raise TypeError(f"system must be a loop, a Scenario or a function "
                         f"setting -> loop, got {type(system).__name__}")
+    if isinstance(settings, (Mapping, str, bytes)) or not isinstance(
+            settings, Iterable):
+        raise TypeError(f"settings must be a grid(...), samples(...) or a "
+                        f"list of dicts of params, got {settings!r}")
     setting_list = []
     for s in settings:
         if not isinstance(s, Mapping):
@@ -1027,6 +1034,12 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
     if T is None and not _is_scenario(system) and not runner.factory:
         raise TypeError("sweep needs T (a horizon or time points) for a "
                         "system that is not a Scenario")
+    loop = system.system if _is_scenario(system) else system
+    if isinstance(loop, ct.InputOutputSystem):
+        # a typo in a setting's name fails before any run, not in each
+        names = set(params or ()).union(*(s.keys() for s in setting_list))
+        if names:
+            _check_param_names(loop, dict.fromkeys(names))
 
     done, fh = {}, None
     if out is not None:
@@ -1281,7 +1294,9 @@ def summary(result, metric='mse', rows=20):
 def plot_sweep(result, metric, path):
     """Plot ``metric`` over a 1-D grid (a line per joint) or a 2-D grid (a
     heat map, joints summed unless ``metric`` picks one like ``'mse[0]'``)
-    and write it to ``path``."""
+    and write it to ``path`` (in the format of its extension; written under
+    a temporary name and renamed, so an existing plot is replaced only by a
+    complete one)."""
     settings = result.settings
     if not isinstance(settings, Grid) or len(settings.axes) not in (1, 2):
         raise ValueError("plot_sweep plots a 1-D or 2-D grid sweep")
@@ -1321,7 +1336,8 @@ def plot_sweep(result, metric, path):
                                                   else ' (joints summed)'))
     ax.set_title(f'{metric} over the sweep')
     fig.tight_layout()
-    fig.savefig(path)
+    from ._files import savefig
+    savefig(fig, path)          # a temporary file, renamed when complete
     return path
 
 

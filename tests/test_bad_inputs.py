@@ -1,0 +1,255 @@
+"""Bad input across the public API: each case raises the documented
+exception type with a message that names the argument, the value received
+or what was expected."""
+
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+import nfblocks as nfb
+import nfblocks.paper.scenarios as sc
+
+nan = np.nan
+arm = nfb.TwoLinkArm()
+C = np.tile(np.linspace(-1, 1, 5), (2, 1))       # NFN centres, 2 joints
+C3 = np.tile(np.linspace(-1, 1, 5), (3, 1))      # ... 3 joints
+
+
+def _loop():
+    return nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
+
+
+L = _loop()
+
+
+def _other():
+    return nfb.closed_loop(nfb.arm_plant(arm, name='p2'),
+                           nfb.ctpd_controller(arm, name='c2'), name='o')
+
+
+def _zeros(t):
+    return [0.0, 0.0]
+
+
+def _zeros3(t):
+    return [0.0, 0.0, 0.0]
+
+
+CASES = [
+    ('arm m1 str', TypeError, "m1 must be a real number, got '2.5'",
+     lambda: nfb.TwoLinkArm(m1='2.5')),
+    ('arm m1 bool', TypeError, 'm1 must be a real number, got True',
+     lambda: nfb.TwoLinkArm(m1=True)),
+    ('arm m1 nan', ValueError, 'm1 must be a finite number > 0, got nan',
+     lambda: nfb.TwoLinkArm(m1=nan)),
+    ('arm m1 neg', ValueError, 'm1 must be a finite number > 0, got -1.0',
+     lambda: nfb.TwoLinkArm(m1=-1.0)),
+    ('arm a2 zero', ValueError, 'a2 must be a finite number > 0, got 0.0',
+     lambda: nfb.TwoLinkArm(a2=0.0)),
+    ('arm g inf', ValueError, 'g must be a finite number >= 0, got inf',
+     lambda: nfb.TwoLinkArm(g=np.inf)),
+    ('planar sizes', ValueError, 'masses and lengths must have the same',
+     lambda: nfb.PlanarArm(masses=[1, 1, 1], lengths=[1, 1])),
+    ('planar masses str', TypeError, "masses[0] must be a real number, got '2.5'",
+     lambda: nfb.PlanarArm(masses=['2.5', 1], lengths=[1, 1])),
+    ('planar empty', ValueError, 'masses and lengths must have the same',
+     lambda: nfb.PlanarArm(masses=[], lengths=[])),
+    ('planar length neg', ValueError, 'lengths[1] must be a finite number > 0, got',
+     lambda: nfb.PlanarArm(masses=[1, 1], lengths=[1, -1])),
+    ('plant model', TypeError, 'model must meet the nfblocks.Manipulator',
+     lambda: nfb.arm_plant('arm')),
+    ('plant q0 size', ValueError, 'q0 must be a finite array of shape (2,)',
+     lambda: nfb.arm_plant(arm, q0=[0, 0, 0])),
+    ('plant q0 nan', ValueError, 'q0 must be a finite array of shape (2,)',
+     lambda: nfb.arm_plant(arm, q0=[nan, 0])),
+    ('ctpd Kp bool', TypeError, 'Kp must be a number or an array of numbers',
+     lambda: nfb.ctpd_controller(arm, Kp=True)),
+    ('ctpd Kp str', TypeError, 'Kp must be a number or an array of numbers',
+     lambda: nfb.ctpd_controller(arm, Kp='3')),
+    ('ctpd Kp neg', ValueError, 'Kp must be positive definite, got -100.0',
+     lambda: nfb.ctpd_controller(arm, Kp=-100.0)),
+    ('ctpd Kv 3 joints', ValueError, 'Kv must be a scalar, a vector of 2 diagonal',
+     lambda: nfb.ctpd_controller(arm, Kv=[1, 2, 3])),
+    ('ctpd Kp not pd', ValueError, 'Kp must be positive definite, got [[1, 2]',
+     lambda: nfb.ctpd_controller(arm, Kp=[[1, 2], [2, 1]])),
+    ('ctpd Kp nan', ValueError, 'Kp must be finite, got nan',
+     lambda: nfb.ctpd_controller(arm, Kp=nan)),
+    ('error Lambda 0', ValueError, 'Lambda must be positive definite, got 0.0',
+     lambda: nfb.filtered_error(0.0)),
+    ('error Lambda nan', ValueError, 'Lambda must be finite, got nan',
+     lambda: nfb.filtered_error(nan)),
+    ('error n 0', ValueError, 'n must be a positive integer, got 0',
+     lambda: nfb.filtered_error(5.0, n=0)),
+    ('error n float', ValueError, 'n must be a positive integer, got 2.5',
+     lambda: nfb.filtered_error(5.0, n=2.5)),
+    ('torque Kv neg', ValueError, 'Kv must be positive definite, got -20.0',
+     lambda: nfb.torque_sum(-20.0)),
+    ('robust kind', ValueError, "kind must be one of ('linear', 'tanh'",
+     lambda: nfb.robust_term('cubic')),
+    ('robust gain neg', ValueError, 'gain must be a scalar or 2 non-negative',
+     lambda: nfb.robust_term('tanh', -1.0)),
+    ('robust width 0', ValueError, 'width must be > 0, got 0.0',
+     lambda: nfb.robust_term('tanh', 300.0, width=0.0)),
+    ('sinusoid amp nan', ValueError, 'amplitude must be a finite scalar or 2',
+     lambda: nfb.sinusoid_reference([nan, 1])),
+    ('sinusoid omega str', TypeError, 'omega must be a number or 2 numbers, got',
+     lambda: nfb.sinusoid_reference(1.0, 'fast')),
+    ('sinusoid 3 vs n2', ValueError, 'amplitude must be a finite scalar or 2',
+     lambda: nfb.sinusoid_reference([1, 1, 1], n=2)),
+    ('disturbance 3', TypeError, 'signal must be a Signal or a callable, got 3',
+     lambda: nfb.disturbance(3)),
+    ('disturbance n 0', ValueError, 'n must be a positive integer, got 0',
+     lambda: nfb.disturbance(nfb.FunctionSignal(_zeros), n=0)),
+    ('nfn centres 1d', ValueError, 'centres must be an n x m array of',
+     lambda: nfb.nfn_estimator(np.zeros(5), 10.0, bound=5.0)),
+    ('nfn centres flat', ValueError, 'centres must be strictly increasing along',
+     lambda: nfb.nfn_estimator(np.zeros((2, 5)), 10.0, bound=5.0)),
+    ('nfn no bound', ValueError, "modification='hopping' requires bound (no",
+     lambda: nfb.nfn_estimator(C, 10.0)),
+    ('nfn Df neg', ValueError, 'Df must be a positive scalar or a sequence',
+     lambda: nfb.nfn_estimator(C, -1.0, bound=5.0)),
+    ('nfn Df nan', ValueError, 'Df must be a positive scalar or a sequence',
+     lambda: nfb.nfn_estimator(C, nan, bound=5.0)),
+    ('nfn bound neg', ValueError, 'bound must be a positive scalar or a',
+     lambda: nfb.nfn_estimator(C, 10.0, bound=-5.0)),
+    ('nfn modification', ValueError, 'modification must be one of (None',
+     lambda: nfb.nfn_estimator(C, 10.0, modification='magic')),
+    ('nfn W0 shape', ValueError, 'W0 must be an array of shape (2, 10, 5) or',
+     lambda: nfb.nfn_estimator(C, 10.0, bound=5.0, W0=np.zeros(3))),
+    ('nn n 0', ValueError, 'n must be a positive integer (number of',
+     lambda: nfb.nn_estimator(0)),
+    ('nn F neg', ValueError, 'F must be a positive scalar or a sequence',
+     lambda: nfb.nn_estimator(2, -1.0)),
+    ('loop plant', TypeError, 'plant must be a control.InputOutputSystem',
+     lambda: nfb.closed_loop('plant', nfb.ctpd_controller(arm))),
+    ('loop controller outputs', ValueError, 'controller must output fhat[0..1] (an',
+     lambda: nfb.closed_loop(nfb.arm_plant(arm), nfb.filtered_error())),
+    ('loop 3-joint reference', ValueError, 'reference has 3 joints (outputs qd[0..2])',
+     lambda: nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm), reference=nfb.sinusoid_reference([1, 1, 1], n=3))),
+    ('loop 3-joint nfn', ValueError, 'controller has 3 joints (outputs',
+     lambda: nfb.closed_loop(nfb.arm_plant(arm), nfb.nfn_estimator(C3, 10.0, bound=5.0))),
+    ('loop 3-joint nn', ValueError, 'controller has 3 joints (outputs',
+     lambda: nfb.closed_loop(nfb.arm_plant(arm), nfb.nn_estimator(3))),
+    ('loop 3-joint disturbance', ValueError, 'disturbance has 3 joints (outputs',
+     lambda: nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm), disturbance=nfb.disturbance(nfb.FunctionSignal(_zeros3), n=3))),
+    ('loop Kv with ctpd', ValueError, 'Kv=-20 is the gain of the torque sum of',
+     lambda: nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm), Kv=-20)),
+    ('loop robust with ctpd', ValueError, 'robust is only used with an estimator (a',
+     lambda: nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm), robust='tanh')),
+    ('loop duplicate names', ValueError, "the blocks must have distinct names; ['x']",
+     lambda: nfb.closed_loop(nfb.arm_plant(arm, name='x'), nfb.ctpd_controller(arm, name='x'))),
+    ('loop outputs unknown', ValueError, "outputs ['zz'] are not outputs of any",
+     lambda: nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm), outputs=['zz'])),
+    ('sim sys str', TypeError, 'sys must be a continuous-time',
+     lambda: nfb.simulate('loop', 1.0)),
+    ('sim no timepts', TypeError, 'simulate() needs timepts (a horizon or time',
+     lambda: nfb.simulate(L)),
+    ('sim T nan', ValueError, 'timepts must be a positive finite horizon',
+     lambda: nfb.simulate(L, nan)),
+    ('sim T neg', ValueError, 'timepts must be a positive finite horizon',
+     lambda: nfb.simulate(L, -1.0)),
+    ('sim T str', TypeError, 'timepts must be a horizon (s) or an array',
+     lambda: nfb.simulate(L, 'long')),
+    ('sim timepts nan', ValueError, 'timepts must be a horizon or at least two',
+     lambda: nfb.simulate(L, [0, nan, 1])),
+    ('sim timepts decreasing', ValueError, 'timepts must be a horizon or at least two',
+     lambda: nfb.simulate(L, [0, 2, 1])),
+    ('sim dt 0', ValueError, 'dt must be a positive finite number, got 0.0',
+     lambda: nfb.simulate(L, 1.0, dt=0)),
+    ('sim U nan', ValueError, 'inputs must be finite',
+     lambda: nfb.simulate(L, 1.0, U=nan)),
+    ('sim U shape', ValueError, 'inputs must be a scalar, 2 values, or an',
+     lambda: nfb.simulate(L, [0, 1, 2], U=np.zeros((2, 5)))),
+    ('sim X0 size', ValueError, 'initial_state must have 4 entries, got 2',
+     lambda: nfb.simulate(L, 1.0, X0=[0, 1])),
+    ('sim X0 nan', ValueError, 'initial_state must be finite',
+     lambda: nfb.simulate(L, 1.0, X0=np.full(4, nan))),
+    ('sim params list', TypeError, 'params must be a dict, got [1, 2]',
+     lambda: nfb.simulate(L, 1.0, params=[1, 2])),
+    ('sim params typo', ValueError, "params ['Kpp'] are not params of any block",
+     lambda: nfb.simulate(L, 1.0, params={'Kpp': 1.0})),
+    ('sim params str', TypeError, "block 'ctpd': Kp must be a number or an",
+     lambda: nfb.simulate(L, 1.0, params={'Kp': 'a'})),
+    ('sim params nan', ValueError, "block 'ctpd': Kp must be finite, got nan",
+     lambda: nfb.simulate(L, 1.0, params={'Kp': nan})),
+    ('sim params bool', TypeError, "block 'plant': masses must be a number or 2",
+     lambda: nfb.simulate(L, 1.0, params={'masses': True})),
+    ('sim params masses size', ValueError, "block 'plant': masses must be a finite",
+     lambda: nfb.simulate(L, 1.0, params={'masses': [1, 1, 1]})),
+    ('sim backend', ValueError, "backend must be one of ('auto', 'compiled'",
+     lambda: nfb.simulate(L, 1.0, backend='gpu')),
+    ('sim method', ValueError, "method must be one of ('RK23', 'RK45'",
+     lambda: nfb.simulate(L, 1.0, method='Euler')),
+    ('sim method twice', TypeError, 'solve_ivp_method given twice (as method too)',
+     lambda: nfb.simulate(L, 1.0, method='RK45', solve_ivp_method='RK45')),
+    ('sim rtol neg', ValueError, 'rtol must be > 0 and finite, got -1',
+     lambda: nfb.simulate(L, 1.0, rtol=-1)),
+    ('sim atol nan', ValueError, 'atol must be > 0 and finite, got nan',
+     lambda: nfb.simulate(L, 1.0, atol=nan)),
+    ('sim max_step 0', ValueError, 'max_step must be > 0, got 0',
+     lambda: nfb.simulate(L, 1.0, max_step=0)),
+    ('sim breakpoints nan', ValueError, 'breakpoints must be finite, got [nan]',
+     lambda: nfb.simulate(L, 1.0, breakpoints=[nan])),
+    ('sim max_state 0', ValueError, 'max_state must be a positive number or',
+     lambda: nfb.simulate(L, 1.0, max_state=0)),
+    ('sim max_wall_time bool', ValueError, 'max_wall_time must be a positive number or',
+     lambda: nfb.simulate(L, 1.0, max_wall_time=True)),
+    ('sim kwargs t_eval', TypeError, 'pass t_eval to simulate() itself, not in',
+     lambda: nfb.simulate(L, 1.0, solve_ivp_kwargs={'t_eval': [0, 1]})),
+    ('sim kwargs events', TypeError, 'pass events to simulate() itself, not in',
+     lambda: nfb.simulate(L, 1.0, backend='scheduled', solve_ivp_kwargs={'events': lambda t, x: x[0]})),
+    ('sim events not callable', TypeError, 'events must be a callable event(t, x) or a',
+     lambda: nfb.simulate(L, 1.0, events=3.0)),
+    ('sim compiled events', ValueError, "backend='compiled' does not locate events",
+     lambda: nfb.simulate(L, 1.0, backend='compiled', events=lambda t, x: x[0])),
+    ('sim compiled kwargs', ValueError, 'the compiled backend takes no',
+     lambda: nfb.simulate(L, 1.0, backend='compiled', solve_ivp_kwargs={'first_step': 1e-3})),
+    ('sim T twice', TypeError, 'timepts given twice (as timepts and its',
+     lambda: nfb.simulate(L, 1.0, T=1.0)),
+    ('lin response type', TypeError, 'response must be a control.TimeResponseData',
+     lambda: nfb.linearize_along(L, 3.0)),
+    ('lin other system', ValueError, 'the response does not give the states',
+     lambda: nfb.linearize_along(L, nfb.simulate(_other(), 0.2))),
+    ('lin times outside', ValueError, "times must lie in the response's range",
+     lambda: nfb.linearize_along(L, nfb.simulate(L, 0.2), times=[5.0])),
+    ('lin method', ValueError, "method must be one of ('auto', 'analytic'",
+     lambda: nfb.linearize_along(L, nfb.simulate(L, 0.2), method='magic')),
+    ('lin_at x size', ValueError, 'x must have 4 entries, got 1',
+     lambda: nfb.linearize_at(L, 0.0, [0, 0])),
+    ('sc scenario', ValueError, 'scenario must be one of [1, 2, 3, 4], got 5',
+     lambda: sc.build(5, 'nfn')),
+    ('sc controller', ValueError, 'controller for scenario 1 must be one of',
+     lambda: sc.build(1, 'pid')),
+    ('sc T neg', ValueError, 'T and dt must be > 0, got T=-1.0, dt=0.01',
+     lambda: sc.build(1, 'nfn', T=-1)),
+    ('sc T str', TypeError, "T must be a real number, got 'x'",
+     lambda: sc.build(1, 'nfn', T='x')),
+    ('sc dt nan', ValueError, 'dt must be finite, got nan',
+     lambda: sc.build(1, 'nfn', dt=nan)),
+    ('sweep settings', TypeError, 'settings must be a grid(...), samples(...)',
+     lambda: nfb.sweep(L, 3, T=1.0)),
+    ('sweep unknown param', ValueError, "params ['Kpp'] are not params of any block",
+     lambda: nfb.sweep(L, nfb.grid(Kpp=[1, 2]), T=1.0)),
+    ('grid empty', ValueError, "grid axis 'Kv' is empty",
+     lambda: nfb.grid(Kv=[])),
+    ('samples n 0', ValueError, 'n must be a positive integer (the number of',
+     lambda: nfb.samples(0, Kv=nfb.uniform(1, 2))),
+    ('uniform bad', ValueError, 'uniform needs finite low <= high, got 2, 1',
+     lambda: nfb.uniform(2, 1)),
+]
+
+
+def test_there_are_at_least_60_cases():
+    assert len(CASES) >= 60
+    assert len({c[0] for c in CASES}) == len(CASES)
+
+
+@pytest.mark.parametrize('name, exc, phrase, call', CASES,
+                         ids=[c[0] for c in CASES])
+def test_bad_input(name, exc, phrase, call):
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')      # python-control's notices
+        with pytest.raises(exc, match=re.escape(phrase)):
+            call()
