@@ -881,6 +881,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                 + (f"; states {names[:8]}" if names else '')
                 + f"; err.response holds the run up to t = "
                 f"{timepts[done - 1] if done else t0:.6g} s")
+        if kind == 'timeout' and when > t0:
+            pace = (_time.perf_counter() - start) / (when - t0)
+            text += (f"; at this pace the whole run would take about "
+                     f"{pace * (tf - t0):.3g} s (a stiff loop, one whose "
+                     f"step size collapsed, may run faster with "
+                     f"solve_ivp_method='Radau' or 'BDF')")
         resp = partial()
         if kind == 'diverged':
             raise SimulationDiverged(text, when, resp, names)
