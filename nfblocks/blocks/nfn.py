@@ -136,6 +136,25 @@ class CentresConvert:
 # scalar functions used by the law and by the Jacobian/diagnostics alike.
 
 @_jitable
+def scaled_norm(v, start, n):
+    """The 2-norm of ``v[start:start + n]``, scaled by its largest entry so
+    that it neither underflows (|v| < 1e-154 would square to zero) nor
+    overflows."""
+    big = 0.0
+    for i in range(start, start + n):
+        a = abs(v[i])
+        if a > big:
+            big = a
+    if big == 0.0 or not math.isfinite(big):
+        return big
+    acc = 0.0
+    for i in range(start, start + n):
+        a = v[i] / big
+        acc += a * a
+    return big * math.sqrt(acc)
+
+
+@_jitable
 def hop_switch(proj, dproj, bound):
     """The hopping switch of eq. (31), Remark 2 ("elegant version").
 
@@ -228,10 +247,7 @@ def _nfn_law(w, u, p, vec, scal, dw):
     sigmoid_terms(u, p.terms_first, p.terms_gather, p.terms_ptr, p.terms_idx,
                   p.terms_exp, p.terms_ninputs, p.terms_a, p.terms_beta,
                   p.terms_gamma, s)
-    rn2 = 0.0
-    for i in range(n):
-        rn2 += u[nx + i] * u[nx + i]
-    rn = math.sqrt(rn2)
+    rn = scaled_norm(u, nx, n)
     c = 1.0
     if mod == _DEADZONE:
         c = deadzone_gain(rn, scal)
@@ -374,7 +390,7 @@ def _update_jac(w, u, p, terms):
     base = Df[:, None, None] * s[None, :, None] * Xf3
     Br = (base[..., None] * np.eye(n)[:, None, None, :]).reshape(N, n)
     A = np.zeros((N, N))
-    rn = math.sqrt(float(r @ r))
+    rn = scaled_norm(np.asarray(r, dtype=float), 0, n)
     rhat = r / rn if rn > 0 else np.zeros(n)
     if mod == _SIGMA:
         A = np.diag(-p.sigma * Dfw)
