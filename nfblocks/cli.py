@@ -1,8 +1,10 @@
 """The ``nfblocks`` command.
 
-``nfblocks paper [--out DIR] [--backend NAME]``
+``nfblocks paper [--out DIR] [--force] [--backend NAME] [--T SECONDS]``
     Run the paper's four scenarios and write results.json, report.md and
-    fig3.png ... fig9.png into DIR (default ./nfblocks-paper).
+    fig3.png ... fig9.png into DIR (default ./nfblocks-paper).  DIR is
+    checked before anything is computed: it must be creatable and
+    writable, and empty unless ``--force``.
 ``nfblocks fmu build [--out PATH]``
     Build the bundled two-link-arm FMU (needs fmpy and a C compiler).
 ``nfblocks sweep SPEC.toml --out PATH [--workers N] [--scheduler ADDRESS]``
@@ -10,14 +12,112 @@
     (docs/sweeps.md), appending one JSON record per run to the results
     file (a rerun resumes), and print a summary table (``--plot PATH``:
     a plot of a metric over a 1-D or 2-D grid).
+
+Every file a command writes (other than the sweep's results file, which
+grows one line per run) goes to a temporary name in its folder and is
+renamed into place when complete, so a command that fails or is
+interrupted leaves each file either as it was or complete.  Ctrl-C ends a
+command with exit code 130 and a one-line message; a refused output folder
+gives exit code 2.
+
+Examples
+--------
+An output folder under a regular file is refused at once:
+
+>>> import contextlib, os, sys, tempfile
+>>> blocker = os.path.join(tempfile.mkdtemp(), 'a-file')
+>>> open(blocker, 'w').close()
+>>> with contextlib.redirect_stderr(sys.stdout):      # show the message
+...     code = main(['paper', '--out', os.path.join(blocker, 'out')])
+... # doctest: +ELLIPSIS
+nfblocks paper: cannot create the output folder '...out': Not a directory
+>>> code
+2
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
+import os
 import sys
 
 __all__ = ['main']
+
+_PAPER = """\
+Run the paper's four scenarios (and the report's extra runs) and write
+into DIR: results.json (every run's metrics, the claims and the checks),
+report.md (the report), fig3.png ... fig9.png (the paper's figures 3-9)
+and, with --save-trajectories, trajectories/<scenario>_<controller>.npz.
+DIR is checked before anything is computed: it must be creatable and
+writable, and empty unless --force. Each file is written under a temporary
+name in DIR and renamed into place when complete, so a run that fails or
+is interrupted (Ctrl-C: exit code 130) leaves each file either as it was
+or complete; with --force the files of an earlier run are replaced one by
+one, and other files in DIR are left alone. A refused DIR gives exit
+code 2."""
+
+_SWEEP = """\
+Run the parameter sweep or Monte Carlo study described by a TOML file
+(docs/sweeps.md) and print a summary table. Writes: the results file
+--out (JSON lines, one record appended per finished run, so running the
+same command again resumes; a line cut short by an interrupt is dropped
+then) and, with --plot, the plot (format from its extension: .png, .svg,
+.pdf, ...), written under a temporary name and renamed into place when
+complete, so an earlier plot is only ever replaced by a complete one.
+Ctrl-C: exit code 130; the results file keeps the finished runs."""
+
+
+def _stderr(message, interrupted=False):
+    """Print a one-line message to stderr; after Ctrl-C on a terminal, on
+    a new line (not after a progress line or the ``^C`` echo)."""
+    if interrupted and getattr(sys.stderr, 'isatty', lambda: False)():
+        print(file=sys.stderr)
+    print(message, file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _ctrl_c_kept():
+    """Python drops a ``KeyboardInterrupt`` that lands in a garbage-collection
+    callback (it prints "Exception ignored in ..." and goes on), which the
+    weak references of matplotlib make likely while figures are drawn;
+    raise it again in the main thread's own code instead (shortly after, from
+    another thread: raised at once, it would land in this hook and be
+    dropped again)."""
+    import _thread
+    import threading
+    previous, timers = sys.unraisablehook, []
+
+    def hook(unraisable):
+        if unraisable.exc_type is not None and \
+                issubclass(unraisable.exc_type, KeyboardInterrupt):
+            again = threading.Timer(0.01, _thread.interrupt_main)
+            again.daemon = True
+            again.start()
+            timers.append(again)
+        else:
+            previous(unraisable)
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
+        for again in timers:         # one due now is raised here, not later
+            again.join()
+
+
+def _horizon(text):
+    try:
+        T = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"not a number: {text!r}") from None
+    if not (math.isfinite(T) and T > 10):
+        raise argparse.ArgumentTypeError(
+            f"must be > 10 s (scenario 4's disturbance starts at 10 s), "
+            f"got {text}")
+    return T
 
 
 def main(argv=None):
@@ -30,9 +130,17 @@ def main(argv=None):
     parser.add_argument('--version', action='store_true',
                         help='print the version and exit')
     sub = parser.add_subparsers(dest='command')
-    p = sub.add_parser('paper', help="reproduce the paper's section 6")
+    p = sub.add_parser('paper', help="reproduce the paper's section 6: "
+                                     "writes results.json, report.md and "
+                                     "figures into --out DIR",
+                       description=_PAPER)
     p.add_argument('--out', metavar='DIR', default='nfblocks-paper',
-                   help='output directory (default: ./nfblocks-paper)')
+                   help='output folder (default: ./nfblocks-paper); created '
+                        'if missing; must be empty unless --force')
+    p.add_argument('--force', action='store_true',
+                   help='write into DIR even if it holds files (from an '
+                        'earlier run): results.json, report.md, the figures '
+                        '(and trajectories) are replaced, each as a whole')
     p.add_argument('--save-trajectories', action='store_true',
                    help="also save every run's response (states, inputs, "
                         "outputs, signal names) as DIR/trajectories/"
@@ -47,9 +155,16 @@ def main(argv=None):
                         "with numba when every block compiles, else "
                         "scheduled), or one backend by name (same results "
                         "to round-off; for comparison)")
+    p.add_argument('--T', metavar='SECONDS', type=_horizon, default=None,
+                   help="horizon of every run (default: 30, the paper's); "
+                        "shorter runs are quicker, e.g. for a try-out, but "
+                        "are not the paper's results (report.md says so); "
+                        "must be > 10 (scenario 4's disturbance starts at "
+                        "10 s)")
     w = sub.add_parser(
         'sweep', help='run a parameter sweep or Monte Carlo study from a '
-                      'TOML spec (docs/sweeps.md)')
+                      'TOML spec (docs/sweeps.md): writes the results file '
+                      '--out (and the plot --plot)', description=_SWEEP)
     w.add_argument('spec', metavar='SPEC.toml', help='the sweep spec')
     w.add_argument('--out', metavar='PATH', required=True,
                    help='results file (JSON lines, one record per run); '
@@ -61,14 +176,16 @@ def main(argv=None):
                         'tcp://host:8786; needs nfblocks[dask])')
     w.add_argument('--plot', metavar='PATH', default=None,
                    help='write a plot of --metric over a 1-D grid (line) '
-                        'or a 2-D grid (heat map)')
+                        'or a 2-D grid (heat map); an existing file is '
+                        'replaced')
     w.add_argument('--metric', default='mse',
                    help="metric for the summary and the plot: 'mse' "
                         "(joints summed), 'mse[0]', 'max_abs_e[1]', ... "
                         "(default: mse)")
     w.add_argument('--quiet', action='store_true',
                    help='no progress output')
-    sub.add_parser('fmu', help='the bundled FMU (nfblocks fmu build --help)',
+    sub.add_parser('fmu', help='build the bundled FMU: writes one .fmu file '
+                               '(nfblocks fmu build --help)',
                    add_help=False)
     if argv[:1] == ['fmu']:
         try:
@@ -84,24 +201,68 @@ def main(argv=None):
         print(__version__)
         return 0
     if args.command == 'paper':
-        from .paper import main as paper_main
-        paper_main(args.out, progress=not args.quiet,
-                   backend=args.backend,
-                   save_trajectories=args.save_trajectories)
-        return 0
+        return _paper(args)
     if args.command == 'sweep':
         if args.workers is not None and args.scheduler is not None:
             parser.error('give --workers or --scheduler, not both')
         if args.workers is not None and args.workers < 1:
             parser.error('--workers must be >= 1')
-        from .sweeps import cli as sweep_cli
-        try:
-            return sweep_cli(args)
-        except (ValueError, TypeError, ImportError, OSError) as exc:
-            print(f'nfblocks sweep: {exc}', file=sys.stderr)
-            return 1
+        return _sweep(args)
     parser.print_help()
     return 2
+
+
+def _paper(args):
+    from ._files import OutputFolderError, check_output_folder
+    from .paper import main as paper_main
+    try:
+        with _ctrl_c_kept():
+            try:                     # before anything is computed
+                check_output_folder(args.out, force=args.force)
+            except OutputFolderError as exc:
+                hint = ('; pass --force to replace its files, or choose '
+                        'another folder with --out') \
+                    if exc.reason == 'not empty' else ''
+                _stderr(f'nfblocks paper: {exc}{hint}')
+                return 2
+            paper_main(args.out, progress=not args.quiet,
+                       backend=args.backend,
+                       save_trajectories=args.save_trajectories, T=args.T)
+    except KeyboardInterrupt:
+        _stderr(f'nfblocks paper: interrupted; each file in {args.out} is '
+                f'either as it was before or complete', interrupted=True)
+        return 130
+    except OSError as exc:
+        _stderr(f'nfblocks paper: cannot write the outputs: {exc}')
+        return 1
+    return 0
+
+
+def _sweep(args):
+    from ._files import OutputFolderError, check_output_folder
+    if args.plot:
+        if os.path.isdir(args.plot):
+            _stderr(f'nfblocks sweep: --plot {args.plot!r} is a folder; give '
+                    f'a file name such as plot.png')
+            return 2
+        try:                        # before running: the plot's folder
+            check_output_folder(os.path.dirname(os.path.abspath(args.plot)),
+                                force=True)
+        except OutputFolderError as exc:
+            _stderr(f'nfblocks sweep: --plot: {exc}')
+            return 2
+    from .sweeps import cli as sweep_cli
+    try:
+        with _ctrl_c_kept():
+            return sweep_cli(args)
+    except KeyboardInterrupt:            # the plot (if any) is old or whole
+        _stderr(f'nfblocks sweep: interrupted; {args.out} keeps the runs '
+                f'that finished (run the same command again to resume)',
+                interrupted=True)
+        return 130
+    except (ValueError, TypeError, ImportError, OSError) as exc:
+        _stderr(f'nfblocks sweep: {exc}')
+        return 1
 
 
 if __name__ == '__main__':       # pragma: no cover

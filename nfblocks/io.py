@@ -53,10 +53,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 
 import numpy as np
 import control as ct
+
+from ._files import atomic_write
 
 __all__ = ['save', 'load', 'FORMAT', 'VERSION', 'plain']
 
@@ -153,19 +154,8 @@ def save(response, path, *, compress=False):
         arrays['states'] = np.asarray(response.x, dtype=float)
     if response.u is not None:
         arrays['inputs'] = np.asarray(response.u, dtype=float)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix='.tmp',
-                               prefix='.' + os.path.basename(path) + '.')
-    try:
-        with os.fdopen(fd, 'wb') as f:
-            (np.savez_compressed if compress else np.savez)(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_write(path, 'wb') as f:
+        (np.savez_compressed if compress else np.savez)(f, **arrays)
 
 
 def load(path):

@@ -145,14 +145,17 @@ def build_arm_fmu(out=None):
     with tempfile.TemporaryDirectory(prefix='nfblocks-fmu-') as tmp:
         tmp = Path(tmp)
         lib, _ = _compile(tmp)
-        partial = out.with_name(f'.{out.name}.{os.getpid()}.tmp')
-        with zipfile.ZipFile(partial, 'w', zipfile.ZIP_DEFLATED) as zf:
+        from .._files import atomic_write
+        # a temporary file, renamed to out when complete and removed on any
+        # error or Ctrl-C: neither concurrent builders nor an interrupted
+        # build ever see a partial FMU
+        with atomic_write(out, 'wb') as fh, \
+                zipfile.ZipFile(fh, 'w', zipfile.ZIP_DEFLATED) as zf:
             zf.write(SOURCES_DIR / 'modelDescription.xml', 'modelDescription.xml')
             zf.write(lib, f'binaries/{lib.parent.name}/{lib.name}')
             for f in _C_FILES:
                 zf.write(SOURCES_DIR / f, f'sources/{f}')
             zf.writestr('documentation/index.html', _DOC)
-        os.replace(partial, out)   # atomic: concurrent builders never see a partial file
     return out
 
 
