@@ -1,6 +1,7 @@
 """Runs that go wrong stop with an exception that keeps the partial
 response, on every backend."""
 
+import math
 import os
 import signal
 import threading
@@ -129,3 +130,25 @@ def test_ctrl_c_keeps_the_partial_response():
     ref = nfb.simulate(plain, resp.time, backend='scheduled')
     np.testing.assert_allclose(resp.states, ref.states, rtol=1e-6,
                                atol=1e-9)
+
+
+def _nan_after(t, x, u, p, dx):
+    dx[0] = -x[0] if t < p.t_bad else math.nan
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
+@pytest.mark.parametrize('t_bad', [0.0, 0.3])
+def test_non_finite_derivatives_stop_the_run_instead_of_hanging(backend,
+                                                                t_bad):
+    import control as ct
+    blk = nfb.Block(_nan_after, None, inputs=0, outputs=['y'], states=['y'],
+                    params={'t_bad': t_bad}, x0=[1.0], name='bad')
+    loop = ct.interconnect([blk], outlist=['y'], name='nan_loop')
+    with pytest.raises(nfb.SimulationError) as info:
+        nfb.simulate(loop, 1.0, backend=backend, max_wall_time=20.0)
+    err = info.value
+    assert not isinstance(err, nfb.SimulationTimeout)
+    resp = err.response
+    assert resp.time.size == 0 or resp.time[-1] <= t_bad + 1e-9
+    np.testing.assert_allclose(resp.states[0], np.exp(-resp.time),
+                               rtol=1e-6)

@@ -100,6 +100,14 @@ class _Stopped(Exception):
         self.signals = signals
 
 
+class _NonFinite(Exception):
+    """A right-hand-side evaluation returned non-finite derivatives."""
+
+    def __init__(self, time, signals):
+        super().__init__(time)
+        self.time, self.signals = float(time), signals
+
+
 class ParamCollisionWarning(UserWarning):
     """Two blocks of a loop declare the same param name with different
     defaults: python-control merges a loop's params into one dict, so both
@@ -445,8 +453,12 @@ class _SolveIvpBackend:
             nfev[0] += 1
             if prog is not None:
                 prog(t)
-            t = min(t, tcap)
-            return rhs(t, x, ufun(t))
+            dx = rhs(min(t, tcap), x, ufun(min(t, tcap)))
+            if not math.isfinite(dx.sum()):
+                # no step with these stages is ever accepted: the solver
+                # would shrink its step for ever
+                raise _NonFinite(t, np.flatnonzero(~np.isfinite(dx)))
+            return dx
         if use_jac and 'jac' not in kwargs:
             jac = self.loop_jacobian()
             kwargs['jac'] = lambda t, x: jac(min(t, tcap), x)
@@ -462,14 +474,25 @@ class _SolveIvpBackend:
         t_eval = np.asarray(t_eval, dtype=float)
         Y = np.empty((np.size(x0), t_eval.size))
         done = 0
-        solver = cls(fun, a, np.asarray(x0, dtype=float), b, rtol=rtol,
-                     atol=atol, max_step=max_step, **kwargs)
+        try:
+            solver = cls(fun, a, np.asarray(x0, dtype=float), b, rtol=rtol,
+                         atol=atol, max_step=max_step, **kwargs)
+        except _NonFinite as exc:
+            raise _Stopped('diverged', exc.time, 'the derivatives of the '
+                           'states are non-finite at the start', Y[:, :0],
+                           nfev[0], exc.signals) from None
         if events is not None:
             events.start(a, np.asarray(x0, dtype=float))
         try:
             while True:
                 t_old = solver.t
-                message = solver.step()
+                try:
+                    message = solver.step()
+                except _NonFinite as exc:
+                    raise _Stopped('diverged', exc.time, 'the derivatives '
+                                   'of the states became non-finite',
+                                   Y[:, :done], nfev[0],
+                                   exc.signals) from None
                 if solver.status == 'failed':
                     if not np.all(np.abs(solver.y) < _HUGE):
                         # the step control failed because the stages
