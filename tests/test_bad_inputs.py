@@ -238,6 +238,14 @@ CASES = [
      lambda: nfb.samples(0, Kv=nfb.uniform(1, 2))),
     ('uniform bad', ValueError, 'uniform needs finite low <= high, got 2, 1',
      lambda: nfb.uniform(2, 1)),
+    # FMU entry points (their broken-file cases: tests/test_fmu_broken.py)
+    ('fmu missing file', ValueError, "the FMU '/nonexistent/arm.fmu' does "
+     "not exist", lambda: nfb.fmu_plant('/nonexistent/arm.fmu')),
+    ('fmu path type', ValueError, 'the FMU path must be a str or path-like',
+     lambda: nfb.fmu_plant(3)),
+    ('cosimulate missing file', ValueError, "the FMU '/nonexistent/arm.fmu' "
+     "does not exist",
+     lambda: nfb.cosimulate('/nonexistent/arm.fmu', [], 1.0, 0.1)),
 ]
 
 

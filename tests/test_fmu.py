@@ -268,11 +268,12 @@ def _maps_of(name):
 
 def test_create_free_cycles_leak_no_handles(arm_fmu):
     from nfblocks.fmu import _fmi
-    nfmu.fmu_plant(arm_fmu).fmu.free()       # warm up (library loaded once)
+    nfmu.fmu_plant(arm_fmu).fmu.free()       # warm up
     gc.collect()
+    lib = _fmi.load(arm_fmu)     # one use kept: the library stays loaded through the cycles
+    lib.functions(_fmi.ME), lib.functions(_fmi.CS)      # its binary loaded
     fds, maps = _open_fds(), _maps_of('nfblocks_arm2')
     logs = set(_fmi._logs)       # instances other tests keep alive
-    lib = _fmi.load(arm_fmu)
     for i in range(1000):
         if i % 2:
             plant = nfmu.fmu_plant(arm_fmu)
@@ -288,6 +289,9 @@ def test_create_free_cycles_leak_no_handles(arm_fmu):
     assert _open_fds() == fds
     assert _maps_of('nfblocks_arm2') == maps
     assert set(_fmi._logs) <= logs      # every instance made here is gone
+    lib.release()                # the last use (unless another test keeps one): unloaded
+    gc.collect()
+    assert _maps_of('nfblocks_arm2') <= maps
 
 
 def test_top_level_exports():

@@ -8,10 +8,17 @@
   block, to drop into :func:`nfblocks.closed_loop`.
 * :func:`cosimulate` -- a fixed-step co-simulation master for Co-Simulation
   FMUs in a loop of python-control blocks.
+
+Errors: every problem with an FMU is an :class:`FMUError` (a RuntimeError):
+:class:`FMULoadError` for a file that cannot be used and
+:class:`FMUValueError` for a refused value or variable (both also
+ValueErrors), :class:`FMUCallError` for an FMI call that failed.  An FMU is
+native code and runs inside the Python process with the user's rights: load
+only FMUs from sources you trust.
 """
 
 from ._build import BuildError, build_arm_fmu, bundled_arm_fmu, cache_dir
-from ._fmi import FMUError
+from ._fmi import FMUError, FMULoadError, FMUValueError, FMUCallError, FMUTerminated
 from ._names import BUNDLED_MAPPING
 from ._plant import fmu_plant
 from ._cosim import cosimulate, Cosimulation, replace_subsystem
@@ -19,4 +26,5 @@ from ._cli import main
 
 __all__ = ['bundled_arm_fmu', 'build_arm_fmu', 'fmu_plant', 'cosimulate', 'Cosimulation',
            'replace_subsystem',
-           'FMUError', 'BuildError', 'BUNDLED_MAPPING', 'cache_dir', 'main']
+           'FMUError', 'FMULoadError', 'FMUValueError', 'FMUCallError', 'FMUTerminated',
+           'BuildError', 'BUNDLED_MAPPING', 'cache_dir', 'main']

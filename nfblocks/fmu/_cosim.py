@@ -4,12 +4,15 @@ python-control blocks."""
 from __future__ import annotations
 
 import math
+import numbers
+import warnings
+import weakref
 from collections.abc import Mapping
 
 import numpy as np
 import control as ct
 
-from ._fmi import CS, FMUError, Instance, load
+from ._fmi import CS, FMUError, FMULoadError, FMUTerminated, Instance, load
 from ._names import loop_name, resolve_mapping, settable
 from ..blocks._block import initial_state
 
@@ -17,15 +20,27 @@ __all__ = ['cosimulate', 'Cosimulation']
 
 
 class _Slave:
-    """One Co-Simulation FMU of the master."""
+    """One Co-Simulation FMU of the master (holds one use of the FMU file
+    until :meth:`release` or garbage collection)."""
 
     def __init__(self, name, path, mapping=None, parameters=None, start_values=None):
         lib = self.lib = load(path)
+        self._release = weakref.finalize(self, lib.release)
+        self.inst = None
+        try:
+            self._setup(name, mapping, parameters, start_values)
+        except BaseException:
+            self.release()
+            raise
+
+    def _setup(self, name, mapping, parameters, start_values):
+        lib = self.lib
         md = lib.md
         if md.coSimulation is None:
-            raise ValueError(
-                f"cosimulate: the FMU {lib.path!r} has no Co-Simulation interface; wrap a "
-                "Model Exchange FMU with nfblocks.fmu_plant() and simulate the loop instead")
+            raise FMULoadError(
+                lib.path, "has no Co-Simulation interface; wrap a Model Exchange FMU with "
+                "nfblocks.fmu_plant() and simulate the loop instead", who='cosimulate')
+        lib.functions(CS)     # the binary is there and loads
         self.name = name
         self.names = names = resolve_mapping(lib, mapping)
         self.items = settable(lib, parameters, names, 'parameters') + \
@@ -39,7 +54,6 @@ class _Slave:
                          if d.variable.derivative is not None]
         self.states = [loop_name(names, v.name) for v in self.states_v]
         self.variable_step = bool(md.coSimulation.canHandleVariableCommunicationStepSize)
-        self.inst = None
 
     def start(self, t0, extra_items):
         if self.inst is not None:
@@ -56,6 +70,31 @@ class _Slave:
         if self.inst is not None:
             self.inst.free()
             self.inst = None
+
+    def release(self):
+        """Free the instance and give back the use of the FMU file (idempotent)."""
+        self.free()
+        self._release()
+
+
+def _real(name, value, *, positive=False):
+    """``value`` as a finite float, or ValueError/TypeError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise TypeError(f"cosimulate: {name} must be a real number"
+                        + (" > 0" if positive else "") + f", got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or (positive and not v > 0):
+        raise ValueError(f"cosimulate: {name} must be a finite number"
+                         + (" > 0" if positive else "") + f", got {value!r}")
+    return v
+
+
+def _bad(labels, values):
+    """The labels of the non-finite values."""
+    return [lab for lab, v in zip(labels, np.atleast_1d(values)) if not np.isfinite(v)]
+
+
+_SOLVE_IVP_METHODS = ('RK23', 'RK45', 'DOP853', 'Radau', 'BDF', 'LSODA')
 
 
 def check_wired_by_name(loop):
@@ -111,38 +150,58 @@ class Cosimulation:
     instances so that :meth:`run` can be called again (each run resets the
     FMUs with ``fmi2Reset``, or re-instantiates an FMU whose reset fails,
     and initializes them afresh, so reruns reproduce a run exactly).  Call
-    :meth:`close` (or use ``with``) to free the FMUs.
+    :meth:`close` (or use ``with``) to free the FMUs and give back their
+    files (the extracted folders are removed when nothing else uses them);
+    a closed master cannot run again.  A master that fails to build frees
+    what it had loaded before raising.
     """
 
     def __init__(self, fmu, system, *, step, mapping=None, parameters=None,
                  start_values=None, name='plant', method='RK4', substeps=1,
                  solve_ivp_kwargs=None, interpolate=True, hold='extrapolate'):
+        self.slaves = []
+        self.closed = False
         if isinstance(fmu, Mapping):
+            if not fmu:
+                raise ValueError("cosimulate: fmu is an empty dict; expected {name: path} "
+                                 "or {name: {'path': ...}}")
             specs = {}
             for k, v in fmu.items():
+                if not isinstance(k, str) or not k:
+                    raise TypeError(f"cosimulate: the FMU names (keys of fmu) must be "
+                                    f"non-empty str, got {k!r}")
                 specs[k] = dict(v) if isinstance(v, Mapping) else {'path': v}
+                if 'path' not in specs[k]:
+                    raise ValueError(f"cosimulate: fmu[{k!r}] has no 'path'; expected "
+                                     "{'path': file, 'mapping': ..., 'parameters': ..., "
+                                     "'start_values': ...}")
         else:
+            if not isinstance(name, str) or not name:
+                raise TypeError(f"cosimulate: name must be a non-empty str, got {name!r}")
             specs = {name: {'path': fmu, 'mapping': mapping, 'parameters': parameters,
                             'start_values': start_values}}
-        try:
-            step = float(step)
-        except (TypeError, ValueError):
-            raise TypeError(f"cosimulate: step must be a positive number, got {step!r}") from None
-        if not (step > 0 and math.isfinite(step)):
-            raise ValueError(f"cosimulate: step must be a positive number, got {step!r}")
-        if not isinstance(substeps, int) or substeps < 1:
+        self.step = _real('step (the communication step, s)', step, positive=True)
+        if isinstance(substeps, (bool, np.bool_)) or not isinstance(
+                substeps, numbers.Integral) or substeps < 1:
             raise ValueError(f"cosimulate: substeps must be a positive int, got {substeps!r}")
-        self.step = step
+        if not isinstance(interpolate, (bool, np.bool_)):
+            raise TypeError(f"cosimulate: interpolate must be True or False, got "
+                            f"{interpolate!r}")
         self.interpolate = bool(interpolate)
         if hold not in ('sample', 'extrapolate'):
             raise ValueError(f"cosimulate: hold must be 'sample' or 'extrapolate', got {hold!r}")
         self.hold = hold
         if not isinstance(method, str):
             raise TypeError(f"cosimulate: method must be a str, got {method!r}")
+        if method.upper() != 'RK4' and method not in _SOLVE_IVP_METHODS:
+            raise ValueError(f"cosimulate: method must be 'RK4' or a solve_ivp method "
+                             f"{list(_SOLVE_IVP_METHODS)}, got {method!r}")
         self.method = method
-        self.substeps = substeps
+        self.substeps = int(substeps)
+        if solve_ivp_kwargs is not None and not isinstance(solve_ivp_kwargs, Mapping):
+            raise TypeError(f"cosimulate: solve_ivp_kwargs must be a dict or None, got "
+                            f"{solve_ivp_kwargs!r}")
         self.solve_ivp_kwargs = dict(solve_ivp_kwargs or {})
-        self.slaves = []
         try:
             for k, spec in specs.items():
                 spec = dict(spec)
@@ -151,9 +210,12 @@ class Cosimulation:
                 if unknown:
                     raise ValueError(f"cosimulate: unknown FMU option(s) {sorted(unknown)} for {k!r}")
                 self.slaves.append(_Slave(k, path, **spec))
+            self._connect(system, specs)
         except BaseException:
             self.close()
             raise
+
+    def _connect(self, system, specs):
         blocks, self.loop = _blocks_of(system, set(specs))
         fmu_out = [s for sl in self.slaves for s in sl.outputs]
         produced = [s for b in blocks for s in b.output_labels]
@@ -190,9 +252,12 @@ class Cosimulation:
         return rest._rhs, rest._out
 
     def close(self):
-        """Free the FMU instances."""
+        """Free the FMU instances and give back the FMU files (their extracted
+        folders are removed when nothing else uses them); the master cannot
+        run after that."""
+        self.closed = True
         for s in self.slaves:
-            s.free()
+            s.release()
 
     def __enter__(self):
         return self
@@ -201,9 +266,13 @@ class Cosimulation:
         self.close()
 
     def _grid(self, T, timepts, t0):
-        T = float(T)
-        if not (T > t0 and math.isfinite(T)):
-            raise ValueError(f"cosimulate: T must be a finite stop time > {t0}, got {T!r}")
+        T = _real('T (the stop time, s)', T)
+        if not T > t0:
+            raise ValueError(f"cosimulate: T must be a stop time > t0 = {t0:g}, got {T!r}")
+        if self.step > (T - t0) * (1 + 1e-12):
+            raise ValueError(
+                f"cosimulate: step = {self.step:g} is longer than the horizon T - t0 = "
+                f"{T - t0:g}; expected 0 < step <= T - t0")
         n = int(round((T - t0) / self.step))
         if abs(t0 + n * self.step - T) > 1e-9 * max(1.0, abs(T)):
             n = int(math.ceil((T - t0) / self.step))
@@ -211,7 +280,13 @@ class Cosimulation:
         comm[-1] = T
         if timepts is None:
             return comm, np.arange(comm.size)
-        out = np.asarray(timepts, dtype=float).ravel()
+        try:
+            out = np.asarray(timepts, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise TypeError(f"cosimulate: timepts must be an array of times, got "
+                            f"{timepts!r}") from None
+        if not np.all(np.isfinite(out)):
+            raise ValueError(f"cosimulate: timepts must be finite, got {timepts!r}")
         if out.size == 0 or np.any(np.diff(out) < 0) or out[0] < t0 - 1e-12 or \
                 out[-1] > T + 1e-12:
             raise ValueError(
@@ -228,10 +303,14 @@ class Cosimulation:
         return allt, idx
 
     def run(self, T, *, X0=None, timepts=None, t0=0.0):
-        """Co-simulate from ``t0`` to ``T``; returns ``control.TimeResponseData``."""
+        """Co-simulate from ``t0`` to ``T``; returns ``control.TimeResponseData``
+        (see :func:`cosimulate` for the arguments, the warnings and the errors)."""
+        if self.closed:
+            raise RuntimeError("cosimulate: this Cosimulation was closed (its FMUs are "
+                               "freed); make a new one")
         rest, loop = self.rest, self.loop
         delim = ct.config.defaults['iosys.state_name_delim']
-        t0 = float(t0)
+        t0 = _real('t0 (the start time, s)', t0)
         grid, out_idx = self._grid(T, timepts, t0)
 
         # initial states
@@ -247,7 +326,16 @@ class Cosimulation:
         if X0 is None:              # the blocks' own initial states, FMUs' start values
             xr[:] = initial_state(self.rest)
         else:
-            x0 = np.asarray(X0, dtype=float).ravel()
+            try:
+                x0 = np.asarray(X0, dtype=float).ravel()
+            except (TypeError, ValueError):
+                raise TypeError(f"cosimulate: X0 must be an array of numbers, got "
+                                f"{X0!r}") from None
+            if not np.all(np.isfinite(x0)):
+                bad = [lab for lab, v in zip(labels, np.broadcast_to(x0, (len(labels),)))
+                       if not np.isfinite(v)] if x0.size in (1, len(labels)) else []
+                raise ValueError(f"cosimulate: X0 must be finite, got non-finite entries"
+                                 + (f" for the states {bad}" if bad else f" in {X0!r}"))
             if x0.size == 1:
                 x0 = np.full(len(labels), x0[0])
             if x0.size != len(labels):
@@ -315,9 +403,15 @@ class Cosimulation:
         for j, k in enumerate(out_idx):
             rec_at.setdefault(int(k), []).append(j)
 
-        def read_fmus():
+        def read_fmus(k, t_from):
             for s, vrs in fmu_sources:
                 vals = s.inst.get_real(vrs)
+                if not np.isfinite(vals).all():
+                    diverged(k, float(grid[k + 1] if k >= 0 else grid[0]),
+                             f"the FMU {s.name!r} ({s.lib.path!r}) returned non-finite "
+                             "outputs", _bad(s.outputs, vals),
+                             f" (after fmi2DoStep from t = {t_from:.9g})"
+                             if t_from is not None else " (at the start)")
                 sig.update(zip(s.outputs, vals))
 
         def record(k):
@@ -328,7 +422,29 @@ class Cosimulation:
                     if kind == 'r':
                         X[i, j] = xr[src]
                     elif kind == 'f':
-                        X[i, j] = src[0].inst.get_real([src[1]])[0]
+                        val = src[0].inst.get_real([src[1]])[0]
+                        if not math.isfinite(val):
+                            diverged(k - 1, float(grid[k]),
+                                     f"the FMU {src[0].name!r} ({src[0].lib.path!r}) "
+                                     "returned a non-finite state", [labels[i]])
+                        X[i, j] = val
+
+        def rest_diverged(k, t, yr):
+            diverged(k - 1, float(t), "the rest of the loop has non-finite outputs",
+                     _bad(self.rest_outputs, yr))
+
+        def diverged(k_good, t, what, bad, detail=''):
+            """Stop with SimulationDiverged; the response keeps the records up
+            to communication point ``k_good``."""
+            from ..engine.simulation import SimulationDiverged
+            done = int(np.searchsorted(out_idx, k_good, side='right')) if k_good >= 0 else 0
+            last = f"t = {grid[out_idx][done - 1]:.9g}" if done else "no time point"
+            text = (f"cosimulate: {what} {bad} at t = {t:.9g}{detail}; the run stops "
+                    f"there (err.response holds the run up to {last})")
+            resp = result(done, False, text)
+            err = SimulationDiverged(text, t, resp, bad)
+            err.result = resp
+            raise err
 
         dyn, outf = self._evaluators()
         m = self.substeps
@@ -388,14 +504,17 @@ class Cosimulation:
 
         for s in self.slaves:
             s.prev = None
-        read_fmus()
+        read_fmus(-1, None)
         ur = np.array([sig[n] for n in self.rest_inputs])
         for k in range(grid.size):
             t = grid[k]
-            yr = outf(t, xr, ur) if rest.noutputs else np.zeros(0)
-            sig.update(zip(self.rest_outputs, np.atleast_1d(yr)))
+            yr = np.atleast_1d(outf(t, xr, ur)) if rest.noutputs else np.zeros(0)
+            yr_ok = np.isfinite(yr).all()
+            sig.update(zip(self.rest_outputs, yr))
             record(k)
             if k == nsteps:
+                if not yr_ok:
+                    rest_diverged(k, t, yr)
                 break
             h = grid[k + 1] - t
             for s in self.slaves:
@@ -419,16 +538,38 @@ class Cosimulation:
                     s.inst.set_real(s.driven_vr, val)
             for s in self.slaves:
                 status = s.inst.f['fmi2DoStep'](s.inst.c, t, h, 1)
-                if status > 1:
+                if status not in (0, 1):
                     done = int(np.searchsorted(out_idx, k, side='right'))
-                    err = FMUError('fmi2DoStep', status, float(t), s.inst.log, s.inst.name)
-                    err.result = result(done, False, str(err))
+                    err = s.inst.error('fmi2DoStep', status, float(t))   # the log as it is
+                    if status == 2 and s.inst.terminated():
+                        # the FMU asks to end the simulation: a normal end, earlier
+                        t_end = s.inst.last_successful_time()
+                        when = f"t = {t_end:.9g}" if t_end is not None else \
+                            f"the step from t = {float(t):.9g} to {float(t + h):.9g}"
+                        text = (f"cosimulate: the FMU {s.name!r} ({s.lib.path!r}) asked to "
+                                f"terminate at {when} (fmi2DoStep returned fmi2Discard with "
+                                f"fmi2Terminated set); the run ends at t = {float(t):.9g} "
+                                f"instead of T = {float(grid[-1]):.9g}")
+                        resp = result(done, True, text)
+                        resp.terminated = True
+                        warnings.warn(text, FMUTerminated, stacklevel=3)
+                        return resp
+                    err.result = err.response = result(done, False, str(err))
                     raise err
-            read_fmus()
+            if not yr_ok:
+                # checked after the FMUs' step, so that an FMU that refuses the
+                # value says so itself (an FMUCallError naming fmi2DoStep)
+                rest_diverged(k, t, yr)
+            read_fmus(k, float(t))
             ur1 = np.array([sig[n] for n in self.rest_inputs])
             advance(t, h, ur, ur1)
+            if not np.isfinite(xr).all():
+                diverged(k, float(grid[k + 1]), "the states of the rest of the loop became "
+                         "non-finite", _bad(rest.state_labels, xr))
             ur = ur1
-        return result(nrec, True, None)
+        resp = result(nrec, True, None)
+        resp.terminated = False
+        return resp
 
 
 def cosimulate(fmu, system, T, step, *, X0=None, timepts=None, mapping=None,
@@ -479,7 +620,8 @@ def cosimulate(fmu, system, T, step, *, X0=None, timepts=None, mapping=None,
     T : float
         Stop time.
     step : float
-        Communication step size (s).  The last step is shortened to end at
+        Communication step size (s), a finite number with
+        ``0 < step <= T - t0``.  The last step is shortened to end at
         ``T``; output times off the grid are added as communication points.
     X0 : array_like, optional
         Initial state of ``system`` (the loop's state vector, as for the
@@ -489,9 +631,13 @@ def cosimulate(fmu, system, T, step, *, X0=None, timepts=None, mapping=None,
     timepts : array_like, optional
         Output grid (default: every communication point).
     mapping, parameters, start_values : dict, optional
-        As for :func:`nfblocks.fmu_plant` (single-FMU form).  FMU inputs that
-        no signal drives (e.g. ``tau_d`` without a disturbance block) keep
-        their start values.
+        As for :func:`nfblocks.fmu_plant` (single-FMU form), values checked
+        the same way.  FMU inputs that no signal drives (e.g. ``tau_d``
+        without a disturbance block) keep their start values.  Only Real
+        inputs and outputs are exchanged with the loop (discrete Real inputs
+        too: FMI 2.0 lets a Co-Simulation FMU's inputs change between
+        steps); Integer, Boolean and String variables keep their start
+        values.
     method : str, optional
         Integrator of the rest of the loop: ``'RK4'`` (default; fixed step,
         ``substeps`` per communication step) or a :func:`scipy.integrate.solve_ivp`
@@ -511,13 +657,44 @@ def cosimulate(fmu, system, T, step, *, X0=None, timepts=None, mapping=None,
     control.TimeResponseData
         Same output, state and input names as the pure-Python run of
         ``system``; FMU states that the FMU does not expose are NaN.
+        ``resp.terminated`` is True when an FMU asked to end the simulation
+        before ``T`` (see Warns).
 
     Raises
     ------
-    FMUError
-        An FMI call returned Discard, Error or Fatal; ``.time`` and
-        ``.status`` say when and what, ``.result`` holds the response up to
-        that time.
+    FMULoadError
+        An FMU file is missing or not a usable FMI 2.0 Co-Simulation FMU
+        (the message names the file and the problem); also a ValueError.
+    FMUValueError
+        A parameter or start value is refused before it reaches the FMU
+        (unknown variable, wrong type, non-finite value); also a ValueError.
+    FMUCallError
+        An FMI call returned Discard, Error or Fatal; ``.function``,
+        ``.time`` and ``.status`` say which, when and what, ``.result``
+        (also ``.response``) holds the response up to that time.
+    nfblocks.SimulationDiverged
+        An FMU output or state, or a state or output of the rest of the
+        loop, became non-finite; ``.response`` (also ``.result``) holds the
+        response up to the last communication point where all were finite,
+        ``.signals`` names the offending signals.
+    ValueError, TypeError
+        A bad argument (e.g. ``step`` not in ``(0, T - t0]``, a non-finite
+        ``T``, ``t0``, ``X0`` or ``timepts``); the message names it, its value
+        and what was expected.
+
+    Warns
+    -----
+    FMUTerminated
+        An FMU asked to end the simulation (``fmi2DoStep`` returned
+        ``fmi2Discard`` with the ``fmi2Terminated`` status set): the run
+        ends at the last communication point before, and the response
+        (``success`` True, ``terminated`` True) says so in its message.
+
+    Warnings
+    --------
+    An FMU is native code: loading it runs its shared library inside this
+    Python process with your user's rights, with no sandbox.  Load only FMUs
+    from sources you trust.
     """
     master = Cosimulation(fmu, system, step=step, mapping=mapping, parameters=parameters,
                           start_values=start_values, name=name, method=method,

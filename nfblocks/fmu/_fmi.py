@@ -1,11 +1,15 @@
 """Low-level FMI 2.0 access shared by the Model Exchange block and the
 Co-Simulation master (not public API).
 
-One shared library is loaded once per extracted FMU and process; each
-:class:`Instance` is one ``fmi2Component`` with its own memory.  The FMI
-functions are called through ctypes with fixed argument types, bypassing
-fmpy's per-call logging wrappers, because the Model Exchange block calls them
-several times per right-hand-side evaluation.
+An FMU file is extracted once into a private temporary folder (after checking
+that no archive member points outside it) and its shared library is loaded
+once per process while something uses it: :func:`load` hands out a
+:class:`Library` with one use taken, every :class:`Instance` takes one more,
+and when the last use is released the library is unloaded and the folder
+removed.  Each :class:`Instance` is one ``fmi2Component`` with its own
+memory.  The FMI functions are called through ctypes with fixed argument
+types, bypassing fmpy's per-call logging wrappers, because the Model Exchange
+block calls them several times per right-hand-side evaluation.
 """
 
 from __future__ import annotations
@@ -15,46 +19,123 @@ import ctypes
 import itertools
 import os
 import pathlib
+import re
 import shutil
 import tempfile
 import threading
 import weakref
+import zipfile
+import zlib
 from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 
 import numpy as np
 
-__all__ = ['FMUError', 'load', 'Instance', 'STATUS']
+__all__ = ['FMUError', 'FMULoadError', 'FMUValueError', 'FMUCallError', 'FMUTerminated',
+           'load', 'Instance', 'STATUS']
 
 STATUS = ('OK', 'Warning', 'Discard', 'Error', 'Fatal', 'Pending')
 ME, CS = 0, 1
+_OK = (0, 1)          # fmi2OK, fmi2Warning: the call did its work
+
+
+def _restore_error(cls, args, state):
+    err = Exception.__new__(cls)
+    err.args = args
+    err.__dict__.update(state)
+    return err
 
 
 class FMUError(RuntimeError):
-    """An FMI call failed.
+    """Something went wrong with an FMU: the base class of nfblocks.fmu's errors.
+
+    A :class:`RuntimeError`.  The subclasses say what:
+
+    * :class:`FMULoadError` -- the file cannot be used (missing, not an FMU,
+      broken model description, no binary for this platform, an interface
+      or feature that the caller needs is missing); also a
+      :class:`ValueError`, since the path given is a bad argument;
+    * :class:`FMUValueError` -- a parameter, start value or variable name
+      given for the FMU is refused before it reaches the FMU; also a
+      :class:`ValueError`;
+    * :class:`FMUCallError` -- an FMI function returned ``fmi2Discard``,
+      ``fmi2Error`` or ``fmi2Fatal``.
 
     Attributes
     ----------
-    function : str   the FMI function
-    status : str     'Discard', 'Error' or 'Fatal'
-    time : float or None   simulation time of the failure
-    messages : list of str   the FMU's last log messages
+    path : str or None
+        The FMU file (absolute path) when known.
+    function : str or None
+        The FMI function that failed (:class:`FMUCallError` only).
+    status : str or None
+        ``'Discard'``, ``'Error'`` or ``'Fatal'`` (:class:`FMUCallError` only).
+    time : float or None
+        Simulation time of the failure, when there was one.
+    messages : list of str
+        The FMU's last log messages.
     """
 
-    def __init__(self, function, status, time=None, messages=(), instance=''):
+    function = None
+    status = None
+    time = None
+
+    def __init__(self, message, *, path=None):
+        super().__init__(message)
+        self.path = path
+        self.messages = []
+
+    def __reduce__(self):
+        # the subclasses' constructors take other arguments than the message
+        return (_restore_error, (type(self), self.args, dict(self.__dict__)))
+
+
+class FMULoadError(FMUError, ValueError):
+    """The FMU file cannot be used: the message names the file and the
+    problem.  Also a :class:`ValueError`."""
+
+    def __init__(self, path, problem, who='nfblocks.fmu'):
+        where = f"the FMU {path!r}" if path is not None else "the FMU"
+        super().__init__(f"{who}: {where} {problem}", path=path)
+
+
+class FMUValueError(FMUError, ValueError):
+    """A value or a variable name given for an FMU is refused (non-finite,
+    of the wrong type, or a variable that cannot be used that way); the
+    message names the variable.  Also a :class:`ValueError`."""
+
+
+class FMUCallError(FMUError):
+    """An FMI call returned ``fmi2Discard``, ``fmi2Error`` or ``fmi2Fatal``
+    (or ``fmi2Instantiate`` returned NULL); the message names that function."""
+
+    def __init__(self, function, status, time=None, messages=(), instance='', path=None,
+                 detail=None):
         self.function = function
-        self.status = STATUS[status] if isinstance(status, int) and 0 <= status < 6 else str(status)
-        self.time = time
-        self.messages = list(messages)
+        self.status = STATUS[status] if isinstance(status, int) and 0 <= status < 6 \
+            else str(status)
         where = f" at t = {time:.9g}" if time is not None else ""
-        who = f" (instance {instance!r})" if instance else ""
-        log = ("; FMU log: " + " | ".join(self.messages[-5:])) if self.messages else ""
-        super().__init__(f"{function} returned fmi2{self.status}{where}{who}{log}")
+        who = f" (instance {instance!r}" if instance else ""
+        if path is not None:
+            who = (who + " of " if who else " (") + f"the FMU {path!r})"
+        elif who:
+            who += ")"
+        msgs = list(messages)
+        log = ("; FMU log: " + " | ".join(msgs[-5:])) if msgs else ""
+        text = detail or f"{function} returned fmi2{self.status}"
+        super().__init__(f"{text}{where}{who}{log}", path=path)
+        self.time = time
+        self.messages = msgs
+
+
+class FMUTerminated(UserWarning):
+    """An FMU asked to end the simulation (``fmi2Discard`` from
+    ``fmi2DoStep`` with the ``fmi2Terminated`` status set): the run ends
+    there with what it computed, and this warning says when."""
 
 
 # ---------------------------------------------------------------- callbacks
 _logs: dict = {}          # instance name -> deque of messages
 _counter = itertools.count(1)
-_lock = threading.Lock()
+_lock = threading.RLock()   # re-entrant: a finalizer may release a library under it
 _callbacks = None
 
 
@@ -149,66 +230,244 @@ _SIGS = {
     'fmi2GetContinuousStates': (c_int, [_P, _P, c_size_t]),
     # Co-Simulation
     'fmi2DoStep': (c_int, [_P, c_double, c_double, c_int]),
+    'fmi2GetBooleanStatus': (c_int, [_P, c_int, _P]),
+    'fmi2GetRealStatus': (c_int, [_P, c_int, _P]),
 }
 _ME_ONLY = {'fmi2EnterEventMode', 'fmi2NewDiscreteStates', 'fmi2EnterContinuousTimeMode',
             'fmi2CompletedIntegratorStep', 'fmi2SetTime', 'fmi2SetContinuousStates',
             'fmi2GetDerivatives', 'fmi2GetContinuousStates'}
-_OPTIONAL = {'fmi2GetFMUstate', 'fmi2SetFMUstate', 'fmi2FreeFMUstate', 'fmi2Reset'}
+_CS_ONLY = {'fmi2DoStep', 'fmi2GetBooleanStatus', 'fmi2GetRealStatus'}
+_OPTIONAL = {'fmi2GetFMUstate', 'fmi2SetFMUstate', 'fmi2FreeFMUstate', 'fmi2Reset',
+             'fmi2GetBooleanStatus', 'fmi2GetRealStatus'}
+#: fmi2StatusKind values
+FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3
+
+_DRIVE = re.compile(r'^[A-Za-z]:')
+
+
+def _member_target(root, name, path):
+    """The extraction target of archive member ``name`` under ``root``
+    (a resolved folder), or FMULoadError when it would land elsewhere."""
+    outside = FMULoadError(
+        path, f"contains the archive member {name!r}, which points outside the folder it "
+        "is extracted to (an absolute path or a '..' component); refusing to extract it")
+    if '\\' in name or '\0' in name:
+        raise FMULoadError(
+            path, f"contains the archive member {name!r} with a backslash or NUL in its name "
+            "(zip member names use forward slashes); refusing to extract it")
+    if name.startswith('/') or _DRIVE.match(name) or '..' in name.split('/'):
+        raise outside
+    target = os.path.realpath(os.path.join(root, *[p for p in name.split('/') if p]))
+    if target != root and not target.startswith(root + os.sep):
+        raise outside
+    return target
+
+
+def _extract(path, dest):
+    """Extract the zip file ``path`` into the folder ``dest``, member by
+    member, refusing members outside ``dest`` (FMULoadError naming ``path``)."""
+    try:
+        zf = zipfile.ZipFile(path)
+    except zipfile.BadZipFile:
+        raise FMULoadError(
+            path, "is not an FMU: it is not a zip archive (an FMU is a zip file with "
+            "modelDescription.xml at its top level)") from None
+    except OSError as exc:
+        raise FMULoadError(path, f"cannot be read ({exc.strerror or exc})") from None
+    with zf:
+        infos = zf.infolist()
+        names = [i.filename for i in infos]
+        if 'modelDescription.xml' not in names:
+            nested = [n for n in names if n.endswith('/modelDescription.xml')]
+            hint = (f" (it has {nested[0]!r}: zip the contents of that folder, not the "
+                    "folder)") if nested else ""
+            raise FMULoadError(
+                path, f"is not an FMU: the zip archive has no modelDescription.xml at its "
+                f"top level{hint}")
+        root = os.path.realpath(dest)
+        targets = [_member_target(root, n, path) for n in names]
+        try:
+            for info, target in zip(infos, targets):
+                if info.is_dir() or target == root:
+                    os.makedirs(target, exist_ok=True)
+                    continue
+                os.makedirs(os.path.dirname(target), exist_ok=True)
+                with zf.open(info) as src, open(target, 'wb') as out:
+                    shutil.copyfileobj(src, out)
+        except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError,
+                RuntimeError) as exc:
+            raise FMULoadError(
+                path, f"is a damaged or unsupported zip archive ({type(exc).__name__}: "
+                f"{exc})") from None
+        except OSError as exc:
+            raise FMULoadError(
+                path, f"could not be extracted to {dest!r} ({exc.strerror or exc})") from None
+
+
+def _read_model_description(path, folder):
+    from fmpy import read_model_description
+    try:
+        from lxml.etree import XMLSyntaxError
+    except ImportError:      # pragma: no cover - fmpy depends on lxml
+        XMLSyntaxError = SyntaxError
+    try:
+        return read_model_description(str(folder))
+    except XMLSyntaxError as exc:
+        raise FMULoadError(path, f"has a modelDescription.xml that is not well-formed XML "
+                           f"({exc})") from None
+    except Exception as exc:     # fmpy's ValidationError and whatever a bad file raises
+        detail = exc.problems if hasattr(exc, 'problems') else [str(exc)]
+        detail = '; '.join(str(d) for d in list(detail)[:3]) or type(exc).__name__
+        raise FMULoadError(path, f"has an invalid modelDescription.xml ({detail})") from None
+
+
+def _dlclose(dll):
+    """Unload a shared library loaded by ctypes (ctypes never does)."""
+    try:
+        import _ctypes
+        if os.name == 'nt':    # pragma: no cover - Windows
+            _ctypes.FreeLibrary(dll._handle)
+        else:
+            _ctypes.dlclose(dll._handle)
+    except Exception:          # pragma: no cover - leave it loaded
+        pass
+
+
+def _remove_tree(folder):
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class Library:
-    """An extracted FMU: its model description and its loaded shared library."""
+    """An FMU in use: its model description, extracted folder and loaded
+    shared library (one per file version and process, shared by users).
+
+    ``users`` counts the uses taken with :meth:`acquire` (one is taken for
+    the caller of :func:`load`, one by every :class:`Instance`); the last
+    :meth:`release` unloads the shared library and removes the extracted
+    folder.  Nothing can be done with a closed library.
+    """
 
     def __init__(self, path):
         require_fmpy()
-        from fmpy import read_model_description, extract
-        import fmpy
-        src = pathlib.Path(path)
-        if not src.exists():
-            raise ValueError(f"fmu: no such file or directory {str(path)!r}")
-        if src.is_dir():
-            self.unzipdir = src
-            self._tmp = None
-        else:
-            self._tmp = tempfile.mkdtemp(prefix='nfblocks-fmu-')
-            extract(str(src), self._tmp)
-            self.unzipdir = pathlib.Path(self._tmp)
-            weakref.finalize(self, shutil.rmtree, self._tmp, True)
-        self.path = str(src)
-        md = read_model_description(str(self.unzipdir))
-        if md.fmiVersion != '2.0':
-            raise ValueError(
-                f"fmu: {self.path!r} is an FMI {md.fmiVersion} FMU; nfblocks.fmu supports FMI 2.0")
-        self.md = md
-        self.variables = {v.name: v for v in md.modelVariables}
-        ids = {md.modelExchange.modelIdentifier if md.modelExchange else None,
-               md.coSimulation.modelIdentifier if md.coSimulation else None} - {None}
+        self.path = path          # absolute
+        self.users = 0
+        self.closed = False
         self.dlls = {}
-        for ident in ids:
-            lib = self.unzipdir / 'binaries' / fmpy.platform / (ident + fmpy.sharedLibraryExtension)
-            if not lib.is_file():
-                raise ValueError(
-                    f"fmu: {self.path!r} has no binary for this platform ({lib.relative_to(self.unzipdir)}); "
-                    "if it ships sources, compile them with fmpy.build.build_platform_binary")
-            self.dlls[ident] = ctypes.CDLL(str(lib))
         self.funcs = {}
+        self._tmp = None
+        self._cleanup = None
+        src = pathlib.Path(path)
+        try:
+            if src.is_dir():
+                if not (src / 'modelDescription.xml').is_file():
+                    raise FMULoadError(
+                        path, "is a folder without modelDescription.xml (an extracted FMU "
+                        "has it at its top level)")
+                self.unzipdir = src
+            else:
+                self._tmp = tempfile.mkdtemp(prefix='nfblocks-fmu-')
+                # removed at the last release, else when the library is
+                # collected, else at exit
+                self._cleanup = weakref.finalize(self, _remove_tree, self._tmp)
+                _extract(path, self._tmp)
+                self.unzipdir = pathlib.Path(self._tmp)
+            md = _read_model_description(path, self.unzipdir)
+            if md.fmiVersion != '2.0':
+                raise FMULoadError(
+                    path, f"is an FMI {md.fmiVersion} FMU; nfblocks.fmu supports FMI 2.0")
+            if not md.guid:
+                raise FMULoadError(path, "has no guid in its modelDescription.xml")
+            if md.modelExchange is None and md.coSimulation is None:
+                raise FMULoadError(
+                    path, "declares neither a ModelExchange nor a CoSimulation interface")
+            self.md = md
+            self.variables = {v.name: v for v in md.modelVariables}
+        except BaseException:
+            self._close()
+            raise
+
+    # ------------------------------------------------------------ lifetime
+    def acquire(self):
+        """Take one use; False when the library is already closed."""
+        with _lock:
+            self.users += 1          # first, so that a release run meanwhile keeps it open
+            if self.closed:
+                self.users -= 1
+                return False
+            return True
+
+    def release(self):
+        """Give back one use; the last one closes the library."""
+        with _lock:
+            if self.closed:
+                return
+            self.users -= 1
+            if self.users <= 0:
+                self._close()
+
+    def _close(self):
+        with _lock:
+            self.closed = True
+            if _libraries.get(getattr(self, '_key', None)) is self:
+                del _libraries[self._key]
+            dlls, self.dlls, self.funcs = self.dlls, {}, {}
+        for dll in dlls.values():
+            _dlclose(dll)
+        if self._cleanup is not None:
+            self._cleanup()
+
+    # ------------------------------------------------------------ binaries
+    def _dll(self, ident):
+        if self.closed:
+            raise FMUError(f"nfblocks.fmu: the FMU {self.path!r} was released", path=self.path)
+        dll = self.dlls.get(ident)
+        if dll is not None:
+            return dll
+        import fmpy
+        if not ident or '/' in ident or '\\' in ident or ident in ('.', '..'):
+            raise FMULoadError(self.path, f"has an invalid modelIdentifier {ident!r}")
+        rel = pathlib.Path('binaries') / fmpy.platform / (ident + fmpy.sharedLibraryExtension)
+        lib = self.unzipdir / rel
+        if not lib.is_file():
+            bins = self.unzipdir / 'binaries'
+            have = sorted(p.name for p in bins.iterdir() if p.is_dir()) if bins.is_dir() else []
+            srcs = (self.unzipdir / 'sources').is_dir()
+            raise FMULoadError(
+                self.path, f"has no binary for this platform ({rel.as_posix()}; it has "
+                + (f"binaries for {have}" if have else "no binaries") + ")"
+                + ("; it ships sources: compile them with fmpy.build.build_platform_binary"
+                   if srcs else ""))
+        try:
+            dll = ctypes.CDLL(str(lib))
+        except OSError as exc:
+            raise FMULoadError(
+                self.path, f"has a binary {rel.as_posix()} that cannot be loaded ({exc})") \
+                from None
+        self.dlls[ident] = dll
+        return dll
 
     def functions(self, kind):
         """The bound FMI functions of interface ``kind`` (ME or CS)."""
-        if kind in self.funcs:
+        if kind in self.funcs and not self.closed:
             return self.funcs[kind]
         desc = self.md.modelExchange if kind == ME else self.md.coSimulation
-        dll = self.dlls[desc.modelIdentifier]
+        if desc is None:
+            raise FMULoadError(self.path, "has no " + (
+                "Model Exchange" if kind == ME else "Co-Simulation") + " interface")
+        dll = self._dll(desc.modelIdentifier)
         out = {}
         for fname, (res, args) in _SIGS.items():
-            if kind == CS and fname in _ME_ONLY or kind == ME and fname == 'fmi2DoStep':
+            if kind == CS and fname in _ME_ONLY or kind == ME and fname in _CS_ONLY:
                 continue
             try:
                 f = getattr(dll, fname)
             except AttributeError:
                 if fname in _OPTIONAL:
                     continue
-                raise ValueError(f"fmu: {self.path!r} does not export {fname}") from None
+                raise FMULoadError(
+                    self.path, f"does not export {fname} from its binary (required for "
+                    + ("Model Exchange" if kind == ME else "Co-Simulation") + ")") from None
             f.restype, f.argtypes = res, args
             out[fname] = f
         self.funcs[kind] = out
@@ -219,17 +478,36 @@ _libraries: dict = {}
 
 
 def load(path):
-    """The :class:`Library` of an FMU file or extracted directory (cached per file version)."""
-    p = os.path.abspath(os.fspath(path))
+    """The :class:`Library` of an FMU file or extracted folder, with one use
+    taken for the caller (give it back with ``lib.release()``).
+
+    Shared while in use, per file version (path, modification time, size).
+    Every failure is an :class:`FMULoadError` naming the file, and leaves no
+    extracted folder behind.
+    """
+    try:
+        given = os.fspath(path)
+    except TypeError:
+        raise FMULoadError(None, f"path must be a str or path-like (a .fmu file or an "
+                           f"extracted FMU folder), got {path!r}") from None
+    if isinstance(given, bytes):
+        given = os.fsdecode(given)
+    p = os.path.abspath(given)
     try:
         st = os.stat(p)
-    except OSError:
-        raise ValueError(f"fmu: no such file or directory {os.fspath(path)!r}") from None
+    except FileNotFoundError:
+        raise FMULoadError(p, "does not exist (no such file or directory)") from None
+    except OSError as exc:
+        raise FMULoadError(p, f"cannot be read ({exc.strerror or exc})") from None
     key = (p, st.st_mtime_ns, st.st_size)
     with _lock:
         lib = _libraries.get(key)
-        if lib is None:
-            lib = _libraries[key] = Library(p)
+        if lib is not None and lib.acquire():
+            return lib
+        lib = Library(p)
+        lib._key = key
+        lib.acquire()
+        _libraries[key] = lib
     return lib
 
 
@@ -237,39 +515,56 @@ def _vr_array(vrs):
     return (c_uint * max(len(vrs), 1))(*vrs)
 
 
-def _free_component(free_instance, comp, name, live):
+def _free_component(free_instance, comp, name, live, lib):
     live[0] = False
-    if comp:
-        free_instance(comp)
-    _logs.pop(name, None)
+    try:
+        if comp:
+            free_instance(comp)
+    finally:
+        _logs.pop(name, None)
+        lib.release()
 
 
 class Instance:
-    """One FMI 2.0 component (Model Exchange or Co-Simulation)."""
+    """One FMI 2.0 component (Model Exchange or Co-Simulation); holds one
+    use of its :class:`Library` until freed."""
 
     def __init__(self, lib, kind, name):
-        self.lib = lib
         self.kind = kind
         self.f = lib.functions(kind)
-        with _lock:
-            self.name = f"{name}#{next(_counter)}"
-        self.log = _logs[self.name] = collections.deque(maxlen=50)
-        comp = self.f['fmi2Instantiate'](
-            self.name.encode(), kind, lib.md.guid.encode(),
-            (lib.unzipdir / 'resources').as_uri().encode(),
-            ctypes.addressof(callbacks()), 0, 0)
-        if not comp:
-            _logs.pop(self.name, None)
-            raise FMUError('fmi2Instantiate', 3, messages=self.log, instance=self.name)
+        if not lib.acquire():
+            raise FMUError(f"nfblocks.fmu: the FMU {lib.path!r} was released", path=lib.path)
+        self.lib = lib
+        try:
+            with _lock:
+                self.name = f"{name}#{next(_counter)}"
+            self.log = _logs[self.name] = collections.deque(maxlen=50)
+            comp = self.f['fmi2Instantiate'](
+                self.name.encode(), kind, lib.md.guid.encode(),
+                (lib.unzipdir / 'resources').as_uri().encode(),
+                ctypes.addressof(callbacks()), 0, 0)
+            if not comp:
+                raise FMUCallError('fmi2Instantiate', 3, messages=self.log, instance=self.name,
+                                   path=lib.path,
+                                   detail='fmi2Instantiate returned NULL (the FMU refused '
+                                          'to create an instance)')
+        except BaseException:
+            _logs.pop(getattr(self, 'name', None), None)
+            lib.release()
+            raise
         self.c = comp
         self.live = [True]
         self._finalizer = weakref.finalize(self, _free_component, self.f['fmi2FreeInstance'],
-                                           comp, self.name, self.live)
+                                           comp, self.name, self.live, lib)
 
     # status handling
+    def error(self, fname, status, time=None, detail=None):
+        """The :class:`FMUCallError` of ``fname`` returning ``status``."""
+        return FMUCallError(fname, status, time, self.log, self.name, self.lib.path, detail)
+
     def check(self, fname, status, time=None):
-        if status > 1:
-            raise FMUError(fname, status, time, self.log, self.name)
+        if status not in _OK:
+            raise self.error(fname, status, time)
         return status
 
     def call(self, fname, *args, time=None):
@@ -303,7 +598,8 @@ class Instance:
                 buf = (c_char_p * 1)(str(value).encode())
                 self.call('fmi2SetString', vr, 1, buf)
             else:
-                raise TypeError(f"fmu: cannot set variable {v.name!r} of type {v.type}")
+                raise FMUValueError(f"nfblocks.fmu: cannot set variable {v.name!r} of type "
+                                    f"{v.type}", path=self.lib.path)
 
     def get_real(self, vrs):
         n = len(vrs)
@@ -318,6 +614,25 @@ class Instance:
             vals = np.ascontiguousarray(values, dtype=float)
             self.call('fmi2SetReal', _vr_array(vrs), n, vals.ctypes.data)
 
+    def terminated(self):
+        """Whether a Co-Simulation FMU says it wants to end the simulation
+        (``fmi2GetBooleanStatus(fmi2Terminated)``); False when it cannot say."""
+        f = self.f.get('fmi2GetBooleanStatus')
+        if f is None or not self.live[0]:
+            return False
+        flag = c_int(0)
+        return f(self.c, FMI2_TERMINATED, byref(flag)) in _OK and bool(flag.value)
+
+    def last_successful_time(self):
+        """``fmi2GetRealStatus(fmi2LastSuccessfulTime)``, or None."""
+        f = self.f.get('fmi2GetRealStatus')
+        if f is None or not self.live[0]:
+            return None
+        t = c_double(float('nan'))
+        if f(self.c, FMI2_LAST_SUCCESSFUL_TIME, byref(t)) in _OK and np.isfinite(t.value):
+            return float(t.value)
+        return None
+
     def setup_and_initialize(self, start_time, items):
         self.call('fmi2SetupExperiment', 0, 0.0, float(start_time), 0, 0.0)
         self.set_values(items)
@@ -331,5 +646,6 @@ class Instance:
             self.call('fmi2NewDiscreteStates', byref(info))
             if not info.newDiscreteStatesNeeded or info.terminateSimulation:
                 return info
-        raise FMUError('fmi2NewDiscreteStates', 3, messages=['event iteration did not converge'],
-                       instance=self.name)
+        raise self.error('fmi2NewDiscreteStates', 3, detail=(
+            'the event iteration did not converge: fmi2NewDiscreteStates still set '
+            'newDiscreteStatesNeeded after 1000 calls'))

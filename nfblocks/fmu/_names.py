@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+import math
+import numbers
+
+import numpy as np
+
+from ._fmi import FMUValueError
+
 BUNDLED_GUID = '{5f0c2a8e-7b1d-4e3a-9c6f-2d8b4a1e0c73}'
 
 #: Default mapping of the bundled arm FMU's variables to the loop's signal names.
@@ -34,10 +41,12 @@ def resolve_mapping(lib, mapping):
         raise TypeError(f"mapping must be a dict or a callable, got {type(mapping).__name__}")
     for k, val in mapping.items():
         if k not in lib.variables:
-            raise ValueError(
-                f"mapping: the FMU {lib.md.modelName!r} has no variable {k!r}; its inputs are "
+            raise FMUValueError(
+                f"mapping: the FMU {lib.md.modelName!r} ({lib.path!r}) has no variable {k!r}; "
+                f"its inputs are "
                 f"{[v.name for v in lib.md.modelVariables if v.causality == 'input']}, outputs "
-                f"{[v.name for v in lib.md.modelVariables if v.causality == 'output']}")
+                f"{[v.name for v in lib.md.modelVariables if v.causality == 'output']}",
+                path=lib.path)
         if val is not None and not isinstance(val, str):
             raise TypeError(f"mapping[{k!r}] must be a str or None, got {val!r}")
     names.update(mapping)
@@ -48,8 +57,60 @@ def loop_name(names, fmu_name):
     return names.get(fmu_name, fmu_name)
 
 
+def article(word):
+    """'a' or 'an' before ``word``."""
+    return 'an' if word[:1].lower() in 'aeiou' else 'a'
+
+
+def _checked_value(lib, what, key, var, value):
+    """``value`` converted for ``var``'s type, or FMUValueError naming the variable."""
+    label = repr(key) if key == var.name else f"{key!r} (FMU variable {var.name!r})"
+
+    def refuse(expected):
+        raise FMUValueError(
+            f"{what}: {label} of the FMU {lib.path!r} is {article(var.type)} {var.type} "
+            f"variable and must be {expected}, got {value!r}", path=lib.path)
+
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    is_bool = isinstance(value, (bool, np.bool_))
+    if var.type == 'Real':
+        if is_bool or not isinstance(value, numbers.Real):
+            refuse("a real number (not a bool or a string)")
+        v = float(value)
+        if not math.isfinite(v):
+            refuse("finite")
+        return v
+    if var.type in ('Integer', 'Enumeration'):
+        if is_bool or not isinstance(value, numbers.Real):
+            refuse("an integer (not a bool or a string)")
+        if isinstance(value, numbers.Integral):
+            v = int(value)
+        elif math.isfinite(float(value)) and float(value).is_integer():
+            v = int(float(value))
+        else:
+            refuse("a finite integer")
+        if not -2 ** 31 <= v < 2 ** 31:
+            refuse("within the 32-bit integer range")
+        return v
+    if var.type == 'Boolean':
+        if is_bool:
+            return bool(value)
+        if isinstance(value, numbers.Integral) and int(value) in (0, 1):
+            return bool(value)
+        refuse("a bool (or 0 / 1)")
+    if var.type == 'String':
+        if not isinstance(value, str):
+            refuse("a str")
+        return value
+    raise FMUValueError(f"{what}: {label} of the FMU {lib.path!r} has the type {var.type}, "
+                        "which cannot be set", path=lib.path)
+
+
 def settable(lib, values, names, what):
-    """Turn a dict keyed by FMU or loop names into (ModelVariable, value) pairs."""
+    """Turn a dict keyed by FMU or loop names into (ModelVariable, value) pairs
+    (values checked: finite numbers for Real variables, no bools or strings
+    for numbers, integers for Integer variables)."""
     if not values:
         return []
     if not isinstance(values, dict):
@@ -60,16 +121,17 @@ def settable(lib, values, names, what):
         fmu_name = key if key in lib.variables else reverse.get(key)
         if fmu_name is None:
             params = [v.name for v in lib.md.modelVariables if v.causality == 'parameter']
-            raise ValueError(
-                f"{what}: the FMU {lib.md.modelName!r} has no variable {key!r}; "
-                f"its parameters are {params}")
+            raise FMUValueError(
+                f"{what}: the FMU {lib.md.modelName!r} ({lib.path!r}) has no variable "
+                f"{key!r}; its parameters are {params}", path=lib.path)
         var = lib.variables[fmu_name]
         # FMI 2.0: before initialization, parameters, inputs and variables with
         # initial="exact"/"approx" may be set
         if var.causality in ('parameter', 'input') or var.initial in ('exact', 'approx'):
-            out.append((var, value))
+            out.append((var, _checked_value(lib, what, key, var, value)))
         else:
-            raise ValueError(
+            raise FMUValueError(
                 f"{what}: variable {key!r} (causality {var.causality!r}, initial "
-                f"{var.initial!r}) cannot be set before initialization")
+                f"{var.initial!r}) of the FMU {lib.path!r} cannot be set before "
+                "initialization", path=lib.path)
     return out

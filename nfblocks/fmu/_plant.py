@@ -2,22 +2,24 @@
 
 from __future__ import annotations
 
+import copy as _copy
 import ctypes
 
 import numpy as np
 
-from ._fmi import ME, FMUError, Instance, load
-from ._names import loop_name, resolve_mapping, settable
-from ..blocks._block import Block
+from ._fmi import ME, FMUError, FMULoadError, FMUValueError, Instance, load
+from ._names import article, loop_name, resolve_mapping, settable
+from ..blocks._block import Block, Jitted
 
 __all__ = ['fmu_plant']
 
 
 def _refuse(path, why):
-    raise ValueError(
-        f"fmu_plant: the FMU {path!r} {why}. fmu_plant() wraps only Model Exchange FMUs "
+    raise FMULoadError(
+        path, f"{why}. fmu_plant() wraps only Model Exchange FMUs "
         "without events (a pure right-hand side); simulate this FMU as a Co-Simulation "
-        "FMU with nfblocks.cosimulate() instead, where the FMU handles its own events")
+        "FMU with nfblocks.cosimulate() instead, where the FMU handles its own events",
+        who='fmu_plant')
 
 
 def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='plant',
@@ -44,13 +46,22 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     parameters, start_values : dict, optional
         Values set before initialization, keyed by FMU variable name (or the
         mapped name), e.g. ``parameters={'m2': 0.8}``.  Parameters are fixed
-        for the life of the block.
+        for the life of the block.  Each value is checked against its
+        variable's type before it reaches the FMU: a finite real number for
+        a Real variable (NaN, infinities, bools and strings are refused), an
+        integer for an Integer one, a bool for a Boolean one, a str for a
+        String one.
     name : str, optional
         System name (default ``'plant'``).
     inputs, outputs : list of str, optional
         FMU variable names (or mapped names) to expose as block inputs and
-        outputs, in this order.  Default: every variable of causality input
-        (output) in the FMU's order.
+        outputs, in this order.  Default: every continuous Real variable of
+        causality input, and every Real variable of causality output, in
+        the FMU's order.  Discrete inputs (FMI 2.0 lets them change only in
+        event mode, which a pure block never enters) and non-Real inputs
+        and outputs are not exposed: they keep their start values (set them
+        with ``start_values``), and naming one here is refused.  The block
+        lists them in :attr:`FMUBlock.unexposed` and in ``doc['notes']``.
     strict : bool, optional
         If True, refuse every FMU that does not declare
         ``completedIntegratorStepNotNeeded="true"``.  Default False: such an
@@ -73,14 +84,38 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         differences of the FMU's derivatives and outputs (the FMU's own
         directional derivatives, optional in FMI 2.0, are not used), so it is
         accurate to about 1e-8 relative, not to round-off like the analytic
-        Jacobians of the Python blocks.
+        Jacobians of the Python blocks.  The block copies and pickles by
+        loading the FMU file again (see :class:`FMUBlock`).
 
     Raises
     ------
-    ValueError
-        Not an FMI 2.0 Model Exchange FMU, or one that needs events (event
-        indicators, time events, completedIntegratorStep): the message says
-        which and points to :func:`nfblocks.cosimulate`.
+    FMULoadError
+        The file is missing or is not a usable FMI 2.0 FMU (not a zip
+        archive, no or broken ``modelDescription.xml``, an archive member
+        outside the extraction folder, no binary for this platform), it has
+        no Model Exchange interface, or it needs events (event indicators,
+        time events, completedIntegratorStep): the message names the file
+        and says which, pointing to :func:`nfblocks.cosimulate` for FMUs with
+        events.  Also a ValueError.
+    FMUValueError
+        A parameter, start value, input or output is refused (unknown
+        variable, wrong type, non-finite value, a discrete or non-Real
+        input named in ``inputs``); the message names it.  Also a
+        ValueError.
+    FMUCallError
+        An FMI call failed during instantiation or initialization (e.g. the
+        FMU rejects a parameter value); the message names the function and
+        has the FMU's log.  During a run, a failing call of the block
+        raises it too, naming the call that failed.
+    FMUError
+        The FMU asks to terminate at initialization, or its initial states
+        are not finite.
+
+    Warnings
+    --------
+    An FMU is native code: loading it runs its shared library inside this
+    Python process with your user's rights, with no sandbox.  Load only FMUs
+    from sources you trust.
 
     Notes
     -----
@@ -88,10 +123,16 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     kind        bundled FMU (default mapping)      any FMU
     ==========  =================================  =========================
     states      ``q[i]``, ``dq[i]``                its continuous states
-    inputs      ``tau[i]``, ``tau_d[i]``           its Real inputs
+    inputs      ``tau[i]``, ``tau_d[i]``           its continuous Real inputs
     outputs     ``q[i]``, ``dq[i]``                its Real outputs
     parameters  ``m1, m2, a1, a2, g`` (eq. 11)     its parameters
     ==========  =================================  =========================
+
+    The FMU is extracted into a private temporary folder, refusing archive
+    members that would land outside it; the folder is removed when the last
+    block or instance using the file is freed or garbage-collected.  A
+    non-finite derivative or output returned by the FMU stops a run with
+    :class:`nfblocks.SimulationDiverged` naming the block and the time.
 
     Examples
     --------
@@ -101,8 +142,29 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     ['tau[0]', 'tau[1]', 'tau_d[0]', 'tau_d[1]']
     """
     lib = load(path)
+    try:
+        return _make_block(lib, mapping, parameters, start_values, name, inputs, outputs,
+                           strict, start_time)
+    finally:
+        lib.release()        # the block's instance holds its own use of the file
+
+
+def _number(what, value):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        raise FMUValueError(f"fmu_plant: {what} must be a real number, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v):
+        raise FMUValueError(f"fmu_plant: {what} must be finite, got {value!r}")
+    return v
+
+
+def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, strict,
+                start_time):
     md = lib.md
     spath = lib.path
+    if name is not None and (not isinstance(name, str) or not name):
+        raise FMUValueError(f"fmu_plant: name must be a non-empty str, got {name!r}")
+    start_time = _number('start_time', start_time)
     if md.modelExchange is None:
         _refuse(spath, "has no Model Exchange interface")
     if md.numberOfEventIndicators:
@@ -114,33 +176,59 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     names = resolve_mapping(lib, mapping)
     states_v = [d.variable.derivative for d in md.derivatives]
     if any(s is None for s in states_v):
-        raise ValueError(f"fmu_plant: the FMU {spath!r} lists a derivative without a state")
+        raise FMULoadError(spath, "lists a derivative without a state", who='fmu_plant')
     nx = len(states_v)
+    unexposed = {}
+
+    def why_not(v, causality):
+        """Why variable ``v`` cannot be a block signal (None: it can)."""
+        if v.type != 'Real':
+            return (f"{article(v.type)} {v.type} {causality}: only Real variables can be "
+                    "block signals")
+        if causality == 'input' and v.variability != 'continuous':
+            return (f"{article(v.variability)} {v.variability} input: FMI 2.0 lets it "
+                    "change only in event mode, which the block never enters")
+        return None
 
     def pick(given, causality, what):
         if given is None:
-            vs = [v for v in md.modelVariables if v.causality == causality
-                  and loop_name(names, v.name) is not None]
-        else:
-            rev = {loop_name(names, k): k for k in lib.variables}
             vs = []
-            for g in given:
-                key = g if g in lib.variables else rev.get(g)
-                if key is None or lib.variables[key].causality != causality:
-                    raise ValueError(
-                        f"fmu_plant: {what} must name {causality} variables of the FMU, got {g!r}")
-                vs.append(lib.variables[key])
-        bad = [v.name for v in vs if v.type != 'Real']
-        if bad:
-            raise ValueError(
-                f"fmu_plant: {what} {bad} are not Real; only Real inputs and outputs can "
-                "be block signals (map them to None to leave them at their start values)")
+            for v in md.modelVariables:
+                if v.causality != causality or loop_name(names, v.name) is None:
+                    continue
+                reason = why_not(v, causality)
+                if reason is None:
+                    vs.append(v)
+                else:
+                    unexposed[v.name] = reason + (
+                        "; it keeps its start value" if causality == 'input' else "")
+            return vs
+        if isinstance(given, str):
+            raise FMUValueError(f"fmu_plant: {what} must be a list of variable names, got "
+                                f"the str {given!r}")
+        rev = {loop_name(names, k): k for k in lib.variables}
+        vs = []
+        for g in given:
+            key = g if g in lib.variables else rev.get(g)
+            if key is None or lib.variables[key].causality != causality:
+                raise FMUValueError(
+                    f"fmu_plant: {what} must name {causality} variables of the FMU "
+                    f"{spath!r}, got {g!r}", path=spath)
+            reason = why_not(lib.variables[key], causality)
+            if reason is not None:
+                raise FMUValueError(
+                    f"fmu_plant: {what}: {g!r} cannot be a block {causality} of the FMU "
+                    f"{spath!r}: it is {reason}"
+                    + ("; give its value in start_values instead" if causality == 'input'
+                       else ""), path=spath)
+            vs.append(lib.variables[key])
         return vs
 
     in_v = pick(inputs, 'input', 'inputs')
     out_v = pick(outputs, 'output', 'outputs')
-    items = settable(lib, parameters, names, 'parameters') + \
-        settable(lib, start_values, names, 'start_values')
+    par_items = settable(lib, parameters, names, 'parameters')
+    sv_items = settable(lib, start_values, names, 'start_values')
+    items = par_items + sv_items
 
     inst = Instance(lib, ME, name)
 
@@ -148,19 +236,30 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         inst.setup_and_initialize(start_time, items)
         info = inst.event_iteration()
         if info.terminateSimulation:
-            raise FMUError('fmi2NewDiscreteStates', 3, start_time,
-                           ['the FMU asked to terminate at initialization'], inst.name)
+            raise FMUError(
+                f"fmu_plant: the FMU {spath!r} asks to terminate at initialization "
+                f"(fmi2NewDiscreteStates set terminateSimulation at t = {start_time:g}); "
+                "check its parameters and start values", path=spath)
         if info.nextEventTimeDefined:
             _refuse(spath, f"schedules a time event (at t = {info.nextEventTime:g})")
         inst.call('fmi2EnterContinuousTimeMode')
         if cis_needed:
             enter, term = np.zeros(1, dtype=np.intc), np.zeros(1, dtype=np.intc)
             inst.call('fmi2CompletedIntegratorStep', 1, enter.ctypes.data, term.ctypes.data)
-            if enter[0] or term[0]:
+            if term[0]:
+                raise FMUError(
+                    f"fmu_plant: the FMU {spath!r} asks to terminate right after "
+                    "initialization (fmi2CompletedIntegratorStep set terminateSimulation)",
+                    path=spath)
+            if enter[0]:
                 _refuse(spath, "asks for an event from fmi2CompletedIntegratorStep")
         x = np.empty(nx)
         if nx:
             inst.call('fmi2GetContinuousStates', x.ctypes.data, nx)
+            if not np.all(np.isfinite(x)):
+                bad = [v.name for v, xi in zip(states_v, x) if not np.isfinite(xi)]
+                raise FMUError(f"fmu_plant: the FMU {spath!r} has non-finite initial "
+                               f"states {bad}", path=spath)
         return x
 
     try:
@@ -186,38 +285,57 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     yvr = (ctypes.c_uint * ny)(*[v.valueReference for v in out_v]) if ny else None
     uvr_p = ctypes.addressof(uvr) if nu else None
     yvr_p = ctypes.addressof(yvr) if ny else None
+    state_labels = [loop_name(names, v.name) for v in states_v]
+    output_labels = [loop_name(names, v.name) for v in out_v]
 
     live = inst.live   # [True] until the instance is freed
 
-    def fail(t, x, u, what):
-        """Find the failing call (the block is pure, so the calls can be repeated)."""
+    def failed(fname, status, t):
+        raise inst.error(fname, status, float(t))
+
+    def freed():
+        raise RuntimeError(f"fmu_plant: the FMU instance of block {name!r} was freed")
+
+    def non_finite(t, x, u, what, values, labels):
+        from ..engine.simulation import SimulationDiverged
+        bad = [lab for lab, v in zip(labels, values) if not np.isfinite(v)]
+        raise SimulationDiverged(
+            f"fmu_plant: the FMU {spath!r} of block {name!r} returned non-finite {what} "
+            f"{bad} at t = {float(t):.9g} (x = {np.asarray(x).tolist()}, u = "
+            f"{np.asarray(u).tolist()}); the run cannot go on", float(t), None, bad)
+
+    xv, uv, dxv, yv = xbuf[:nx], ubuf[:nu], dxbuf[:nx], ybuf[:ny]
+    zx, zy = np.zeros(nx), np.zeros(ny)   # v.dot(0) is 0 unless v has a NaN or an inf
+
+    def set_inputs(t, x, u):
+        # each status checked on its own, so the function named is the one
+        # that failed (an FMU in its error state fails every later call)
         if not live[0]:
-            raise RuntimeError(f"fmu_plant: the FMU instance of block {name!r} was freed")
-        xbuf[:nx] = x
+            freed()
+        st = set_time(comp, t)
+        if st > 1 or st < 0:
+            failed('fmi2SetTime', st, t)
+        if nx:
+            xv[:] = x
+            st = set_states(comp, xp, nx)
+            if st > 1 or st < 0:
+                failed('fmi2SetContinuousStates', st, t)
         if nu:
-            ubuf[:nu] = u
-        calls = [('fmi2SetTime', lambda: set_time(comp, t)),
-                 ('fmi2SetContinuousStates', lambda: set_states(comp, xp, nx) if nx else 0),
-                 ('fmi2SetReal', lambda: set_real(comp, uvr_p, nu, up) if nu else 0)]
-        calls.append(('fmi2GetDerivatives', lambda: get_der(comp, dxp, nx)) if what == 'der'
-                     else ('fmi2GetReal', lambda: get_real(comp, yvr_p, ny, yp) if ny else 0))
-        for fname, call in calls:
-            st = call()
-            if st > 1:
-                raise FMUError(fname, st, float(t), inst.log, inst.name)
-        raise FMUError(what, 3, float(t), inst.log, inst.name)  # pragma: no cover
+            uv[:] = u
+            st = set_real(comp, uvr_p, nu, up)
+            if st > 1 or st < 0:
+                failed('fmi2SetReal', st, t)
 
     keep = (uvr, yvr)   # the value-reference arrays must outlive the block
 
     def derivatives(t, x, u, dx):
-        xbuf[:nx] = x
-        if nu:
-            ubuf[:nu] = u
-        if not live[0] or (set_time(comp, t) | set_states(comp, xp, nx)
-                           | (set_real(comp, uvr_p, nu, up) if nu else 0)
-                           | get_der(comp, dxp, nx)) > 1:
-            fail(t, x, u, 'der')
-        dx[:] = dxbuf[:nx]
+        set_inputs(t, x, u)
+        st = get_der(comp, dxp, nx)
+        if st > 1 or st < 0:
+            failed('fmi2GetDerivatives', st, t)
+        if dxv.dot(zx) != 0.0:
+            non_finite(t, x, u, 'derivatives of the states', dxv, state_labels)
+        dx[:] = dxv
 
     # outputs that are states are read from x directly (exact and pure)
     state_vr = {v.valueReference: i for i, v in enumerate(states_v)}
@@ -230,14 +348,14 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         feedthrough = False
     else:
         def outputs(t, x, u, y):
-            xbuf[:nx] = x
-            if nu:
-                ubuf[:nu] = u
-            if not live[0] or (set_time(comp, t) | (set_states(comp, xp, nx) if nx else 0)
-                               | (set_real(comp, uvr_p, nu, up) if nu else 0)
-                               | (get_real(comp, yvr_p, ny, yp) if ny else 0)) > 1:
-                fail(t, x, u, 'out')
-            y[:] = ybuf[:ny]
+            set_inputs(t, x, u)
+            if ny:
+                st = get_real(comp, yvr_p, ny, yp)
+                if st > 1 or st < 0:
+                    failed('fmi2GetReal', st, t)
+                if yv.dot(zy) != 0.0:
+                    non_finite(t, x, u, 'outputs', yv, output_labels)
+                y[:] = yv
         # feedthrough from ModelStructure/Outputs dependencies (absent: all inputs)
         deps = {u.variable.name: u.dependencies for u in md.outputs}
         ft = np.ones((ny, nu), dtype=bool)
@@ -248,21 +366,64 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
                 ft[i] = [w.name in names_d for w in in_v]
         feedthrough = ft if ft.any() else False
 
+    notes = ''
+    if unexposed:
+        notes = 'not exposed as block signals: ' + '; '.join(
+            f'{k} ({v})' for k, v in unexposed.items())
     calls = _FMUCalls(derivatives, outputs, nx, nu, ny, keep)
-    sys = FMUBlock(
-        _fmu_update if nx else None, _fmu_output,
-        inputs=[loop_name(names, v.name) for v in in_v],
-        outputs=[loop_name(names, v.name) for v in out_v],
-        states=[loop_name(names, v.name) for v in states_v] if nx else None,
-        constants={'fmu': calls}, x0=x0, feedthrough=feedthrough,
-        jacobian=_fmu_jacobian, name=name,
-        doc={'summary': f'Model Exchange FMU {md.modelName!r}',
-             'equations': 'the FMU\'s fmi2GetDerivatives / fmi2GetReal'})
+    try:
+        sys = FMUBlock(
+            _fmu_update if nx else None, _fmu_output,
+            inputs=[loop_name(names, v.name) for v in in_v],
+            outputs=output_labels,
+            states=state_labels if nx else None,
+            constants={'fmu': calls}, x0=x0, feedthrough=feedthrough,
+            jacobian=_fmu_jacobian, name=name,
+            doc={'summary': f'Model Exchange FMU {md.modelName!r}',
+                 'equations': 'the FMU\'s fmi2GetDerivatives / fmi2GetReal',
+                 **({'notes': notes} if notes else {})})
+    except BaseException:
+        inst.free()
+        raise
     sys._fmu_instance = inst
     sys._fmu_md = md
     sys._fmu_mapping = dict(names)
     sys._fmu_init = initialize
+    sys._fmu_unexposed = dict(unexposed)
+    # what it takes to make the block again from the file (copy, pickle)
+    sys._fmu_spec = {
+        'path': spath, 'guid': md.guid, 'mapping': dict(names),
+        'parameters': {v.name: val for v, val in par_items},
+        'start_values': {v.name: val for v, val in sv_items},
+        'name': name, 'inputs': [v.name for v in in_v], 'outputs': [v.name for v in out_v],
+        'strict': bool(strict), 'start_time': start_time}
     return sys
+
+
+def _rebuild_fmu_block(spec, extras=None):
+    """An :class:`FMUBlock` made again from its FMU file (copy and unpickle)."""
+    spec = dict(spec)
+    path, guid = spec.pop('path'), spec.pop('guid', None)
+    lib = load(path)
+    try:
+        if guid is not None and lib.md.guid != guid:
+            raise FMULoadError(
+                path, f"has changed since the block was made (its guid is now "
+                f"{lib.md.guid!r}, was {guid!r}); make the block again with fmu_plant()",
+                who='fmu_plant')
+        block = _make_block(lib, spec['mapping'], spec['parameters'], spec['start_values'],
+                            spec['name'], spec['inputs'], spec['outputs'], spec['strict'],
+                            spec['start_time'])
+    finally:
+        lib.release()
+    for key, value in (extras or {}).items():
+        if key == 'x0':
+            value = np.array(value, dtype=float).reshape(-1)
+            if value.shape != block.x0.shape:
+                continue
+            value.setflags(write=False)
+        setattr(block, key, value)
+    return block
 
 
 class _FMUCalls:
@@ -317,7 +478,15 @@ class FMUBlock(Block):
     """A Model Exchange FMU as an :class:`nfblocks.Block` (made by
     :func:`fmu_plant`).  Its kernels call the FMU through ctypes, so it runs
     on the scheduled and python-control backends (numba cannot compile
-    it)."""
+    it).
+
+    Copies and pickles are made by loading the FMU file again with the same
+    arguments (``copy.copy``, ``copy.deepcopy``, ``pickle``, and so
+    :func:`control.interconnect`, which copies a system listed twice): each
+    copy has its own FMU instance, keeps the block's name, signal names and
+    ``x0``, and needs the FMU file to be still there, unchanged (same guid),
+    when it is made or unpickled.
+    """
 
     @property
     def fmu(self):
@@ -335,6 +504,27 @@ class FMUBlock(Block):
         """FMU variable name -> loop signal name."""
         return dict(self._fmu_mapping)
 
+    @property
+    def path(self):
+        """The FMU file (absolute path)."""
+        return self._fmu_spec['path']
+
+    @property
+    def unexposed(self):
+        """FMU inputs and outputs that are not block signals -> why (discrete
+        or non-Real variables keep their start values)."""
+        return dict(self._fmu_unexposed)
+
+    def _jitted(self):
+        # the kernels call the FMU through ctypes closures, which numba
+        # cannot compile: the Python kernels, without a compile attempt
+        # (whose error would keep the block's frames, and so the FMU, alive)
+        if self._jit is None:
+            self._jit = Jitted(self._kernel_update, self._kernel_output, False,
+                               'an FMU block calls its FMU through ctypes, which numba '
+                               'cannot compile')
+        return self._jit
+
     def reset(self):
         """Reset the FMU (fmi2Reset) and initialize it again with the same
         values; returns (and declares) the FMU's initial state."""
@@ -344,3 +534,23 @@ class FMUBlock(Block):
         x0.setflags(write=False)
         self.x0 = x0
         return x0
+
+    # ------------------------------------------------------ copy and pickle
+    def _fmu_extras(self):
+        """What a copy keeps of this block beyond the constructor arguments."""
+        return {'name': self.name, 'x0': np.array(self.x0),
+                'input_index': dict(self.input_index),
+                'output_index': dict(self.output_index),
+                'state_index': dict(self.state_index)}
+
+    def __reduce__(self):
+        return (_rebuild_fmu_block, (dict(self._fmu_spec), self._fmu_extras()))
+
+    def __copy__(self):
+        return _rebuild_fmu_block(self._fmu_spec, self._fmu_extras())
+
+    def __deepcopy__(self, memo):
+        new = _rebuild_fmu_block(_copy.deepcopy(self._fmu_spec, memo),
+                                 _copy.deepcopy(self._fmu_extras(), memo))
+        memo[id(self)] = new
+        return new
