@@ -34,9 +34,9 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
-import signal
 import stat
-import threading
+
+from ._sigint import sigint_held
 
 __all__ = ['atomic_write', 'savefig', 'check_output_folder',
            'OutputFolderError']
@@ -49,21 +49,14 @@ _FLAGS = (os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, 'O_BINARY', 0)
 def _interrupts_deferred():
     """Hold back Ctrl-C (SIGINT) for the duration of a few system calls
     (creating, renaming or removing a temporary file), and raise the
-    ``KeyboardInterrupt`` after them.  Only in the main thread and only
-    while Python's default SIGINT handler is installed; otherwise nothing
-    is changed."""
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        yield
-        return
-    caught = []
-    old = signal.signal(signal.SIGINT, lambda signum, frame:
-                        caught.append(signum))
+    ``KeyboardInterrupt`` after them (see :func:`~nfblocks._sigint.
+    sigint_held`)."""
+    hits = []
     try:
-        yield
+        with sigint_held() as hits:
+            yield
     finally:
-        signal.signal(signal.SIGINT, old)
-        if caught:
+        if hits:
             raise KeyboardInterrupt
 
 

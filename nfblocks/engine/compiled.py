@@ -107,16 +107,14 @@ import importlib.util
 import inspect
 import math
 import os
-import signal
 import sys
 import threading
-import time as _time
-from contextlib import contextmanager
 
 import numpy as np
 from control.statesp import StateSpace
 
 from . import graph as _graph
+from .._sigint import sigint_held
 from ..blocks._block import Block
 
 try:                                       # numba is a default dependency
@@ -143,8 +141,6 @@ _NFEV, _TCAP, _NT, _ERR, _ERRT = 0, 1, 2, 3, 4
 SLICE_STEPS = 10000
 _MAX_STEPS = -52                   # CyRK: MAX_STEPS_USER_EXCEEDED
 _RAISED = -1000                    # ours: a block raised in the rhs
-#: A solver failure at a state this large counts as divergence.
-_HUGE = 1e100
 
 
 class NotCompilable(Exception):
@@ -993,23 +989,6 @@ def _schedule_names(graph, rhs_steps, updates):
 # The backend
 # ---------------------------------------------------------------------------
 
-@contextmanager
-def _sigint_deferred():
-    """Within the block, Ctrl-C appends to the yielded list instead of
-    raising (in the main thread, when Python's default handler is
-    installed; elsewhere the list stays empty and nothing changes)."""
-    hits = []
-    swap = threading.current_thread() is threading.main_thread() and \
-        signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    if swap:
-        signal.signal(signal.SIGINT, lambda signum, frame: hits.append(1))
-    try:
-        yield hits
-    finally:
-        if swap:
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-
-
 class CompiledBackend:
     """The compiled backend of :func:`nfblocks.simulate`.
 
@@ -1084,7 +1063,8 @@ class CompiledBackend:
         t_reached : float
             The last time the solver reached.
         """
-        from .simulation import _Stopped
+        from .simulation import (_Stopped, _check_budget, _check_failure,
+                                 _check_state)
         cy, find_method, max_size = _cyrk()
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got "
@@ -1115,53 +1095,33 @@ class CompiledBackend:
         mcode = int(find_method(method))
         Y = np.empty((nx, te.size))
         done, nfev, t, x = 0, 0, a, x0
-        with _sigint_deferred() as interrupted:
+        with sigint_held() as interrupted:
             while True:
                 Ys, nf, status, message, t, x = self._slice(
                     cy, t, b, x, te[done:], mcode, rt, at, ms)
                 nfev += nf
                 k = Ys.shape[1]
-                bad = ~np.isfinite(Ys) | (np.abs(Ys) > max_state)
-                if bad.any():
-                    col = int(np.flatnonzero(bad.any(axis=0))[0])
+                ok_cols = (np.isfinite(Ys) & (np.abs(Ys) <= max_state)).all(
+                    axis=0)
+                if not ok_cols.all():
+                    col = int(np.flatnonzero(~ok_cols)[0])
                     Y[:, done:done + col] = Ys[:, :col]
-                    raise _Stopped(
-                        'diverged', float(te[done + col]), 'the state '
-                        'became non-finite' if not np.isfinite(
-                            Ys[:, col]).all() else f'|x| exceeded '
-                        f'max_state = {max_state:g}', Y[:, :done + col],
-                        nfev, np.flatnonzero(bad[:, col]))
+                    _check_state(float(te[done + col]), Ys[:, col],
+                                 max_state, Y[:, :done + col], nfev)
                 Y[:, done:done + k] = Ys
                 done += k
                 if prog is not None:
                     prog(t)
                 if status != _MAX_STEPS:
                     ok = status >= 0 and t >= b
-                    if not ok and status != _RAISED and \
-                            not np.all(np.abs(x) < _HUGE):
-                        raise _Stopped(
-                            'diverged', t, f'the state grew past {_HUGE:g} '
-                            f'and the solver failed ({message})',
-                            Y[:, :done], nfev,
-                            np.flatnonzero(~(np.abs(x) < _HUGE)))
+                    if not ok and status != _RAISED:
+                        _check_failure(t, x, message, Y[:, :done], nfev)
                     return Y[:, :done], nfev, ok, message, t
-                bad = ~np.isfinite(x) | (np.abs(x) > max_state)
-                if bad.any():
-                    raise _Stopped('diverged', t, 'the state became '
-                                   'non-finite' if not np.isfinite(x).all()
-                                   else f'|x| exceeded max_state = '
-                                   f'{max_state:g}', Y[:, :done], nfev,
-                                   np.flatnonzero(bad))
+                _check_state(t, x, max_state, Y[:, :done], nfev)
                 if interrupted:
                     raise _Stopped('interrupted', t, 'interrupted',
                                    Y[:, :done], nfev)
-                if nfev > max_nfev:
-                    raise _Stopped('timeout', t, f'more than max_nfev = '
-                                   f'{max_nfev:g} right-hand-side '
-                                   f'evaluations', Y[:, :done], nfev)
-                if _time.perf_counter() > deadline:
-                    raise _Stopped('timeout', t, 'the run exceeded '
-                                   'max_wall_time', Y[:, :done], nfev)
+                _check_budget(t, nfev, max_nfev, deadline, Y[:, :done])
 
     def _slice(self, cy, a, b, x0, te, mcode, rt, at, ms):
         """One CyRK call of at most :data:`SLICE_STEPS` steps: the states at

@@ -100,6 +100,37 @@ class _Stopped(Exception):
         self.signals = signals
 
 
+def _check_state(t, y, max_state, Y, nfev):
+    """Stop as diverged when the state ``y`` at ``t`` is non-finite or
+    larger than ``max_state`` (``Y``: the columns of the segment so far)."""
+    bad = ~np.isfinite(y) | (np.abs(y) > max_state)
+    if bad.any():
+        raise _Stopped('diverged', t, 'the state became non-finite'
+                       if not np.isfinite(y).all() else
+                       f'|x| exceeded max_state = {max_state:g}', Y, nfev,
+                       np.flatnonzero(bad))
+
+
+def _check_failure(t, y, message, Y, nfev):
+    """A solver failure at a state past :data:`_HUGE` is divergence: the
+    step control failed because the stages overflowed."""
+    if not np.all(np.abs(y) < _HUGE):
+        raise _Stopped('diverged', t, f'the state grew past {_HUGE:g} and '
+                       f'the solver failed ({message})', Y, nfev,
+                       np.flatnonzero(~(np.abs(y) < _HUGE)))
+
+
+def _check_budget(t, nfev, max_nfev, deadline, Y):
+    """Stop as timed out past ``max_nfev`` evaluations or the wall-clock
+    ``deadline`` (:func:`time.perf_counter`)."""
+    if nfev > max_nfev:
+        raise _Stopped('timeout', t, f'more than max_nfev = {max_nfev:g} '
+                       f'right-hand-side evaluations', Y, nfev)
+    if _time.perf_counter() > deadline:
+        raise _Stopped('timeout', t, 'the run exceeded max_wall_time', Y,
+                       nfev)
+
+
 class _NonFinite(Exception):
     """A right-hand-side evaluation returned non-finite derivatives."""
 
@@ -494,23 +525,11 @@ class _SolveIvpBackend:
                                    Y[:, :done], nfev[0],
                                    exc.signals) from None
                 if solver.status == 'failed':
-                    if not np.all(np.abs(solver.y) < _HUGE):
-                        # the step control failed because the stages
-                        # overflowed: the run diverged
-                        raise _Stopped('diverged', solver.t, f'the state '
-                                       f'grew past {_HUGE:g} and the '
-                                       f'solver failed ({message})',
-                                       Y[:, :done], nfev[0], np.flatnonzero(
-                                           ~(np.abs(solver.y) < _HUGE)))
+                    _check_failure(solver.t, solver.y, message, Y[:, :done],
+                                   nfev[0])
                     return Y[:, :done], nfev[0], False, message, solver.t
                 y = solver.y
-                bad = ~np.isfinite(y) | (np.abs(y) > max_state)
-                if bad.any():
-                    raise _Stopped('diverged', solver.t, 'the state became '
-                                   'non-finite' if not np.isfinite(y).all()
-                                   else f'|x| exceeded max_state = '
-                                   f'{max_state:g}', Y[:, :done], nfev[0],
-                                   np.flatnonzero(bad))
+                _check_state(solver.t, y, max_state, Y[:, :done], nfev[0])
                 sol = None
                 if events is not None:
                     sol = solver.dense_output()
@@ -530,13 +549,8 @@ class _SolveIvpBackend:
                     done = new
                 if solver.status == 'finished':
                     return Y, nfev[0], True, message, solver.t
-                if nfev[0] > max_nfev:
-                    raise _Stopped('timeout', solver.t, f'more than '
-                                   f'max_nfev = {max_nfev:g} right-hand-side '
-                                   f'evaluations', Y[:, :done], nfev[0])
-                if _time.perf_counter() > deadline:
-                    raise _Stopped('timeout', solver.t, 'the run exceeded '
-                                   'max_wall_time', Y[:, :done], nfev[0])
+                _check_budget(solver.t, nfev[0], max_nfev, deadline,
+                              Y[:, :done])
         except KeyboardInterrupt:
             raise _Stopped('interrupted', solver.t, 'interrupted',
                            Y[:, :done], nfev[0]) from None
