@@ -120,15 +120,6 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 { (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK; }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
 { (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK; }
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)c; (void)s; (void)n; return fmi2Error; }
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)c; (void)s; (void)b; (void)n; return fmi2Error; }
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)c; (void)s; (void)b; (void)n; return fmi2Error; }
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference a[], size_t na,
-    const fmi2ValueReference b[], size_t nb, const fmi2Real d[], fmi2Real e[])
-{ (void)c; (void)a; (void)na; (void)b; (void)nb; (void)d; (void)e; return fmi2Error; }
 fmi2Status fmi2EnterEventMode(fmi2Component c) { ALIVE((M *)c); return fmi2OK; }
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) {
     M *m = (M *)c; ALIVE(m); memset(e, 0, sizeof(*e));
@@ -202,20 +193,9 @@ KNOBS_MD = f'''<?xml version="1.0" encoding="UTF-8"?>
 
 
 @pytest.fixture(scope='module')
-def knobs_fmu(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp('knobs')
-    (tmp / 'knobs.c').write_text(KNOBS_C)
-    lib = tmp / f'knobs{fmpy.sharedLibraryExtension}'
-    headers = os.path.join(os.path.dirname(fmpy.__file__), 'c-code')
-    subprocess.run([CC, '-shared', '-fPIC', '-O2', '-I', headers, str(tmp / 'knobs.c'),
-                    '-o', str(lib), '-lm'], check=True)
-    path = tmp / 'knobs.fmu'
-    with zipfile.ZipFile(path, 'w') as zf:
-        zf.writestr('modelDescription.xml', KNOBS_MD)
-        zf.write(lib, f'binaries/{fmpy.platform}/{lib.name}')
-    from fmpy.validation import validate_fmu
-    assert validate_fmu(str(path)) == []
-    return path
+def knobs_fmu(tmp_path_factory, build_c_fmu):
+    return build_c_fmu(tmp_path_factory.mktemp('knobs'), 'knobs', KNOBS_C,
+                       KNOBS_MD)
 
 
 @pytest.fixture

@@ -7,8 +7,6 @@ name mapping."""
 
 import os
 import shutil
-import subprocess
-import zipfile
 
 import numpy as np
 import pytest
@@ -20,7 +18,6 @@ if CC is None:
 
 import control as ct                                      # noqa: E402
 from scipy.integrate import solve_ivp                     # noqa: E402
-from fmpy.validation import validate_fmu                  # noqa: E402
 
 from nfblocks import fmu as nfmu                          # noqa: E402
 import nfblocks as nfb                                    # noqa: E402
@@ -74,15 +71,6 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     { (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK; }
 NOPE(fmi2GetInteger, fmi2Integer) NOPE(fmi2GetBoolean, fmi2Boolean) NOPE(fmi2GetString, fmi2String)
 NOPE(fmi2SetInteger, const fmi2Integer) NOPE(fmi2SetBoolean, const fmi2Boolean) NOPE(fmi2SetString, const fmi2String)
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)c; (void)s; (void)n; return fmi2Error; }
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)c; (void)s; (void)b; (void)n; return fmi2Error; }
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)c; (void)s; (void)b; (void)n; return fmi2Error; }
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference a[], size_t na,
-    const fmi2ValueReference b[], size_t nb, const fmi2Real d[], fmi2Real e[])
-{ (void)c; (void)a; (void)na; (void)b; (void)nb; (void)d; (void)e; return fmi2Error; }
 fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
 /* test hook: a negative damping c schedules a time event at t = 1 */
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) {
@@ -146,19 +134,9 @@ MODEL_DESCRIPTION = f'''<?xml version="1.0" encoding="UTF-8"?>
 
 
 @pytest.fixture(scope='module')
-def msd_fmu(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp('msd')
-    (tmp / 'msd.c').write_text(C_SOURCE)
-    lib = tmp / f'msd{fmpy.sharedLibraryExtension}'
-    headers = os.path.join(os.path.dirname(fmpy.__file__), 'c-code')
-    subprocess.run([CC, '-shared', '-fPIC', '-O2', '-I', headers, str(tmp / 'msd.c'),
-                    '-o', str(lib), '-lm'], check=True)
-    path = tmp / 'msd.fmu'
-    with zipfile.ZipFile(path, 'w') as zf:
-        zf.writestr('modelDescription.xml', MODEL_DESCRIPTION)
-        zf.write(lib, f'binaries/{fmpy.platform}/{lib.name}')
-    assert validate_fmu(str(path)) == []
-    return path
+def msd_fmu(tmp_path_factory, build_c_fmu):
+    return build_c_fmu(tmp_path_factory.mktemp('msd'), 'msd', C_SOURCE,
+                       MODEL_DESCRIPTION)
 
 
 MAPPING = {'F': 'u', 'pos': 'y', 'x': 'x', 'v': 'v'}
