@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import os
 import sys
 
@@ -108,16 +107,16 @@ def _ctrl_c_kept():
 
 
 def _horizon(text):
+    from .paper.report import check_horizon
     try:
-        T = float(text)
+        float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"not a number: {text!r}") from None
-    if not (math.isfinite(T) and T > 10):
-        raise argparse.ArgumentTypeError(
-            f"must be > 10 s (scenario 4's disturbance starts at 10 s), "
-            f"got {text}")
-    return T
+    try:
+        return check_horizon(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(argv=None):

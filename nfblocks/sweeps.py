@@ -260,8 +260,9 @@ class Samples(Sequence):
 
     def __init__(self, n, distributions, seed=0):
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) \
-                or n < 0:
-            raise ValueError(f"samples needs a count n >= 0, got {n!r}")
+                or n < 1:
+            raise ValueError(f"n must be a positive integer (the number of "
+                             f"settings), got {n!r}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
                 or seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
@@ -319,9 +320,6 @@ def samples(n, seed=0, **distributions):
     >>> s[2] == samples(5, masses=uniform(0.8, 1.2, size=2), seed=1)[2]
     True
     """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer (the number of "
-                         f"settings), got {n!r}")
     return Samples(n, distributions, seed)
 
 

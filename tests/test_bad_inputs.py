@@ -238,6 +238,9 @@ CASES = [
      lambda: nfb.samples(0, Kv=nfb.uniform(1, 2))),
     ('uniform bad', ValueError, 'uniform needs finite low <= high, got 2, 1',
      lambda: nfb.uniform(2, 1)),
+    ('paper horizon', ValueError, "T must be > 10 s (scenario 4's "
+     "disturbance starts at 10 s)",
+     lambda: nfb.paper.report.run_all(progress=False, T=5.0)),
     # FMU entry points (their broken-file cases: tests/test_fmu_broken.py)
     ('fmu missing file', ValueError, "the FMU '/nonexistent/arm.fmu' does "
      "not exist", lambda: nfb.fmu_plant('/nonexistent/arm.fmu')),

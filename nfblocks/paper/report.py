@@ -40,6 +40,23 @@ ALTERNATIVES = {
 }
 
 
+def check_horizon(T):
+    """``T`` (None: the paper's horizon) as a float, refused unless it is
+    past the start of every scenario's event (scenario 4's disturbance
+    starts at 10 s), so that every claim has its event to judge."""
+    if T is None:
+        return None
+    start = max(w[0] for w in sc._WINDOWS.values() if w is not None)
+    try:
+        T = float(T)
+    except (TypeError, ValueError):
+        raise TypeError(f"T must be a number of seconds, got {T!r}") from None
+    if not (math.isfinite(T) and T > start):
+        raise ValueError(f"T must be > {start:g} s (scenario 4's "
+                         f"disturbance starts at {start:g} s), got {T:g}")
+    return T
+
+
 def run_all(progress=True, stream=None, alternatives=True, backend='auto',
             T=None):
     """Run every controller of every scenario, and the extra runs of
@@ -56,8 +73,8 @@ def run_all(progress=True, stream=None, alternatives=True, backend='auto',
         As for :func:`nfblocks.paper.scenarios.run`.
     T : float, optional
         Horizon of every run (default the paper's, 30 s).  Must be above
-        10 s, the start of scenario 4's disturbance; shorter runs are
-        quicker, but they are not the paper's.
+        10 s, the start of scenario 4's disturbance (:func:`check_horizon`);
+        shorter runs are quicker, but they are not the paper's.
 
     Returns
     -------
@@ -66,6 +83,7 @@ def run_all(progress=True, stream=None, alternatives=True, backend='auto',
         returns, plus one entry per key of :data:`ALTERNATIVES`.
     """
     stream = stream or _sys.stderr
+    T = check_horizon(T)
     out = {}
     for k in sc.CONTROLLERS:
         if progress:
