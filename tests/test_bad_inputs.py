@@ -37,6 +37,19 @@ def _zeros3(t):
     return [0.0, 0.0, 0.0]
 
 
+def _decay(t, x, u, p, dx):
+    dx[0] = -p.rate * x[0]
+
+
+def _own():
+    """A loop of a user's own Block (params are checked for it too)."""
+    import control as ct
+    blk = nfb.Block(_decay, None, inputs=0, outputs=['y'], states=['y'],
+                    params={'rate': 1.0}, x0=[1.0], name='own')
+    return ct.interconnect([blk], outlist=['own.y'], outputs=['y'],
+                           name='own_loop')
+
+
 CASES = [
     ('arm m1 str', TypeError, "m1 must be a real number, got '2.5'",
      lambda: nfb.TwoLinkArm(m1='2.5')),
@@ -238,6 +251,12 @@ CASES = [
      lambda: nfb.samples(0, Kv=nfb.uniform(1, 2))),
     ('uniform bad', ValueError, 'uniform needs finite low <= high, got 2, 1',
      lambda: nfb.uniform(2, 1)),
+    ('own block params typo', ValueError, "params ['rat'] are not params "
+     "of any block of 'own_loop'; its blocks declare ['rate']",
+     lambda: nfb.simulate(_own(), 1.0, params={'rat': 2.0})),
+    ('own block params nan', ValueError,
+     "block 'own': param 'rate' must be finite, got nan",
+     lambda: nfb.simulate(_own(), 1.0, params={'rate': nan})),
     ('paper horizon', ValueError, "T must be > 10 s (scenario 4's "
      "disturbance starts at 10 s)",
      lambda: nfb.paper.report.run_all(progress=False, T=5.0)),
