@@ -327,32 +327,42 @@ def _segments(timepts, breakpoints):
 
 
 class _Progress:
-    """``label: NN%`` on stderr: updated in place on a terminal, one line
-    per 25 % otherwise."""
+    """``label: NN%`` on stderr.  On a terminal the line is updated in
+    place every 10 %; otherwise (a log, a pipe) a run prints one line when
+    it ends, and, when it runs long, one line every :attr:`HEARTBEAT`
+    seconds in between, so a log shows that a long run is alive without
+    filling up."""
+
+    #: seconds between the in-between lines when not on a terminal
+    HEARTBEAT = 30.0
 
     def __init__(self, label, t0, t1, stream=None):
         self.label, self.t0, self.span = label, t0, max(t1 - t0, 1e-300)
         self.stream = stream or _sys.stderr
         self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
-        self.step = 0.1 if self.tty else 0.25
-        self.next = self.step
-        self.start = _time.perf_counter()
+        self.next = 0.1
+        self.start = self.last = _time.perf_counter()
+
+    def _text(self, frac):
+        return (f'{self.label}: {min(frac, 1):4.0%} '
+                f'({_time.perf_counter() - self.start:.1f} s)')
 
     def __call__(self, t):
         frac = (t - self.t0) / self.span
-        if self.next < 1 and frac >= self.next:
-            while self.next <= frac:
-                self.next += self.step
-            text = (f'{self.label}: {min(frac, 1):4.0%} '
-                    f'({_time.perf_counter() - self.start:.1f} s)')
-            if self.tty:
-                print('\r' + text, end='', file=self.stream, flush=True)
-            elif frac < 1:
-                print(text, file=self.stream, flush=True)
+        if frac >= 1:                        # done() prints the last line
+            return
+        if self.tty:
+            if frac >= self.next:
+                while self.next <= frac:
+                    self.next += 0.1
+                print('\r' + self._text(frac), end='', file=self.stream,
+                      flush=True)
+        elif _time.perf_counter() - self.last >= self.HEARTBEAT:
+            self.last = _time.perf_counter()
+            print(self._text(frac), file=self.stream, flush=True)
 
     def done(self):
-        print(('\r' if self.tty else '') + f'{self.label}: 100% '
-              f'({_time.perf_counter() - self.start:.1f} s)',
+        print(('\r' if self.tty else '') + self._text(1.0),
               file=self.stream, flush=True)
 
 
