@@ -13,6 +13,16 @@ dq[0], dq[1]``, then the weights ``W[i, l, k]`` in C order of (n, L, m).
 The numbers (arm, gains, centres, hopping bound) are read from the blocks of
 a loop by `settings_from_loop`, so the baseline always runs the same case as
 the diagram; the math is written out here.
+
+Run alone, it checks itself against the diagram and times itself:
+
+    python benchmarks/baseline_nfn.py [--horizon 30]
+
+prints, for both hand-written variants and for ``nfblocks.simulate`` on
+the scheduled backend (same solver, tolerances and grid), the wall time,
+the right-hand-side evaluations, microseconds per evaluation and the
+largest state deviation from the diagram's run, plus the largest
+difference of the bare right-hand sides at 50 states of that run.
 """
 
 import numpy as np
@@ -194,3 +204,66 @@ def make_rhs_tuned(m1=1.0, m2=1.0, a1=1.0, a2=1.0, g=9.8, Lambda=5.0,
         return out
 
     return rhs
+
+
+def main(argv=None):
+    """Check the baselines against the diagram and print their timings."""
+    import argparse
+    import time
+
+    import scipy.integrate
+
+    import nfblocks as nfb
+    from nfblocks.engine import scheduled
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--horizon', type=float, default=30.0,
+                    help='simulated seconds (default 30, the paper\'s)')
+    args = ap.parse_args(argv)
+    scen = nfb.scenarios.build(1, 'nfn', T=args.horizon)
+    loop, T, X0 = scen.system, scen.timepts, scen.X0
+    tol = dict(rtol=1e-7, atol=1e-9)
+    nfb.simulate(loop, T[:3], scen.U, X0, backend='scheduled')  # warm up
+    t0 = time.perf_counter()
+    ref = nfb.simulate(loop, T, scen.U, X0, backend='scheduled', **tol)
+    rows = [('nfblocks.simulate [scheduled]', time.perf_counter() - t0,
+             ref.nfev, 0.0)]
+    diagram = scheduled.compile_interconnect(loop)
+    u0 = np.zeros(loop.ninputs)
+    settings = settings_from_loop(loop)
+    pts = np.linspace(0, T.size - 1, 50).astype(int)
+    rhs_dev = 0.0
+    for label, maker in (('hand-written numpy + solve_ivp', make_rhs),
+                         ('hand-tuned numpy + solve_ivp', make_rhs_tuned)):
+        rhs = maker(**settings)
+        for k in pts:
+            x = np.ascontiguousarray(ref.states[:, k])
+            want = diagram.fast_rhs(float(T[k]), x, u0)
+            rhs_dev = max(rhs_dev, float(np.max(np.abs(
+                rhs(float(T[k]), x) - want)) / max(1.0, np.max(
+                    np.abs(want)))))
+        count = [0]
+
+        def fun(t, x, rhs=rhs):
+            count[0] += 1
+            return rhs(t, x)
+        t0 = time.perf_counter()
+        sol = scipy.integrate.solve_ivp(fun, (T[0], T[-1]), X0, t_eval=T,
+                                        method='RK45', **tol)
+        wall = time.perf_counter() - t0
+        dev = float(np.max(np.abs(sol.y - ref.states))
+                    / max(1.0, np.max(np.abs(ref.states))))
+        rows.append((label, wall, count[0], dev))
+    print(f"Scenario 1, NFN, {args.horizon:g} s, RK45 rtol 1e-7 atol 1e-9")
+    print(f"{'path':34s} {'wall s':>7s} {'rhs evals':>9s} {'us/eval':>8s} "
+          f"{'vs first':>8s} {'states vs diagram':>17s}")
+    for label, wall, nfev, dev in rows:
+        print(f"{label:34s} {wall:7.3f} {nfev:9d} {1e6 * wall / nfev:8.1f} "
+              f"{wall / rows[0][1]:8.2f} {dev:17.1e}")
+    print(f"largest relative difference of the bare right-hand sides at "
+          f"{pts.size} states of the run: {rhs_dev:.1e}")
+    return rows, rhs_dev
+
+
+if __name__ == '__main__':
+    main()
