@@ -15,6 +15,7 @@ import control as ct
 from ._fmi import CS, FMUError, FMULoadError, FMUTerminated, Instance, load
 from ._names import loop_name, resolve_mapping, settable
 from ..blocks._block import initial_state
+from ..engine.graph import check_wired_by_name
 
 __all__ = ['cosimulate', 'Cosimulation']
 
@@ -95,35 +96,6 @@ def _bad(labels, values):
 
 
 _SOLVE_IVP_METHODS = ('RK23', 'RK45', 'DOP853', 'Radau', 'BDF', 'LSODA')
-
-
-def check_wired_by_name(loop):
-    """Raise ValueError unless ``loop``'s internal wiring is exactly the one
-    that connecting its blocks by signal name gives.
-
-    :func:`cosimulate` and :func:`replace_subsystem` rebuild a loop from its
-    blocks by signal name; a loop with explicit connections that differ
-    (a gain such as ``-1``, a signal connected under another name, an input
-    left unconnected although an output of that name exists, or only some
-    of several same-named outputs summed) would silently become another
-    system, so it is refused.
-    """
-    in_names = [(s.name, sig) for s in loop.syslist for sig in s.input_labels]
-    out_names = [(s.name, sig) for s in loop.syslist for sig in s.output_labels]
-    C = np.asarray(loop.connect_map)
-    bad = []
-    for i, (blk, sig) in enumerate(in_names):
-        by_name = {j for j, (_, o) in enumerate(out_names) if o == sig}
-        wired = set(np.flatnonzero(C[i]).tolist())
-        if wired != by_name or any(C[i, j] != 1 for j in wired):
-            srcs = ', '.join(f'{C[i, j]:g} * {out_names[j][0]}.{out_names[j][1]}'
-                             for j in sorted(wired)) or 'nothing'
-            bad.append(f'{blk}.{sig} <- {srcs}')
-    if bad:
-        raise ValueError(
-            "the loop is not wired by signal name (the blocks can only be "
-            "rewired by name, which would change it): " + '; '.join(bad[:5])
-            + (' ...' if len(bad) > 5 else ''))
 
 
 def _blocks_of(system, replaced):
@@ -334,7 +306,7 @@ class Cosimulation:
             if not np.all(np.isfinite(x0)):
                 bad = [lab for lab, v in zip(labels, np.broadcast_to(x0, (len(labels),)))
                        if not np.isfinite(v)] if x0.size in (1, len(labels)) else []
-                raise ValueError(f"cosimulate: X0 must be finite, got non-finite entries"
+                raise ValueError("cosimulate: X0 must be finite, got non-finite entries"
                                  + (f" for the states {bad}" if bad else f" in {X0!r}"))
             if x0.size == 1:
                 x0 = np.full(len(labels), x0[0])
