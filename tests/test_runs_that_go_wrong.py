@@ -88,6 +88,10 @@ def test_a_wall_time_limit_of_1s_stops_a_stiff_run_within_2s(backend):
     assert resp.time[-1] < 20.0 and not resp.success
 
 
+@pytest.mark.skipif(signal.getsignal(signal.SIGINT)
+                    is not signal.default_int_handler,
+                    reason="Python's default SIGINT handler is not installed "
+                           "(e.g. a background job, where SIGINT is ignored)")
 def test_ctrl_c_stops_a_compiled_run_with_what_it_computed():
     loop = sc.build(1, 'nfn', T=20.0).system
     nfb.simulate(loop, 0.01, backend='compiled')  # compiled beforehand
