@@ -33,5 +33,6 @@ from .analysis import (linearize_along, linearize_at, TrajectoryLinearization,
                        plot_lyapunov, fit_reference_weights, robot_function)
 from .sweeps import (sweep, grid, samples, uniform, normal, loguniform, choice,
                     SweepResult, save, load)
+from . import plotting
 
 __version__ = '0.2.0'

@@ -411,9 +411,9 @@ def plot_lyapunov(mon, *, axes=None, title=None):
     -------
     matplotlib.figure.Figure
     """
-    import matplotlib.pyplot as plt
+    from ..plotting import _figure, _finish     # the plotting module's style
     if axes is None:
-        fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        fig, axes = _figure(2)
     else:
         fig = axes[0].figure
     a0, a1 = axes[0], axes[1]
@@ -424,8 +424,8 @@ def plot_lyapunov(mon, *, axes=None, title=None):
     if np.any(mon.V_w > 0):
         a0.semilogy(mon.time, np.maximum(mon.V_w, tiny), 'tab:orange', lw=1,
                     label=r'$\frac{1}{2}\sum_i \|\tilde W_i\|^2/d_{fi}$')
+    a0.set_xlabel('time (s)')
     a0.set_ylabel('V (J)')
-    a0.legend(loc='best', fontsize=8)
     a0.grid(True, which='both', alpha=0.3)
     a1.semilogy(mon.time, np.maximum(mon.r_norm, tiny), 'tab:blue', lw=1,
                 label='||r(t)||')
@@ -433,11 +433,10 @@ def plot_lyapunov(mon, *, axes=None, title=None):
         a1.axhline(mon.bound, color='tab:red', ls='--', lw=1.2,
                    label=f'Theorem 2 bound (tau_B + mu_N)/lambda_min(Kv) '
                          f'= {mon.bound:.3g}')
-    a1.set_xlabel('t (s)')
+    a1.set_xlabel('time (s)')
     a1.set_ylabel('||r|| (rad/s)')
-    a1.legend(loc='best', fontsize=8)
     a1.grid(True, which='both', alpha=0.3)
     fig.suptitle(title or f'Lyapunov monitor (eq. 25) of {mon.name}',
                  fontsize=10)
-    fig.tight_layout()
+    _finish(fig, (a0, a1))
     return fig
