@@ -1,13 +1,14 @@
-"""Writing output files safely: :func:`atomic_write`, :func:`savefig` and
-:func:`check_output_folder`.
+"""Writing output files safely: :func:`atomic_write`, :func:`atomic_path`,
+:func:`savefig` and :func:`check_output_folder`.
 
 Every file the ``nfblocks`` commands write goes to a temporary name in the
-folder of its target (``.<name>.<random>.tmp``) and is renamed over the
-target (:func:`os.replace`) only once it is complete.  A reader, or a run
-stopped at any moment (Ctrl-C, an exception, a full disk), therefore sees
-either the old version of a file or the new one, never half a file; the
-temporary file is removed on any exception, ``KeyboardInterrupt``
-included.  This protects against the process stopping, not against a power
+folder of its target (``.<name>.<random>.tmp``; :func:`atomic_path`, for
+writers that open the file themselves, adds the target's extension) and is
+renamed over the target (:func:`os.replace`) only once it is complete.  A
+reader, or a run stopped at any moment (Ctrl-C, an exception, a full
+disk), therefore sees either the old version of a file or the new one,
+never half a file; the temporary file is removed on any exception,
+``KeyboardInterrupt`` included.  This protects against the process stopping, not against a power
 cut (the data are not synced to disk).
 
 Examples
@@ -38,7 +39,7 @@ import stat
 
 from ._sigint import sigint_held
 
-__all__ = ['atomic_write', 'savefig', 'check_output_folder',
+__all__ = ['atomic_write', 'atomic_path', 'savefig', 'check_output_folder',
            'OutputFolderError']
 
 _FLAGS = (os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, 'O_BINARY', 0)
@@ -60,12 +61,14 @@ def _interrupts_deferred():
             raise KeyboardInterrupt
 
 
-def _create_temp(folder, name):
-    """Create a new empty file ``<folder>/.<name>.<random>.tmp`` (mode 0666
-    less the umask, as :func:`open` would) and return ``(fd, path)``."""
+def _create_temp(folder, name, suffix=''):
+    """Create a new empty file ``<folder>/.<name>.<random>.tmp<suffix>``
+    (mode 0666 less the umask, as :func:`open` would) and return ``(fd,
+    path)``."""
     base = '.' + name[:200] + '.'
     for _ in range(100):
-        tmp = os.path.join(folder, base + secrets.token_hex(4) + '.tmp')
+        tmp = os.path.join(folder, base + secrets.token_hex(4) + '.tmp'
+                           + suffix)
         try:
             return os.open(tmp, _FLAGS, 0o666), tmp
         except FileExistsError:
@@ -116,10 +119,7 @@ def atomic_write(path, mode='w', *, encoding=None, newline=None):
     binary = mode == 'wb'
     if binary and (encoding is not None or newline is not None):
         raise ValueError("encoding and newline apply to text mode only")
-    path = os.fspath(path)
-    if os.path.islink(path):            # write where the link points, as
-        path = os.path.realpath(path)   # open() would
-    folder = os.path.dirname(os.path.abspath(path))
+    path, folder = _target(path)
     fd = tmp = f = None
     try:
         with _interrupts_deferred():
@@ -129,11 +129,7 @@ def atomic_write(path, mode='w', *, encoding=None, newline=None):
         yield f
         with _interrupts_deferred():
             f.close()
-            try:
-                os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode))
-            except OSError:             # no old file (or not ours to copy)
-                pass
-            os.replace(tmp, path)
+            _replace(tmp, path)
             tmp = None
     except BaseException:
         with _interrupts_deferred():
@@ -144,11 +140,88 @@ def atomic_write(path, mode='w', *, encoding=None, newline=None):
                     os.close(fd)
             except OSError:
                 pass
-            if tmp is not None:
-                try:
-                    os.unlink(tmp)
-                except OSError:
-                    pass
+            _remove(tmp)
+        raise
+
+
+def _target(path):
+    """``path`` as a str, where a symbolic link points (as :func:`open`
+    would write), and its folder."""
+    path = os.fspath(path)
+    if os.path.islink(path):
+        path = os.path.realpath(path)
+    return path, os.path.dirname(os.path.abspath(path))
+
+
+def _replace(tmp, path):
+    """Rename the complete ``tmp`` over ``path``, keeping the permission
+    bits of an existing ``path``."""
+    try:
+        os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode))
+    except OSError:                     # no old file (or not ours to copy)
+        pass
+    os.replace(tmp, path)
+
+
+def _remove(tmp):
+    """Remove the temporary file ``tmp`` (None: nothing), if it is there."""
+    if tmp is not None:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """A temporary file name next to ``path``, for writers that open the
+    file by name themselves (an external program, a movie writer): the
+    file is renamed to ``path`` when the ``with`` block ends normally and
+    removed if the block raises (``KeyboardInterrupt`` included).
+
+    The temporary name is ``.<name>.<random>.tmp<ext>``, ending with the
+    extension of ``path``, so a writer that picks its format from the
+    name (Pillow, ffmpeg) picks that of ``path``.  The file exists (empty)
+    when the block starts; the writer replaces its content.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.  An existing file is replaced (keeping its
+        permission bits) only once the new content is complete.
+
+    Yields
+    ------
+    str
+        The temporary file's path.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from PIL import Image
+    >>> folder = tempfile.mkdtemp()
+    >>> path = os.path.join(folder, 'dot.gif')
+    >>> with atomic_path(path) as tmp:
+    ...     tmp.endswith('.tmp.gif'), os.path.dirname(tmp) == folder
+    ...     Image.new('L', (2, 2)).save(tmp)       # format from the name
+    (True, True)
+    >>> Image.open(path).format, os.listdir(folder)
+    ('GIF', ['dot.gif'])
+    """
+    path, folder = _target(path)
+    tmp = None
+    try:
+        with _interrupts_deferred():
+            fd, tmp = _create_temp(folder, os.path.basename(path),
+                                   os.path.splitext(path)[1])
+            os.close(fd)
+        yield tmp
+        with _interrupts_deferred():
+            _replace(tmp, path)
+            tmp = None
+    except BaseException:
+        with _interrupts_deferred():
+            _remove(tmp)
         raise
 
 

@@ -1,10 +1,12 @@
 """The ``nfblocks`` command.
 
-``nfblocks paper [--out DIR] [--force] [--backend NAME] [--T SECONDS]``
-    Run the paper's four scenarios and write results.json, report.md and
-    fig3.png ... fig9.png into DIR (default ./nfblocks-paper).  DIR is
-    checked before anything is computed: it must be creatable and
-    writable, and empty unless ``--force``.
+``nfblocks paper [--out DIR] [--force] [--backend NAME] [--T SECONDS]
+[--scenarios LIST] [--animate]``
+    Run the paper's four scenarios (or those of ``--scenarios``, e.g.
+    ``1,3``) and write results.json, report.md and fig3.png ... fig9.png
+    (with ``--animate`` also anim_scenario<k>.gif) into DIR (default
+    ./nfblocks-paper).  DIR is checked before anything is computed: it
+    must be creatable and writable, and empty unless ``--force``.
 ``nfblocks fmu build [--out PATH]``
     Build the bundled two-link-arm FMU (needs fmpy and a C compiler).
 ``nfblocks sweep SPEC.toml --out PATH [--workers N] [--scheduler ADDRESS]``
@@ -47,15 +49,29 @@ __all__ = ['main']
 _PAPER = """\
 Run the paper's four scenarios (and the report's extra runs) and write
 into DIR: results.json (every run's metrics, the claims and the checks),
-report.md (the report), fig3.png ... fig9.png (the paper's figures 3-9)
-and, with --save-trajectories, trajectories/<scenario>_<controller>.npz.
-DIR is checked before anything is computed: it must be creatable and
-writable, and empty unless --force. Each file is written under a temporary
-name in DIR and renamed into place when complete, so a run that fails or
-is interrupted (Ctrl-C: exit code 130) leaves each file either as it was
-or complete; with --force the files of an earlier run are replaced one by
-one, and other files in DIR are left alone. A refused DIR gives exit
-code 2."""
+report.md (the report), fig3.png ... fig9.png (the paper's figures 3-9),
+with --animate anim_scenario1.gif ... anim_scenario4.gif (the arm in
+motion in each NFN run) and, with --save-trajectories,
+trajectories/<scenario>_<controller>.npz. --scenarios 1,3 runs those
+scenarios only (and writes only their figures and animations; the claims
+and checks that need another scenario are reported as not run: those of
+scenarios 3 and 4 need scenario 2's undisturbed runs as their reference).
+Time: the first run on a new machine compiles the loops (about 100-200
+s); later runs take about {warm} s for all four scenarios, plus about
+{anim} s with --animate (measured on a shared 2-core machine). DIR is
+checked before anything is computed: it must be creatable and writable,
+and empty unless --force. Each file is written under a temporary name in
+DIR and renamed into place when complete, so a run that fails or is
+interrupted (Ctrl-C: exit code 130) leaves each file either as it was or
+complete; with --force the files of an earlier run are replaced one by
+one, and other files in DIR are left alone. A refused DIR, --scenarios or
+--T gives exit code 2."""
+
+#: Measured on a shared 2-core machine (seconds, rounded; ``time nfblocks
+#: paper --out DIR --force``, with and without --animate): a warm run (the
+#: compiled code cached: 10-16 s wall clock, its "total time" 7-11 s), and
+#: what --animate adds for the four GIFs (404 frames: 7-11 s).
+_TIMES = {'warm': '10-15', 'anim': '5-10'}
 
 _SWEEP = """\
 Run the parameter sweep or Monte Carlo study described by a TOML file
@@ -106,17 +122,29 @@ def _ctrl_c_kept():
             again.join()
 
 
-def _horizon(text):
-    from .paper.report import check_horizon
+def _seconds(text):
+    """``--T``: a number (checked against the chosen scenarios after
+    parsing, by :func:`nfblocks.paper.report.check_horizon`)."""
     try:
-        float(text)
+        return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"not a number: {text!r}") from None
+
+
+def _scenario_list(text):
+    """``--scenarios``: comma-separated scenario numbers, e.g. ``1,3``."""
+    from .paper.report import check_scenarios
+    parts = [p.strip() for p in text.split(',')]
+    if not all(p.isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(
+            f"not a comma-separated list of scenario numbers: {text!r} "
+            f"(give e.g. 1,3)")
     try:
-        return check_horizon(text)
+        return check_scenarios([int(p) for p in parts])
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        raise argparse.ArgumentTypeError(
+            str(exc).removeprefix('scenarios: ')) from None
 
 
 def main(argv=None):
@@ -131,15 +159,18 @@ def main(argv=None):
     sub = parser.add_subparsers(dest='command')
     p = sub.add_parser('paper', help="reproduce the paper's section 6: "
                                      "writes results.json, report.md and "
-                                     "figures into --out DIR",
-                       description=_PAPER)
+                                     "figures (and animations) into --out "
+                                     "DIR",
+                       description=_PAPER.format(**_TIMES))
     p.add_argument('--out', metavar='DIR', default='nfblocks-paper',
                    help='output folder (default: ./nfblocks-paper); created '
                         'if missing; must be empty unless --force')
     p.add_argument('--force', action='store_true',
                    help='write into DIR even if it holds files (from an '
                         'earlier run): results.json, report.md, the figures '
-                        '(and trajectories) are replaced, each as a whole')
+                        '(and animations, trajectories) are replaced, each '
+                        'as a whole; those of scenarios not run are left '
+                        'as they are')
     p.add_argument('--save-trajectories', action='store_true',
                    help="also save every run's response (states, inputs, "
                         "outputs, signal names) as DIR/trajectories/"
@@ -154,12 +185,34 @@ def main(argv=None):
                         "with numba when every block compiles, else "
                         "scheduled), or one backend by name (same results "
                         "to round-off; for comparison)")
-    p.add_argument('--T', metavar='SECONDS', type=_horizon, default=None,
+    p.add_argument('--T', metavar='SECONDS', type=_seconds, default=None,
                    help="horizon of every run (default: 30, the paper's); "
                         "shorter runs are quicker, e.g. for a try-out, but "
                         "are not the paper's results (report.md says so); "
-                        "must be > 10 (scenario 4's disturbance starts at "
-                        "10 s)")
+                        "must be past the start of the chosen scenarios' "
+                        "events: > 10 with scenario 4 (its disturbance "
+                        "starts at 10 s), > 5 with 2 or 3 (the window after "
+                        "the start-up transient; the load drop), >= 0.01 (one "
+                        "step of the output grid) with scenario 1 alone")
+    p.add_argument('--scenarios', metavar='LIST', type=_scenario_list,
+                   default=None,
+                   help="comma-separated scenarios to run, e.g. 1,3 (default "
+                        "all: 1,2,3,4; each at most once). Only their runs "
+                        "(and the report's extra runs of the same scenarios) "
+                        "are made, and only their figures written (fig3: 1; "
+                        "fig4-fig7: 2; fig8: 3; fig9: 4); report.md says "
+                        "which ran, and the claims and checks that need "
+                        "another scenario are reported as not run "
+                        "(results.json: \"holds\": null, \"status\": "
+                        "\"not run\")")
+    p.add_argument('--animate', action='store_true',
+                   help="also write anim_scenario<k>.gif for each scenario "
+                        "run: the arm in motion in its NFN run, the desired "
+                        "tip path and the tip's trail (10 frames per second "
+                        "played at 3x real time: a frame every 0.3 simulated "
+                        "seconds, 101 frames for a 30 s run; 345 x 345 "
+                        "pixels); adds about {anim} s for all four "
+                        "scenarios".format(**_TIMES))
     w = sub.add_parser(
         'sweep', help='run a parameter sweep or Monte Carlo study from a '
                       'TOML spec (docs/sweeps.md): writes the results file '
@@ -200,6 +253,11 @@ def main(argv=None):
         print(__version__)
         return 0
     if args.command == 'paper':
+        from .paper.report import check_horizon
+        try:                       # against the chosen scenarios' events
+            check_horizon(args.T, args.scenarios)
+        except ValueError as exc:
+            p.error(f'argument --T: {exc}')
         return _paper(args)
     if args.command == 'sweep':
         if args.workers is not None and args.scheduler is not None:
@@ -226,7 +284,8 @@ def _paper(args):
                 return 2
             paper_main(args.out, progress=not args.quiet,
                        backend=args.backend,
-                       save_trajectories=args.save_trajectories, T=args.T)
+                       save_trajectories=args.save_trajectories, T=args.T,
+                       scenarios=args.scenarios, animate=args.animate)
     except KeyboardInterrupt:
         _stderr(f'nfblocks paper: interrupted; each file in {args.out} is '
                 f'either as it was before or complete', interrupted=True)

@@ -27,10 +27,9 @@ function                       figure
 :func:`signal`                 one output trace of a response, by name
 =============================  ==============================================
 
-``animate_arm`` (an animation of the arm's motion) is defined in its own
-module and loaded from there on first access as
-``nfblocks.plotting.animate_arm``; it is not part of ``__all__``, so
-``from nfblocks.plotting import *`` never depends on it.
+The arm itself: :func:`animate_arm` draws the arm in motion with the
+desired tip path (saved as GIF, or MP4 where ffmpeg exists), and
+:func:`plot_arm` one instant of it, for any :class:`nfblocks.PlanarArm`.
 
 Runs and joints
 ---------------
@@ -65,7 +64,8 @@ import numpy as np
 from .analysis.lyapunov import plot_lyapunov
 
 __all__ = ['STYLE', 'signal', 'plot_tracking', 'plot_errors', 'plot_torques',
-           'plot_weight_norms', 'plot_weights', 'plot_lyapunov']
+           'plot_weight_norms', 'plot_weights', 'plot_lyapunov',
+           'animate_arm', 'plot_arm']
 
 #: The style of every figure of this module (and of :func:`plot_lyapunov`).
 STYLE = {
@@ -911,8 +911,5 @@ def plot_weights(resp, prefix='nfn_W', title='Estimator weights',
     return fig
 
 
-def __getattr__(name):            # animate_arm lives in its own module
-    if name == 'animate_arm':
-        from ._animation import animate_arm
-        return animate_arm
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# the arm in motion (its own module: drawing and saving animations)
+from ._animation import animate_arm, plot_arm  # noqa: E402

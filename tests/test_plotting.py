@@ -629,13 +629,11 @@ def test_import_is_lazy_and_plotting_is_an_attribute():
                               if n.startswith('plot_')))
 
 
-def test_animate_arm_is_a_lazy_attribute_outside_all():
-    assert 'animate_arm' not in plotting.__all__
-    assert getattr(plotting, 'no_such_function', None) is None
-    with pytest.raises(AttributeError, match='no_such_function'):
-        plotting.no_such_function
-    animation = pytest.importorskip('nfblocks._animation')
-    assert plotting.animate_arm is animation.animate_arm
+def test_the_arm_drawings_are_plotting_functions():
+    from nfblocks import _animation
+    assert {'animate_arm', 'plot_arm'} <= set(plotting.__all__)
+    assert plotting.animate_arm is _animation.animate_arm
+    assert plotting.plot_arm is _animation.plot_arm
 
 
 # ----------------------------------------------- the paper's figure writer
@@ -656,3 +654,11 @@ def test_paper_figure_writer_uses_these_plots(tmp_path, scenario1,
     for p in paths:
         with open(p, 'rb') as f:
             assert f.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_a_run_that_ends_before_its_event_has_no_window():
+    """scenarios.build cuts the event window at the horizon; a run over
+    before the event starts has none (instead of an inverted (5, 0.5))."""
+    assert sc.build(3, 'nfn', T=0.5).window is None
+    assert sc.build(3, 'nfn', T=12).window == (5.0, 12.0)
+    assert sc.build(4, 'ctpd', T=15).window == (10.0, 15.0)

@@ -331,6 +331,61 @@ class PlanarArm:
                              f"{a.shape}")
         return a
 
+    def joint_positions(self, q):
+        """Forward kinematics: the base, the joints and the tip, in the
+        plane of the arm.
+
+        With the absolute link angles ``th_j = q_0 + ... + q_j`` (the joint
+        angles are relative, the first measured from the horizontal) the
+        end of link ``k`` is at ``p_k = sum_{j <= k} lengths[j] (cos th_j,
+        sin th_j)``; ``y`` points up, against gravity.  The angles come
+        from the chain kernel :func:`~nfblocks.models.kernels.chain_tables`
+        that every dynamics term is built on.
+
+        Parameters
+        ----------
+        q : array_like, shape (n,) or (K, n)
+            Joint angles (rad): one configuration or a batch of ``K``.
+
+        Returns
+        -------
+        ndarray, shape (n + 1, 2) or (K, n + 1, 2)
+            Row 0 is the base ``(0, 0)``, row ``k + 1`` the end of link
+            ``k`` (the last row is the tip), in metres.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> arm = TwoLinkArm(a1=1.0, a2=0.5)
+        >>> arm.joint_positions([np.pi / 2, -np.pi / 2]).round(12) + 0.0
+        array([[0. , 0. ],
+               [0. , 1. ],
+               [0.5, 1. ]])
+        >>> arm.joint_positions(np.zeros((3, 2))).shape   # a batch
+        (3, 3, 2)
+        """
+        try:
+            a = np.array(q, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"q must be an array of {self.n} numbers (or "
+                            f"of rows of them), got {q!r}") from None
+        if a.ndim not in (1, 2) or a.shape[-1] != self.n:
+            raise ValueError(f"q must have shape ({self.n},) or (K, "
+                             f"{self.n}), got shape {a.shape}")
+        rows = np.ascontiguousarray(a.reshape(-1, self.n))
+        masses, lengths = self._kp['masses'], self._kp['lengths']
+        T = np.empty((2, self.n, self.n))
+        V = np.empty((6, self.n))
+        cs = np.empty((2, rows.shape[0], self.n))    # cos th_j, sin th_j
+        for k in range(rows.shape[0]):
+            _k.chain_tables(rows[k], masses, lengths, T, V)
+            cs[0, k] = V[2]
+            cs[1, k] = V[3]
+        out = np.zeros((rows.shape[0], self.n + 1, 2))
+        out[:, 1:, 0] = np.cumsum(lengths * cs[0], axis=1)
+        out[:, 1:, 1] = np.cumsum(lengths * cs[1], axis=1)
+        return out[0] if a.ndim == 1 else out
+
     def inertia(self, q):
         """Inertia matrix ``M(q) = sum_k m_k J_k^T J_k``, (n, n)."""
         q = self._vec('q', q)

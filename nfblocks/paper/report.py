@@ -17,7 +17,22 @@ from . import scenarios as sc
 from .._files import atomic_write, savefig
 from ..plotting import plot_errors, plot_tracking
 
-__all__ = ['run_all', 'evaluate_claims', 'write_outputs', 'main']
+__all__ = ['run_all', 'evaluate_claims', 'evaluate_checks', 'write_outputs',
+           'write_figures', 'write_animations', 'check_scenarios',
+           'check_horizon', 'main']
+
+#: The ``status`` of a claim or check whose runs were all made (its
+#: ``holds`` is then True or False), and of one that needs a run that was
+#: not made (``holds`` is None): ``run_all(scenarios=...)`` and ``nfblocks
+#: paper --scenarios`` run a subset of the scenarios.
+JUDGED, NOT_RUN = 'judged', 'not run'
+
+#: How :func:`write_animations` draws the NFN run of each scenario
+#: (``anim_scenario<k>.gif``): ``fps`` frames per second of playback, at
+#: ``speed`` times real time (a frame every ``speed / fps`` = 0.3
+#: simulated seconds: 101 frames for a 30 s run), the tip's last
+#: ``trail`` seconds drawn, ``dpi`` for a GIF of 345 x 345 pixels.
+ANIMATION = {'fps': 10.0, 'speed': 3.0, 'trail': 2.0, 'dpi': 72}
 
 
 def _window_mse(resp, window):
@@ -40,27 +55,115 @@ ALTERNATIVES = {
 }
 
 
-def check_horizon(T):
+#: What each scenario's event window starts with (the window starts are
+#: those of ``scenarios._WINDOWS``).
+_EVENTS = {2: "window MSE (after the start-up transient) starts at",
+           3: "load drop is at", 4: "disturbance starts at"}
+
+
+def check_scenarios(scenarios):
+    """The scenarios to run, in order, as a tuple (None: all four).
+
+    Parameters
+    ----------
+    scenarios : int, sequence of int or None
+        Numbers among 1, 2, 3, 4 (section 6.1-6.4), each at most once.
+
+    Returns
+    -------
+    tuple of int
+
+    Raises
+    ------
+    TypeError
+        Not scenario numbers.
+    ValueError
+        An unknown number, one given twice, or none.
+
+    Examples
+    --------
+    >>> check_scenarios(None), check_scenarios([3, 1]), check_scenarios(2)
+    ((1, 2, 3, 4), (1, 3), (2,))
+    >>> check_scenarios([1, 1])
+    Traceback (most recent call last):
+    ...
+    ValueError: scenarios: scenario 1 is given more than once
+    """
+    known = tuple(sc.CONTROLLERS)
+    if scenarios is None:
+        return known
+    if isinstance(scenarios, (int, np.integer)) and \
+            not isinstance(scenarios, (bool, np.bool_)):
+        scenarios = (scenarios,)
+    if isinstance(scenarios, (str, bytes)) or not hasattr(scenarios,
+                                                          '__iter__'):
+        raise TypeError(f"scenarios must be scenario numbers (some of "
+                        f"{', '.join(map(str, known))}), got {scenarios!r}")
+    chosen = list(scenarios)
+    for k in chosen:
+        if isinstance(k, (bool, np.bool_)) or not isinstance(
+                k, (int, np.integer)):
+            raise TypeError(f"scenarios must be scenario numbers (some of "
+                            f"{', '.join(map(str, known))}), got {k!r}")
+    if not chosen:
+        raise ValueError("scenarios must name at least one scenario")
+    for k in chosen:
+        if k not in sc.CONTROLLERS:
+            raise ValueError(f"scenarios: there is no scenario {k}; the "
+                             f"paper's are {', '.join(map(str, known))}")
+        if chosen.count(k) > 1:
+            raise ValueError(f"scenarios: scenario {k} is given more than "
+                             f"once")
+    return tuple(sorted(int(k) for k in chosen))
+
+
+def check_horizon(T, scenarios=None):
     """``T`` (None: the paper's horizon) as a float, refused unless it is
-    past the start of every scenario's event (scenario 4's disturbance
-    starts at 10 s), so that every claim has its event to judge."""
+    past the start of the event window of every chosen scenario, so that
+    each claim has its event to judge: with all four, past 10 s (scenario
+    4's disturbance starts at 10 s); with 2 or 3, past 5 s; with scenario
+    1 alone (no event), any ``T`` of at least one step of the output grid
+    (``SETTINGS['dt']`` = 0.01 s).
+
+    Parameters
+    ----------
+    T : float or None
+    scenarios : int, sequence of int or None, optional
+        As for :func:`check_scenarios` (default all four).
+
+    Examples
+    --------
+    >>> check_horizon(11), check_horizon(2, [1]), check_horizon(None)
+    (11.0, 2.0, None)
+    >>> check_horizon(4, [1, 3])
+    Traceback (most recent call last):
+    ...
+    ValueError: T must be > 5 s (scenario 3's load drop is at 5 s), got 4
+    """
+    chosen = check_scenarios(scenarios)
     if T is None:
         return None
-    start = max(w[0] for w in sc._WINDOWS.values() if w is not None)
     try:
         T = float(T)
     except (TypeError, ValueError):
         raise TypeError(f"T must be a number of seconds, got {T!r}") from None
-    if not (math.isfinite(T) and T > start):
-        raise ValueError(f"T must be > {start:g} s (scenario 4's "
-                         f"disturbance starts at {start:g} s), got {T:g}")
+    starts = [(sc._WINDOWS[k][0], k) for k in chosen
+              if sc._WINDOWS[k] is not None]
+    if starts:
+        start, k = max(starts)
+        if not (math.isfinite(T) and T > start):
+            raise ValueError(f"T must be > {start:g} s (scenario {k}'s "
+                             f"{_EVENTS[k]} {start:g} s), got {T:g}")
+    elif not (math.isfinite(T) and T >= sc.SETTINGS['dt']):
+        raise ValueError(f"T must be >= {sc.SETTINGS['dt']:g} s (one step "
+                         f"of the output grid), got {T:g}")
     return T
 
 
 def run_all(progress=True, stream=None, alternatives=True, backend='auto',
-            T=None):
-    """Run every controller of every scenario, and the extra runs of
-    :data:`ALTERNATIVES`.
+            T=None, scenarios=None):
+    """Run every controller of the chosen scenarios, and the extra runs of
+    :data:`ALTERNATIVES` made with them.
 
     Parameters
     ----------
@@ -68,34 +171,75 @@ def run_all(progress=True, stream=None, alternatives=True, backend='auto',
         Print progress to ``stream`` (default stderr).
     stream : file object, optional
     alternatives : bool, optional
-        Also the runs of :data:`ALTERNATIVES` (default True).
+        Also the runs of :data:`ALTERNATIVES` whose scenario is chosen
+        (default True).
     backend : str, optional
         As for :func:`nfblocks.paper.scenarios.run`.
     T : float, optional
-        Horizon of every run (default the paper's, 30 s).  Must be above
-        10 s, the start of scenario 4's disturbance (:func:`check_horizon`);
-        shorter runs are quicker, but they are not the paper's.
+        Horizon of every run (default the paper's, 30 s).  Must be past
+        the start of the chosen scenarios' event windows
+        (:func:`check_horizon`: above 10 s with scenario 4, above 5 s with
+        2 or 3, at least 0.01 s with scenario 1 alone); shorter runs are
+        quicker, but they are not the paper's.
+    scenarios : int or sequence of int, optional
+        The scenarios to run (default all four, 1-4; :func:`check_scenarios`).
+        The claims and checks that need a run of another scenario are then
+        reported as not run (:data:`NOT_RUN`).
 
     Returns
     -------
     dict
         ``{scenario: {controller: run}}`` as :func:`nfblocks.paper.scenarios.run`
-        returns, plus one entry per key of :data:`ALTERNATIVES`.
+        returns, for each chosen scenario, plus one entry per key of
+        :data:`ALTERNATIVES` whose scenario is chosen.
     """
     stream = stream or _sys.stderr
-    T = check_horizon(T)
+    chosen = check_scenarios(scenarios)
+    T = check_horizon(T, chosen)
     out = {}
-    for k in sc.CONTROLLERS:
+    for k in chosen:
         if progress:
             print(f'scenario {k}: {sc._DESCRIPTIONS[k]}', file=stream)
         out[k] = sc.run(k, progress=progress, backend=backend, T=T)
     if alternatives:
         for key, (k, ctrls, kw, text) in ALTERNATIVES.items():
+            if k not in chosen:
+                continue
             if progress:
                 print(f'{key}: {text}', file=stream)
             out[key] = sc.run(k, ctrls, progress=progress, backend=backend,
                               T=T, **kw)
     return out
+
+
+def _scenarios_run(results):
+    """The scenario numbers in ``results``, in order."""
+    return sorted(k for k in results if isinstance(k, int))
+
+
+def _needs(results, needs, notes=None):
+    """None when every run of ``needs`` (scenario numbers, keys of
+    :data:`ALTERNATIVES`) is in ``results``, else the evidence text of a
+    claim or check that was not run."""
+    missing = [k for k in needs if k not in results]
+    if not missing:
+        return None
+    notes = notes or {}
+    what = [(f'scenario {k}' if isinstance(k, int) else
+             f'the extra run `{k}` (made with scenario '
+             f'{ALTERNATIVES[k][0]})') + notes.get(k, '') for k in missing]
+    run = _scenarios_run(results)
+    return (f"It needs {' and '.join(what)}; the scenarios run were "
+            f"{', '.join(map(str, run)) or 'none'}.")
+
+
+def _not_run(entry, evidence):
+    entry.update(holds=None, status=NOT_RUN, evidence=evidence)
+    return entry
+
+
+#: The reference of the event claims of scenarios 3 and 4.
+_REFERENCE = {2: " (its undisturbed runs are the event-free reference)"}
 
 
 def _fmt(values):
@@ -133,7 +277,7 @@ def _affected_claim(scenario, runs, ref, window, claim, joint2=True):
         f"MSE is below CT-PD's on joint 1: {'yes' if below[0] else 'no'}, "
         f"joint 2: {'yes' if below[1] else 'no'}.")
     return {'scenario': scenario, 'claim': claim, 'holds': bool(holds),
-            'evidence': evidence}
+            'status': JUDGED, 'evidence': evidence}
 
 
 def evaluate_claims(results):
@@ -148,70 +292,96 @@ def evaluate_claims(results):
     Returns
     -------
     list of dict
-        ``{'scenario', 'claim', 'holds', 'evidence'}``.
+        ``{'scenario', 'claim', 'holds', 'status', 'evidence'}`` (and
+        ``'reading': 'alternative'`` for the alternative reading of
+        scenario 3), every claim, in the same order whichever scenarios
+        were run.  ``status`` is :data:`JUDGED` (``holds`` True or False)
+        or, for a claim that needs a run not in ``results``,
+        :data:`NOT_RUN` (``holds`` None, the evidence says which run).
     """
     claims = []
-    s1 = results[1]
-    nfn, nn = s1['nfn']['metrics']['mse'], s1['nn']['metrics']['mse']
-    claims.append({
-        'scenario': 1,
-        'claim': 'The NFN tracks better than the one-layer NN '
-                 '(lower MSE on both joints).',
-        'holds': bool(all(a < b for a, b in zip(nfn, nn))),
-        'evidence': f"whole-run MSE NFN {_fmt(nfn)} vs NN {_fmt(nn)} "
-                    f"(paper: NFN [0.0843, 0.0274], NN [0.1526, 0.0443])."})
+    text = ('The NFN tracks better than the one-layer NN '
+            '(lower MSE on both joints).')
+    entry = {'scenario': 1, 'claim': text}
+    missing = _needs(results, [1])
+    if missing:
+        claims.append(_not_run(entry, missing))
+    else:
+        s1 = results[1]
+        nfn, nn = s1['nfn']['metrics']['mse'], s1['nn']['metrics']['mse']
+        entry.update(
+            holds=bool(all(a < b for a, b in zip(nfn, nn))), status=JUDGED,
+            evidence=f"whole-run MSE NFN {_fmt(nfn)} vs NN {_fmt(nn)} "
+                     f"(paper: NFN [0.0843, 0.0274], NN [0.1526, 0.0443]).")
+        claims.append(entry)
 
-    s2 = results[2]
-    w2 = sc._WINDOWS[2]
-    ct0 = s2['ctpd_no_disturbance']['metrics']
-    nf0 = s2['nfn_no_disturbance']['metrics']
-    claims.append({
-        'scenario': 2,
-        'claim': 'Without the disturbance, CT-PD (exact model) performs '
-                 'better than the NFN.',
-        'holds': bool(all(a < b for a, b in zip(ct0['mse_window'],
-                                                nf0['mse_window']))),
-        'evidence': f"MSE over t >= {w2[0]:g} s (after the start-up "
-                    f"transient): CT-PD {_fmt(ct0['mse_window'])} vs NFN "
-                    f"{_fmt(nf0['mse_window'])}; whole run (start-up "
-                    f"included): CT-PD {_fmt(ct0['mse'])} vs NFN "
-                    f"{_fmt(nf0['mse'])}"
-                    + ''.join(
-                        f"; on the whole run the NFN is better on joint "
-                        f"{i + 1}, because CT-PD's start-up transient "
-                        f"counts there"
-                        for i in range(2)
-                        if nf0['mse'][i] < ct0['mse'][i]) + '.'})
-    claims.append(_affected_claim(
-        2, s2, s2, w2, 'With tau_d = 20, CT-PD is seriously affected while '
-        'the NFN is only slightly affected.', joint2=False))
-    c100 = s2['ctpd']['metrics']['mse_window']
-    c400 = s2['ctpd_kp400']['metrics']['mse_window']
-    nfw = s2['nfn']['metrics']['mse_window']
-    claims.append({
-        'scenario': 2,
-        'claim': 'With tau_d = 20, Kp = 400 improves CT-PD, but the NFN '
-                 'stays better.',
-        'holds': bool(all(a < b for a, b in zip(c400, c100))
-                      and all(a < b for a, b in zip(nfw, c400))),
-        'evidence': f"MSE over t >= {w2[0]:g} s: CT-PD Kp=100 {_fmt(c100)}, "
-                    f"Kp=400 {_fmt(c400)}, NFN {_fmt(nfw)}."})
+    texts2 = ('Without the disturbance, CT-PD (exact model) performs '
+              'better than the NFN.',
+              'With tau_d = 20, CT-PD is seriously affected while the NFN '
+              'is only slightly affected.',
+              'With tau_d = 20, Kp = 400 improves CT-PD, but the NFN stays '
+              'better.')
+    missing = _needs(results, [2])
+    if missing:
+        claims += [_not_run({'scenario': 2, 'claim': t}, missing)
+                   for t in texts2]
+    else:
+        s2 = results[2]
+        w2 = sc._WINDOWS[2]
+        ct0 = s2['ctpd_no_disturbance']['metrics']
+        nf0 = s2['nfn_no_disturbance']['metrics']
+        claims.append({
+            'scenario': 2, 'claim': texts2[0],
+            'holds': bool(all(a < b for a, b in zip(ct0['mse_window'],
+                                                    nf0['mse_window']))),
+            'status': JUDGED,
+            'evidence': f"MSE over t >= {w2[0]:g} s (after the start-up "
+                        f"transient): CT-PD {_fmt(ct0['mse_window'])} vs NFN "
+                        f"{_fmt(nf0['mse_window'])}; whole run (start-up "
+                        f"included): CT-PD {_fmt(ct0['mse'])} vs NFN "
+                        f"{_fmt(nf0['mse'])}"
+                        + ''.join(
+                            f"; on the whole run the NFN is better on joint "
+                            f"{i + 1}, because CT-PD's start-up transient "
+                            f"counts there"
+                            for i in range(2)
+                            if nf0['mse'][i] < ct0['mse'][i]) + '.'})
+        claims.append(_affected_claim(2, s2, s2, w2, texts2[1],
+                                      joint2=False))
+        c100 = s2['ctpd']['metrics']['mse_window']
+        c400 = s2['ctpd_kp400']['metrics']['mse_window']
+        nfw = s2['nfn']['metrics']['mse_window']
+        claims.append({
+            'scenario': 2, 'claim': texts2[2],
+            'holds': bool(all(a < b for a, b in zip(c400, c100))
+                          and all(a < b for a, b in zip(nfw, c400))),
+            'status': JUDGED,
+            'evidence': f"MSE over t >= {w2[0]:g} s: CT-PD Kp=100 "
+                        f"{_fmt(c100)}, Kp=400 {_fmt(c400)}, NFN "
+                        f"{_fmt(nfw)}."})
     for k, what in ((3, 'Dropping the load (m2: 1 -> 0.8 kg at 5 s)'),
                     (4, 'The disturbance 10 + 5 sin(18 pi t) on 10-20 s')):
-        claims.append(_affected_claim(
-            k, results[k], s2, sc._WINDOWS[k],
-            f'{what} seriously affects CT-PD, especially joint 2, and only '
-            f'slightly the NFN.'))
-    if '3-alt' in results:
-        alt = _affected_claim(
-            3, results['3-alt'], s2, sc._WINDOWS[3],
-            'Alternative reading (tau_d = 20 of scenario 2 kept in scenario '
+        text = (f'{what} seriously affects CT-PD, especially joint 2, and '
+                f'only slightly the NFN.')
+        missing = _needs(results, [k, 2], _REFERENCE)
+        claims.append(
+            _not_run({'scenario': k, 'claim': text}, missing) if missing
+            else _affected_claim(k, results[k], results[2], sc._WINDOWS[k],
+                                 text))
+    text = ('Alternative reading (tau_d = 20 of scenario 2 kept in scenario '
             '3): the load drop with the disturbance seriously affects CT-PD, '
             'especially joint 2, and only slightly the NFN.')
-        own_ct = _delta(results['3-alt'], s2, 'ctpd', 'ctpd', sc._WINDOWS[3])
-        own_nf = _delta(results['3-alt'], s2, 'nfn', 'nfn', sc._WINDOWS[3])
+    missing = _needs(results, ['3-alt', 2], {
+        2: " (its runs with and without tau_d = 20 are the reference)"})
+    if missing:
+        alt = _not_run({'scenario': 3, 'claim': text}, missing)
+    else:
+        s2, w3 = results[2], sc._WINDOWS[3]
+        alt = _affected_claim(3, results['3-alt'], s2, w3, text)
+        own_ct = _delta(results['3-alt'], s2, 'ctpd', 'ctpd', w3)
+        own_nf = _delta(results['3-alt'], s2, 'nfn', 'nfn', w3)
         total_ct = _delta(results['3-alt'], s2, 'ctpd',
-                          'ctpd_no_disturbance', sc._WINDOWS[3])[0]
+                          'ctpd_no_disturbance', w3)[0]
         share = [abs(a) / b if b > 0 else math.nan
                  for a, b in zip(own_ct[0], total_ct)]
         alt['evidence'] += (
@@ -220,61 +390,89 @@ def evaluate_claims(results):
             f"|share| / CT-PD's total rise: {_fmt(share)}"
             + (" — under this reading the disturbance, not the load drop, "
                "dominates CT-PD's error." if max(share) < 0.5 else '.'))
-        alt['reading'] = 'alternative'
-        claims.append(alt)
+    alt['reading'] = 'alternative'
+    claims.append(alt)
     return claims
 
 
 def evaluate_checks(results):
     """Checks of our readings (not claims of the paper).
 
+    Parameters
+    ----------
+    results : dict
+        As returned by :func:`run_all`.
+
     Returns
     -------
     list of dict
-        ``{'check', 'holds', 'evidence'}``; ``holds`` is None where the
-        check was not exercised.
+        ``{'check', 'holds', 'status', 'evidence'}``, every check, in the
+        same order whichever scenarios were run; ``status`` is
+        :data:`JUDGED` (``holds`` True or False) or :data:`NOT_RUN`
+        (``holds`` None: a run it needs is not in ``results``).
     """
     checks = []
-    hop = [r['metrics']['max_abs_projection']
-           for k, runs in results.items() if isinstance(k, int)
-           for r in runs.values() if 'max_abs_projection' in r['metrics']]
+    nfn_runs = [(k, r['metrics']['max_abs_projection'])
+                for k, runs in results.items() if isinstance(k, int)
+                for r in runs.values() if 'max_abs_projection' in
+                r['metrics']]
     bound = sc.SETTINGS['nfn']['bound']
-    checks.append({
-        'check': f'In the paper\'s runs the hopping bound M_fi = {bound:g} '
-                 f'is not reached, so they are runs of the ideal law (24).',
-        'holds': bool(max(hop) < bound),
-        'evidence': f"largest |Xf_i . W_il| over the NFN runs: "
-                    f"{max(hop):.4g}."})
-    if '1-hopping' in results:
+    entry = {'check': f'In the paper\'s runs the hopping bound M_fi = '
+                      f'{bound:g} is not reached, so they are runs of the '
+                      f'ideal law (24).'}
+    if not nfn_runs:
+        checks.append(_not_run(entry, 'It needs an NFN run of a '
+                                      'scenario; none was made.'))
+    else:
+        hop = [p for _, p in nfn_runs]
+        run = sorted({k for k, _ in nfn_runs})
+        scope = '' if run == list(sc.CONTROLLERS) else \
+            f" of scenario{'s' if len(run) > 1 else ''} " \
+            f"{', '.join(map(str, run))} (the scenarios run)"
+        entry.update(holds=bool(max(hop) < bound), status=JUDGED,
+                     evidence=f"largest |Xf_i . W_il| over the NFN "
+                              f"runs{scope}: {max(hop):.4g}.")
+        checks.append(entry)
+    b = ALTERNATIVES['1-hopping'][2]['bound']
+    entry = {'check': f'With M_fi = {b:g} (reached) hopping keeps every '
+                      f'|Xf_i . W_il| within the bound (0.1 % tolerance), '
+                      f'and the NFN still tracks better than the NN.'}
+    missing = _needs(results, ['1-hopping', 1])
+    if missing:
+        checks.append(_not_run(entry, missing))
+    else:
         run = results['1-hopping']['nfn']
-        b = ALTERNATIVES['1-hopping'][2]['bound']
         p = run['metrics']['max_abs_projection']
         ideal = results[1]['nfn']['metrics']
-        checks.append({
-            'check': f'With M_fi = {b:g} (reached) hopping keeps every '
-                     f'|Xf_i . W_il| within the bound (0.1 % tolerance), and '
-                     f'the NFN still tracks better than the NN.',
-            'holds': bool(p <= b * 1.001 and all(
+        entry.update(
+            holds=bool(p <= b * 1.001 and all(
                 a < c for a, c in zip(run['metrics']['mse'],
                                       results[1]['nn']['metrics']['mse']))),
-            'evidence': f"largest |Xf_i . W_il|: {p:.6g}; MSE with hopping "
-                        f"{_fmt(run['metrics']['mse'])} vs ideal law "
-                        f"{_fmt(ideal['mse'])} and NN "
-                        f"{_fmt(results[1]['nn']['metrics']['mse'])}."})
-    if '1-on-reference' in results:
+            status=JUDGED,
+            evidence=f"largest |Xf_i . W_il|: {p:.6g}; MSE with hopping "
+                     f"{_fmt(run['metrics']['mse'])} vs ideal law "
+                     f"{_fmt(ideal['mse'])} and NN "
+                     f"{_fmt(results[1]['nn']['metrics']['mse'])}.")
+        checks.append(entry)
+    entry = {'check': 'Scenario 1 started on the reference (no start-up '
+                      'transient): the NFN still tracks better than the NN.'}
+    missing = _needs(results, ['1-on-reference'])
+    if missing:
+        checks.append(_not_run(entry, missing))
+    else:
         r = results['1-on-reference']
         nfn, nn = r['nfn']['metrics']['mse'], r['nn']['metrics']['mse']
-        checks.append({
-            'check': 'Scenario 1 started on the reference (no start-up '
-                     'transient): the NFN still tracks better than the NN.',
-            'holds': bool(all(a < b for a, b in zip(nfn, nn))),
-            'evidence': f"whole-run MSE NFN {_fmt(nfn)} vs NN {_fmt(nn)}."})
+        entry.update(holds=bool(all(a < b for a, b in zip(nfn, nn))),
+                     status=JUDGED,
+                     evidence=f"whole-run MSE NFN {_fmt(nfn)} vs NN "
+                              f"{_fmt(nn)}.")
+        checks.append(entry)
     return checks
 
 
 def _horizon(results):
     """The horizon (s) of the runs in ``results``."""
-    return next(iter(results[1].values()))['scenario'].T
+    return next(iter(next(iter(results.values())).values()))['scenario'].T
 
 
 def _results_json(results, claims, checks, seconds):
@@ -299,7 +497,8 @@ def _results_json(results, claims, checks, seconds):
     settings['mse_grid'] = (f"uniform, dt = {sc.SETTINGS['dt']} s, "
                             f"0..{settings['T']} s")
     settings['versions'] = _versions()
-    return {'settings': settings, 'scenarios': scen, 'alternatives': alts,
+    return {'settings': settings, 'scenarios_run': _scenarios_run(results),
+            'scenarios': scen, 'alternatives': alts,
             'claims': claims, 'checks': checks,
             'total_seconds': round(seconds, 2)}
 
@@ -336,19 +535,43 @@ _LABELS = {'nfn': 'NFN', 'nn': 'one-layer NN', 'ctpd': 'CT-PD (Kp = 100)',
            'nfn_no_disturbance': 'NFN', 'ctpd_no_disturbance': 'CT-PD'}
 
 
+#: The legend entries of the event windows shaded in figures 8 and 9.
+_WINDOW_LABELS = {3: 'm2 = 0.8 kg (load dropped at 5 s)',
+                  4: 'tau_d = 10 + 5 sin(18 pi t)'}
+
+
+def _figures_of(results):
+    """The names of :data:`_FIGS` whose runs are all in ``results``."""
+    return [name for name, (k, ctrls, _, _) in _FIGS.items()
+            if k in results and all(c in results[k] for c in ctrls)]
+
+
 def write_figures(results, out):
-    """Write fig3.png ... fig9.png (the paper's figures 3-9) into ``out``."""
+    """Write the paper's figures 3-9 (fig3.png ... fig9.png) into ``out``:
+    those whose runs are in ``results`` (all seven after a run of every
+    scenario; fig3 is scenario 1's, fig4-fig7 scenario 2's, fig8 scenario
+    3's, fig9 scenario 4's).
+
+    Returns
+    -------
+    list of str
+        The files written.
+    """
     import matplotlib
     matplotlib.use('Agg', force=False)
     import matplotlib.pyplot as plt
     paths = []
-    for fname, (k, ctrls, kind, title) in _FIGS.items():
+    for fname in _figures_of(results):
+        k, ctrls, kind, title = _FIGS[fname]
         resps = {_LABELS[c]: results[k][c]['response'] for c in ctrls}
-        window = sc._WINDOWS[k] if k in (3, 4) else None
+        window = sc._WINDOWS[k] if k in _WINDOW_LABELS else None
+        label = _WINDOW_LABELS.get(k)
         if kind == 'tracking':
-            fig = plot_tracking(resps, title, window=window)
+            fig = plot_tracking(resps, title, window=window,
+                                window_label=label)
         else:
-            fig = plot_errors(resps, title, window=window)
+            fig = plot_errors(resps, title, window=window,
+                              window_label=label)
         path = os.path.join(out, f'{fname}.png')
         try:
             savefig(fig, path, dpi=110)     # temporary name, then renamed
@@ -358,13 +581,84 @@ def write_figures(results, out):
     return paths
 
 
-def _report(results, claims, checks, seconds):
+def _animations_of(results):
+    """``{file name: scenario}`` of :func:`write_animations`."""
+    return {f'anim_scenario{k}.gif': k for k in _scenarios_run(results)
+            if 'nfn' in results[k]}
+
+
+def write_animations(results, out, fps=None, speed=None, dpi=None):
+    """Write ``anim_scenario<k>.gif`` into ``out``: the arm in motion
+    (:func:`nfblocks._animation.animate_arm`) in the NFN run of each
+    scenario in ``results``.
+
+    Parameters
+    ----------
+    results : dict
+        As returned by :func:`run_all`.
+    out : str
+        The folder.
+    fps, speed, dpi : float, optional
+        As for :func:`~nfblocks._animation.animate_arm`; default those of
+        :data:`ANIMATION` (10 frames per second at 3 times real time: 101
+        frames for a 30 s run; 72 dpi).
+
+    Returns
+    -------
+    list of str
+        The files written (each under a temporary name, renamed into
+        place when complete).
+    """
+    from .._animation import animate_arm
+    from ..blocks.plant import plant_model
+    fps = ANIMATION['fps'] if fps is None else fps
+    speed = ANIMATION['speed'] if speed is None else speed
+    dpi = ANIMATION['dpi'] if dpi is None else dpi
+    paths = []
+    for name, k in _animations_of(results).items():
+        run = results[k]['nfn']
+        plant = next(b for b in run['scenario'].system.syslist
+                     if b.name == 'plant')
+        path = os.path.join(out, name)
+        animate_arm(run['response'], plant_model(plant)(0.0), path=path,
+                    fps=fps, speed=speed, dpi=dpi, trail=ANIMATION['trail'],
+                    title=f'Scenario {k}, NFN: {_ANIM_TITLES[k]}')
+        paths.append(path)
+    return paths
+
+
+#: The second part of each animation's title.
+_ANIM_TITLES = {1: 'no disturbance', 2: 'tau_d = 20 N m',
+                3: 'm2: 1 -> 0.8 kg at 5 s',
+                4: 'tau_d = 10 + 5 sin(18 pi t), 10-20 s'}
+
+
+def _verdict(entry):
+    """The verdict word of a claim or check."""
+    if entry.get('status') == NOT_RUN:
+        return 'not run'
+    return {True: 'holds', False: 'does not hold',
+            None: 'not exercised'}[entry['holds']]
+
+
+def _report(results, claims, checks, seconds, animations=()):
     T = _horizon(results)
+    run = _scenarios_run(results)
+    alts = [k for k in ALTERNATIVES if k in results]
     L = ['# nfblocks: the paper\'s section 6, reproduced', '',
          'Theodoridis, Boutalis & Christodoulou, "A new adaptive neuro-fuzzy '
          'controller for trajectory tracking of robot manipulators", IJRA '
          '26(1), 2011. Generated by `nfblocks paper`.', '',
          f'Total time: {seconds:.1f} s.', '']
+    if run == list(sc.CONTROLLERS):
+        L += [f"Scenarios run: all four ({', '.join(map(str, run))}).", '']
+    else:
+        L += [f"**Scenarios run: {', '.join(map(str, run))}** "
+              f"(`--scenarios`; the paper has "
+              f"{', '.join(map(str, sc.CONTROLLERS))}): the tables and "
+              f"figures below hold only their runs, and the claims and "
+              f"checks that need a run of another scenario are *not run*.",
+              '']
     if T != sc.SETTINGS['T']:
         L += [f"**Horizon shortened to {T:g} s** (`--T`): these are not the "
               f"paper's {sc.SETTINGS['T']:g} s runs, the event windows end "
@@ -374,9 +668,10 @@ def _report(results, claims, checks, seconds):
           f'Whole run: mean of e_i(t)^2 over the uniform grid 0, 0.01, ..., '
           f'{T:g} s. Window: the same over the event window (scenario 2 and '
           '3: t >= 5 s; scenario 4: 10 <= t <= 20 s). The paper prints MSE '
-          'values for scenario 1 only. Rows below the four scenarios are the '
-          'extra runs: ' + '; '.join(f'`{k}`: {v[3]}'
-                                    for k, v in ALTERNATIVES.items()) + '.',
+          'values for scenario 1 only.'
+          + (' Rows below the scenarios are the extra runs: '
+             + '; '.join(f'`{k}`: {ALTERNATIVES[k][3]}' for k in alts) + '.'
+             if alts else ''),
           '',
           '| scenario | controller | MSE joint 1 | MSE joint 2 | paper joint '
           '1 | paper joint 2 | window MSE joint 1 | window MSE joint 2 '
@@ -392,25 +687,29 @@ def _report(results, claims, checks, seconds):
             late = resp.time >= 5.0
             e = np.vstack([resp.outputs[resp.output_labels.index(f'e[{i}]')]
                            for i in range(2)])
+            late_e = _fmt(np.abs(e[:, late]).max(axis=1)) if late.any() \
+                else '-'
             L.append(
                 f"| {k} | {c} | {m['mse'][0]:.4g} | {m['mse'][1]:.4g} | "
                 f"{paper[0] if paper else '-'} | "
                 f"{paper[1] if paper else '-'} | "
                 + ' | '.join(f'{v:.3g}' if not isinstance(v, str) else v
                              for v in win)
-                + f" | {_fmt(np.abs(e[:, late]).max(axis=1))} |")
-    L += ['', '## Claims', '']
+                + f" | {late_e} |")
+    L += ['', '## Claims', '',
+          'Each claim and check is *holds* or *does not hold* (results.json: '
+          '`"status": "judged"`, `"holds"` true or false), or *not run* '
+          'when a run it needs was not made, its scenario not being among '
+          'those run (results.json: `"status": "not run"`, `"holds": '
+          'null`; the evidence names the missing run).', '']
     for c in claims:
-        verdict = 'holds' if c['holds'] else 'does not hold'
         where = f"Scenario {c['scenario']}" if c['scenario'] else 'All runs'
         tag = ' (alternative reading)' if c.get('reading') else ''
-        L.append(f"- **{where}{tag}: {c['claim']}** — *{verdict}*. "
+        L.append(f"- **{where}{tag}: {c['claim']}** — *{_verdict(c)}*. "
                  f"{c['evidence']}")
     L += ['', '## Checks of our readings', '']
     for c in checks:
-        verdict = {True: 'holds', False: 'does not hold',
-                   None: 'not exercised'}[c['holds']]
-        L.append(f"- **{c['check']}** — *{verdict}*. {c['evidence']}")
+        L.append(f"- **{c['check']}** — *{_verdict(c)}*. {c['evidence']}")
     L += ['', '## Readings used', '',
           'Beyond what the paper states (see `nfblocks.paper.scenarios` and '
           'each docstring):', '']
@@ -422,16 +721,35 @@ def _report(results, claims, checks, seconds):
           'are Xf_1 = [-35, -15, 30, 75, 100], Xf_2 = [10, 20, 75, 110, 170] '
           '(the only increasing ordering of the garbled rows).', '',
           '## Why our MSE values are lower than the paper\'s', '',
-          _gap_text(results), '',
-          '## Figures', '']
-    for fname, (_, _, _, title) in _FIGS.items():
-        L.append(f'- `{fname}.png`: {title}')
+          _gap_text(results), '']
+    if animations:
+        L += ['## Animations', '',
+              f"The arm in motion in each NFN run (`--animate`): "
+              f"{ANIMATION['fps']:g} frames per second at "
+              f"{ANIMATION['speed']:g} times real time (a frame every "
+              f"{ANIMATION['speed'] / ANIMATION['fps']:g} simulated "
+              f"seconds), the desired tip path faint, the tip's last "
+              f"{ANIMATION['trail']:g} s as a trail. Joint angles are "
+              f"relative, the first from the horizontal; gravity points "
+              f"down the plot's y axis.", '']
+        L += [f"- `{name}`: scenario {k}, NFN ({sc._DESCRIPTIONS[k]})"
+              for name, k in _animations_of(results).items()
+              if name in animations]
+        L.append('')
+    L += ['## Figures', '']
+    for fname in _figures_of(results):
+        L.append(f'- `{fname}.png`: {_FIGS[fname][3]}')
+    if not _figures_of(results):
+        L.append('None: the paper\'s figures need runs that were not made.')
     L.append('')
     return '\n'.join(L)
 
 
 def _gap_text(results):
     """The paragraph comparing our scenario-1 MSE with the paper's."""
+    if 1 not in results:
+        return ("Scenario 1 was not run, and its MSE values are the only "
+                "ones the paper prints: nothing to compare.")
     ours = {c: results[1][c]['metrics']['mse'] for c in ('nfn', 'nn')}
     ratios = {c: [p / o for p, o in zip(sc.PAPER_MSE[1][c], ours[c])]
               for c in ours}
@@ -453,8 +771,30 @@ def _gap_text(results):
     return text
 
 
-def write_outputs(results, out, seconds, figures=True):
-    """Write results.json, report.md and the figures into ``out``.
+def write_outputs(results, out, seconds, figures=True, animate=False):
+    """Write results.json, report.md, the figures (and, with ``animate``,
+    the animations) into ``out``.
+
+    Parameters
+    ----------
+    results : dict
+        As returned by :func:`run_all` (any subset of the scenarios).
+    out : str
+        The folder (created if missing).
+    seconds : float
+        The computing time, for the report.
+    figures : bool, optional
+        Write the figures of the scenarios in ``results``
+        (:func:`write_figures`; default True).
+    animate : bool, optional
+        Also ``anim_scenario<k>.gif`` for each scenario in ``results``
+        (:func:`write_animations`; default False).
+
+    Returns
+    -------
+    (dict, list of str)
+        The content of results.json, and the figures and animations
+        written.
 
     Each file is written under a temporary name in ``out`` and renamed into
     place when complete, so an existing file is only ever replaced by a
@@ -467,12 +807,15 @@ def write_outputs(results, out, seconds, figures=True):
     text = json.dumps(data, indent=2, allow_nan=False,
                       default=lambda o: o.tolist() if hasattr(o, 'tolist')
                       else str(o))
-    report = _report(results, claims, checks, seconds)
+    report = _report(results, claims, checks, seconds,
+                     list(_animations_of(results)) if animate else ())
     with atomic_write(os.path.join(out, 'results.json')) as f:
         f.write(text)
     with atomic_write(os.path.join(out, 'report.md')) as f:
         f.write(report)
     paths = write_figures(results, out) if figures else []
+    if animate:
+        paths += write_animations(results, out)
     return data, paths
 
 
@@ -496,12 +839,40 @@ def write_trajectories(results, folder):
     return paths
 
 
+def _count(n, word):
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 def main(out='nfblocks-paper', progress=True, stream=None, backend='auto',
-         save_trajectories=False, T=None):
-    """Run the paper's scenarios and write the outputs (the CLI's job);
-    with ``save_trajectories``, also every run's response into
-    ``<out>/trajectories/``; ``T``: the horizon of every run (see
-    :func:`run_all`).
+         save_trajectories=False, T=None, scenarios=None, animate=False):
+    """Run the paper's scenarios and write the outputs (the CLI's job).
+
+    Parameters
+    ----------
+    out : str, optional
+        The output folder.
+    progress : bool, optional
+        Print progress to ``stream`` (default stderr).
+    stream : file object, optional
+    backend : str, optional
+        As for :func:`run_all`.
+    save_trajectories : bool, optional
+        Also every run's response into ``<out>/trajectories/``
+        (:func:`write_trajectories`).
+    T : float, optional
+        The horizon of every run (see :func:`run_all`).
+    scenarios : int or sequence of int, optional
+        The scenarios to run (default all four; see :func:`run_all`):
+        only their figures are written, and the claims and checks that
+        need another scenario's runs are reported as not run.
+    animate : bool, optional
+        Also ``anim_scenario<k>.gif``, the NFN run of each scenario run
+        (:func:`write_animations`).
+
+    Returns
+    -------
+    dict
+        The content of results.json.
 
     Every file is written under a temporary name and renamed into place;
     existing files in ``out`` are replaced (the command ``nfblocks paper``
@@ -509,27 +880,37 @@ def main(out='nfblocks-paper', progress=True, stream=None, backend='auto',
     """
     stream = stream or _sys.stderr
     t0 = _time.perf_counter()
-    results = run_all(progress=progress, stream=stream, backend=backend, T=T)
+    results = run_all(progress=progress, stream=stream, backend=backend, T=T,
+                      scenarios=scenarios)
     seconds = _time.perf_counter() - t0
+    nfig, nanim = len(_figures_of(results)), len(_animations_of(results))
     if progress:
-        print(f'writing results.json, report.md and {len(_FIGS)} figures '
-              f'into {out}', file=stream, flush=True)
-    data, paths = write_outputs(results, out, seconds)
+        print(f'writing results.json, report.md and {_count(nfig, "figure")}'
+              + (f' (then {_count(nanim, "animation")}: '
+                 f'{ANIMATION["fps"]:g} frames per second, '
+                 f'{ANIMATION["speed"]:g}x real time)' if animate else '')
+              + f' into {out}', file=stream, flush=True)
+    data, paths = write_outputs(results, out, seconds, animate=animate)
     if save_trajectories:
         saved = write_trajectories(results, os.path.join(out, 'trajectories'))
         print(f'wrote {len(saved)} trajectories into '
               f'{os.path.join(out, "trajectories")}', file=stream)
     total = _time.perf_counter() - t0
+    figs = sum(1 for p in paths if p.endswith('.png'))
     print(f'wrote {os.path.join(out, "results.json")}, '
-          f'{os.path.join(out, "report.md")} and {len(paths)} figures',
-          file=stream)
+          f'{os.path.join(out, "report.md")}'
+          + (f', {_count(figs, "figure")} and '
+             f'{_count(len(paths) - figs, "animation")}' if animate
+             else f' and {_count(figs, "figure")}'), file=stream)
     for c in data['claims']:
-        mark = 'holds' if c['holds'] else 'DOES NOT HOLD'
+        mark = {'holds': 'holds', 'does not hold': 'DOES NOT HOLD',
+                'not run': 'not run'}[_verdict(c)]
         print(f"  scenario {c['scenario']}: {mark}: {c['claim']}",
               file=stream)
     for c in data['checks']:
-        mark = {True: 'holds', False: 'DOES NOT HOLD',
-                None: 'not exercised'}[c['holds']]
+        mark = {'holds': 'holds', 'does not hold': 'DOES NOT HOLD',
+                'not run': 'not run',
+                'not exercised': 'not exercised'}[_verdict(c)]
         print(f"  check: {mark}: {c['check']}", file=stream)
     print(f'total time {total:.1f} s', file=stream)
     return data

@@ -137,7 +137,8 @@ class Scenario:
         External input (the loops without a disturbance block take tau_d as
         input; it is zero).
     window : (float, float) or None
-        The event window of the window MSE.
+        The event window of the window MSE, cut at the horizon T; None for
+        scenario 1 and for a run that ends before its event starts.
     description : str
     """
 
@@ -282,7 +283,7 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
     timepts = np.linspace(0.0, n * dt, n + 1)
     window = _WINDOWS[scenario]
     if window is not None:
-        window = (window[0], min(window[1], T))
+        window = (window[0], min(window[1], T)) if T > window[0] else None
     return Scenario(scenario, controller, system, T, system.x0.copy(),
                     timepts, 0.0, window, _DESCRIPTIONS[scenario],
                     {'tau_d': tau_d, 'bound': bound,
