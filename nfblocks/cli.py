@@ -3,7 +3,8 @@
 ``nfblocks paper [--out DIR] [--force] [--backend NAME] [--T SECONDS]
 [--scenarios LIST] [--animate]``
     Run the paper's four scenarios (or those of ``--scenarios``, e.g.
-    ``1,3``) and write results.json, report.md and fig3.png ... fig9.png
+    ``1,3``) and write results.json, report.md, fig3.png ... fig9.png,
+    torques4.png and weights1.png
     (with ``--animate`` also anim_scenario<k>.gif) into DIR (default
     ./nfblocks-paper).  DIR is checked before anything is computed: it
     must be creatable and writable, and empty unless ``--force``.
@@ -50,6 +51,8 @@ _PAPER = """\
 Run the paper's four scenarios (and the report's extra runs) and write
 into DIR: results.json (every run's metrics, the claims and the checks),
 report.md (the report), fig3.png ... fig9.png (the paper's figures 3-9),
+torques4.png and weights1.png (scenario 4's torques, scenario 1's NFN
+weights against the hopping bound),
 with --animate anim_scenario1.gif ... anim_scenario4.gif (the arm in
 motion in each NFN run) and, with --save-trajectories,
 trajectories/<scenario>_<controller>.npz. --scenarios 1,3 runs those
@@ -199,9 +202,9 @@ def main(argv=None):
                    help="comma-separated scenarios to run, e.g. 1,3 (default "
                         "all: 1,2,3,4; each at most once). Only their runs "
                         "(and the report's extra runs of the same scenarios) "
-                        "are made, and only their figures written (fig3: 1; "
-                        "fig4-fig7: 2; fig8: 3; fig9: 4); report.md says "
-                        "which ran, and the claims and checks that need "
+                        "are made, and only their figures written (fig3, "
+                        "weights1: 1; fig4-fig7: 2; fig8: 3; fig9, torques4: "
+                        "4); report.md says which ran, and the claims and checks that need "
                         "another scenario are reported as not run "
                         "(results.json: \"holds\": null, \"status\": "
                         "\"not run\")")

@@ -53,8 +53,9 @@ def _is_new(name, data):
         return d['settings']['T'] == T and len(d['claims']) == 7
     if name == 'report.md':
         text = data.decode('utf-8')
+        last = list(report._FIGS)[-1]
         return text.startswith('# nfblocks: the paper') and text.endswith(
-            f"- `fig9.png`: {report._FIGS['fig9'][3]}\n")
+            f"- `{last}.png`: {report._FIGS[last][3]}\n")
     return data.startswith(PNG_START) and data.endswith(PNG_END)
 
 

@@ -134,8 +134,8 @@ def test_help_says_what_the_options_write_and_how_long(capsys):
         cli_main(['paper', '--help'])
     text = ' '.join(capsys.readouterr().out.split())
     for words in ('--scenarios LIST', '--animate', 'anim_scenario<k>.gif',
-                  'e.g. 1,3', 'not run', 'fig3: 1; fig4-fig7: 2; fig8: 3; '
-                  'fig9: 4', 'about 100-200 s', '"status": "not run"'):
+                  'e.g. 1,3', 'not run', 'fig3, weights1: 1; fig4-fig7: 2; fig8: 3; '
+                  'fig9, torques4: 4', 'about 100-200 s', '"status": "not run"'):
         assert words in text
     # the numbers the --animate help quotes are those write_animations uses
     a = report.ANIMATION
@@ -160,7 +160,7 @@ def test_scenario_1_alone_with_animation(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     figs1 = [f'{name}.png' for name, (k, *_) in report._FIGS.items()
              if k == 1]
-    assert figs1 == ['fig3.png']
+    assert figs1 == ['fig3.png', 'weights1.png']
     assert sorted(os.listdir(out)) == sorted(
         ['results.json', 'report.md', 'anim_scenario1.gif', *figs1])
     a = report.ANIMATION
@@ -197,8 +197,8 @@ def test_scenario_1_alone_with_animation(tmp_path, capsys):
     for c in others:
         assert f"{c['claim']}** — *not run*" in text
     assert '- `fig3.png`' in text and '- `anim_scenario1.gif`' in text
-    for name in report._FIGS:
-        if name != 'fig3':
+    for name, (k, *_) in report._FIGS.items():
+        if k != 1:
             assert f'`{name}.png`' not in text
     assert '## Animations' in text
 

@@ -641,13 +641,16 @@ def test_the_arm_drawings_are_plotting_functions():
 def test_paper_figure_writer_uses_these_plots(tmp_path, scenario1,
                                               scenario3):
     """report.write_figures draws figs 3-9 with plot_tracking and
-    plot_errors (runs of 0.5 s standing in for every run; the event
-    windows of scenarios 3 and 4 lie beyond them)."""
+    plot_errors, and the torque and weight figures beside them with
+    plot_torques and plot_weight_norms (runs of 0.5 s standing in for every
+    run; the event windows of scenarios 3 and 4 lie beyond them)."""
     from nfblocks.paper import report
     resp = {1: scenario1[0], 2: scenario3[0]['NFN'], 3: scenario3[0]['NFN'],
             4: scenario3[0]['CT-PD']}
-    results = {k: {c: {'response': resp[k]} for c in sc.CONTROLLERS[k]}
-               for k in resp}
+    scen = {1: scenario1[1], 2: scenario3[1], 3: scenario3[1],
+            4: scenario3[1]}
+    results = {k: {c: {'response': resp[k], 'scenario': scen[k]}
+                   for c in sc.CONTROLLERS[k]} for k in resp}
     paths = report.write_figures(results, str(tmp_path))
     assert sorted(p.rsplit('/', 1)[-1] for p in paths) == sorted(
         f'{name}.png' for name in report._FIGS)

@@ -15,7 +15,8 @@ import numpy as np
 
 from . import scenarios as sc
 from .._files import atomic_write, savefig
-from ..plotting import plot_errors, plot_tracking
+from ..plotting import (plot_errors, plot_torques, plot_tracking,
+                        plot_weight_norms)
 
 __all__ = ['run_all', 'evaluate_claims', 'evaluate_checks', 'write_outputs',
            'write_figures', 'write_animations', 'check_scenarios',
@@ -528,6 +529,14 @@ _FIGS = {
     'fig9': (4, ('nfn', 'ctpd'), 'errors',
              'Scenario 4: tracking errors, tau_d = 10 + 5 sin(18 pi t) on '
              '10-20 s'),
+    # beside the paper's figures: what the controllers apply, and what the
+    # adaptation does
+    'torques4': (4, ('nfn', 'ctpd'), 'torques',
+                 'Scenario 4: applied torques, tau_d = 10 + 5 sin(18 pi t) '
+                 'on 10-20 s'),
+    'weights1': (1, ('nfn',), 'weights',
+                 'Scenario 1: NFN weights |Xf_i . W_il| against the hopping '
+                 'bound M_fi (eq. 31), and ||W_i||'),
 }
 
 _LABELS = {'nfn': 'NFN', 'nn': 'one-layer NN', 'ctpd': 'CT-PD (Kp = 100)',
@@ -547,10 +556,12 @@ def _figures_of(results):
 
 
 def write_figures(results, out):
-    """Write the paper's figures 3-9 (fig3.png ... fig9.png) into ``out``:
-    those whose runs are in ``results`` (all seven after a run of every
-    scenario; fig3 is scenario 1's, fig4-fig7 scenario 2's, fig8 scenario
-    3's, fig9 scenario 4's).
+    """Write the paper's figures 3-9 (fig3.png ... fig9.png) and two
+    beside them (torques4.png: the torques of scenario 4; weights1.png: the
+    NFN weights of scenario 1 against the hopping bound) into ``out``:
+    those whose runs are in ``results`` (all nine after a run of every
+    scenario; fig3 and weights1 are scenario 1's, fig4-fig7 scenario 2's,
+    fig8 scenario 3's, fig9 and torques4 scenario 4's).
 
     Returns
     -------
@@ -569,9 +580,17 @@ def write_figures(results, out):
         if kind == 'tracking':
             fig = plot_tracking(resps, title, window=window,
                                 window_label=label)
-        else:
+        elif kind == 'errors':
             fig = plot_errors(resps, title, window=window,
                               window_label=label)
+        elif kind == 'torques':
+            fig = plot_torques(resps, title, window=window,
+                               window_label=label)
+        else:                       # the NFN's weights, from its own block
+            run = results[k][ctrls[0]]
+            fig = plot_weight_norms(run['response'], 'nfn',
+                                    system=run['scenario'].system,
+                                    title=title)
         path = os.path.join(out, f'{fname}.png')
         try:
             savefig(fig, path, dpi=110)     # temporary name, then renamed
