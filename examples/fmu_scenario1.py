@@ -1,51 +1,71 @@
-"""The paper's scenario 1 with the plant as an FMU, side by side with the
-Python plant.
+"""
+The paper's scenario 1 with the plant as an FMU
+===============================================
 
 Three runs of the same loop (NFN estimator, filtered error, torque sum,
 sinusoid reference, no disturbance, v = 0: the paper's scenario 1):
 
-1. the Python plant (nfblocks.arm_plant),
-2. the bundled FMU as a Model Exchange block (nfblocks.fmu_plant) in the same
-   closed loop and with the same solver settings,
-3. the bundled FMU as a Co-Simulation slave (nfblocks.cosimulate, 1 ms step),
-   the rest of the loop integrated between communication points.
+1. the Python plant (:func:`nfblocks.arm_plant`),
+2. the bundled FMU as a Model Exchange block (:func:`nfblocks.fmu_plant`)
+   in the same closed loop and with the same solver settings,
+3. the bundled FMU as a Co-Simulation slave (:func:`nfblocks.cosimulate`,
+   1 ms step by default), the rest of the loop integrated between
+   communication points.
 
-Prints the MSE per joint of each run and the largest deviation of q from the
-Python-plant run; with --plot FILE also draws the tracking errors.
+The bundled FMU is built with the system C compiler on first use and
+cached (:func:`nfblocks.fmu.bundled_arm_fmu`); it needs fmpy
+(``pip install 'nfblocks[fmu]'``).
 
-    python examples/fmu_scenario1.py [--T 30] [--step 1e-3] [--plot fmu.png]
+It prints the MSE per joint of each run, the largest deviation of q from
+the Python-plant run and the wall time, and writes ``fmu_scenario1.png``
+(the tracking errors of the three runs) into the output folder::
+
+    python examples/fmu_scenario1.py [--T 30] [--step 1e-3] [--out DIR]
+                                     [--backend auto]
+
+``--out`` defaults to the current folder; ``--backend`` is passed to
+:func:`nfblocks.simulate` for the Python-plant run (the FMU block runs on
+the scheduled backend in any case).
 """
 
 import argparse
+import os
 import time
 
 import numpy as np
 
 import nfblocks as nfb
 from nfblocks import fmu as nfmu
-from nfblocks.paper.scenarios import build, metrics
+from nfblocks.paper.scenarios import PAPER_MSE, build, metrics
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().partition('\n')[0])
     ap.add_argument('--T', type=float, default=30.0, help='horizon (s), default 30')
     ap.add_argument('--step', type=float, default=1e-3,
                     help='co-simulation communication step (s), default 1e-3')
-    ap.add_argument('--plot', metavar='FILE', help='save a figure of e(t) to FILE')
+    ap.add_argument('--out', default='.',
+                    help='folder for fmu_scenario1.png (default: the current one)')
+    ap.add_argument('--backend', default='auto',
+                    help="nfblocks.simulate's backend for the Python-plant run")
     args = ap.parse_args(argv)
+    if not 0.0 < args.step < args.T:
+        ap.error(f'--step must be positive and below --T, got {args.step:g}')
+    os.makedirs(args.out, exist_ok=True)
 
     path = nfmu.bundled_arm_fmu()           # built with the C compiler on first use
     sc = build(1, 'nfn', T=args.T)
 
     runs = {}
     t = time.perf_counter()
-    runs['Python plant'] = sc.simulate()
+    runs['Python plant'] = sc.simulate(backend=args.backend)
     times = {'Python plant': time.perf_counter() - t}
 
     # 2. Model Exchange: the FMU block replaces the Python plant in the same loop
     me_loop = nfmu.replace_subsystem(sc.system, nfb.fmu_plant(path))
     t = time.perf_counter()
-    runs['FMU, Model Exchange'] = nfb.simulate(me_loop, sc.timepts, sc.U, sc.X0)
+    runs['FMU, Model Exchange'] = nfb.simulate(me_loop, sc.timepts, sc.U, sc.X0,
+                                             backend='scheduled')
     times['FMU, Model Exchange'] = time.perf_counter() - t
 
     # 3. Co-Simulation: the FMU integrates itself (RK4 inside), the master
@@ -64,24 +84,25 @@ def main(argv=None):
         dev = np.abs(resp.outputs[iq] - ref.outputs[iq]).max()
         print(f"{name:<30} {m['mse'][0]:>10.6f} {m['mse'][1]:>10.6f} {dev:>14.3g} "
               f"{times[name]:>9.2f}")
-    print(f"{'paper (NFN), for reference':<30} {0.0843:>10.4f} {0.0274:>10.4f}")
+    paper = PAPER_MSE[1]['nfn']             # the paper's 30 s runs, section 6.1
+    print(f"{'paper (NFN), for reference':<30} {paper[0]:>10.4f} {paper[1]:>10.4f}")
 
-    if args.plot:
-        import matplotlib
-        matplotlib.use('Agg')
-        import matplotlib.pyplot as plt
-        fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
-        for name, resp in runs.items():
-            for i, ax in enumerate(axes):
-                ax.plot(resp.time, resp.outputs[resp.output_labels.index(f'e[{i}]')],
-                        label=name, lw=1)
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
+    for name, resp in runs.items():
         for i, ax in enumerate(axes):
-            ax.set_ylabel(f'e{i + 1} (rad)')
-        axes[0].legend()
-        axes[-1].set_xlabel('t (s)')
-        fig.suptitle('Scenario 1: Python plant vs FMU plant (ME and CS)')
-        fig.savefig(args.plot, dpi=120)
-        print(f"wrote {args.plot}")
+            ax.plot(resp.time, resp.outputs[resp.output_labels.index(f'e[{i}]')],
+                    label=name, lw=1)
+    for i, ax in enumerate(axes):
+        ax.set_ylabel(f'e{i + 1} (rad)')
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    axes[-1].set_xlabel('t (s)')
+    fig.suptitle('Scenario 1: Python plant vs FMU plant (ME and CS)')
+    path = os.path.join(args.out, 'fmu_scenario1.png')
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}")
+    return runs
 
 
 if __name__ == '__main__':

@@ -1,22 +1,31 @@
-"""Frozen-time poles of the paper's loops along scenario 1, and eq. (25).
+"""
+Frozen-time poles of the paper's loops along scenario 1, and eq. (25)
+=====================================================================
 
 The NFN loop of scenario 1 (104 states: the arm and the 100 NFN weights)
 and the CT-PD loop (exact model, Kp = 100, Kv = 20) are simulated over the
-paper's 30 s, linearized at 200 points of the run with
-``nfblocks.analysis.linearize_along`` (analytic Jacobians, assembled from
-the blocks'), and their frozen-time poles plotted against time.  The
-Lyapunov monitor then shows V(t) of eq. (25) and ||r(t)|| against the
-ultimate bound of Theorem 2, with W* the least-squares fit of the robot
-function f(x) on the run's regressor.
+horizon (the paper's 30 s by default), linearized at ``--points`` points of
+the run with :func:`nfblocks.linearize_along` (analytic Jacobians,
+assembled from the blocks'), and their frozen-time poles plotted against
+time.  For contrast, the CT-PD loop of scenario 3 (its nominal model is
+wrong after the load drops at 5 s) is linearized too.  The Lyapunov
+monitor (:func:`nfblocks.lyapunov_monitor`) then shows V(t) of eq. (25)
+and ||r(t)|| against the ultimate bound of Theorem 2, with W* the
+least-squares fit of the robot function f(x) on the run's regressor.
 
-    python examples/linearize_scenario1.py [--out DIR] [--horizon T]
+It prints, for each loop, its state count, the linearization's method and
+time, and the largest real part of the frozen poles (overall and after
+t = 1 s); then the monitor's mu_N, bound and how long ||r|| stays above it.
+It writes ``frozen_poles_nfn.png``, ``frozen_poles_ctpd.png``,
+``frozen_poles_ctpd_scenario3.png`` and ``lyapunov_scenario1.png`` into
+the output folder::
 
-For contrast, the CT-PD loop of scenario 3 (its nominal model is wrong
-after the load drops at 5 s) is linearized too.
+    python examples/linearize_scenario1.py [--out DIR] [--horizon 30]
+                                           [--points 200] [--backend auto]
 
-Writes frozen_poles_nfn.png, frozen_poles_ctpd.png,
-frozen_poles_ctpd_scenario3.png and lyapunov_scenario1.png into DIR
-(default docs/img of the repository).
+``--out`` defaults to the current folder (the README's figures are made
+with ``--out docs/img``); ``--backend`` is passed to
+:func:`nfblocks.simulate`.
 """
 
 import argparse
@@ -25,7 +34,6 @@ import time
 
 import matplotlib
 matplotlib.use('Agg')
-import matplotlib.pyplot as plt                         # noqa: E402
 import numpy as np                                      # noqa: E402
 
 import nfblocks as nfb                                  # noqa: E402
@@ -33,15 +41,21 @@ import nfblocks.paper.scenarios as sc                         # noqa: E402
 from nfblocks.analysis import (linearize_along, lyapunov_monitor,  # noqa
                                plot_frozen_poles, plot_lyapunov)
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-
-
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--out', default=os.path.join(HERE, '..', 'docs', 'img'))
-    ap.add_argument('--horizon', type=float, default=30.0)
-    ap.add_argument('--points', type=int, default=200)
+    ap = argparse.ArgumentParser(description=__doc__.strip().partition('\n')[0])
+    ap.add_argument('--out', default='.',
+                    help='folder for the figures (default: the current one)')
+    ap.add_argument('--horizon', type=float, default=30.0,
+                    help='horizon (s), default 30')
+    ap.add_argument('--points', type=int, default=200,
+                    help='linearization points per run, default 200')
+    ap.add_argument('--backend', default='auto',
+                    help="nfblocks.simulate's backend (default auto)")
     args = ap.parse_args(argv)
+    if not args.horizon > 0.0:
+        ap.error(f'--horizon must be positive, got {args.horizon:g}')
+    if args.points < 2:
+        ap.error(f'--points must be at least 2, got {args.points}')
     os.makedirs(args.out, exist_ok=True)
 
     nfn = sc.build(1, 'nfn', T=args.horizon)
@@ -51,9 +65,10 @@ def main(argv=None):
     # the CT-PD of scenario 3 (nominal model, the load drops at 5 s) for
     # contrast: its frozen poles leave -10 when the model is wrong
     drop = sc.build(3, 'ctpd', T=args.horizon)
-    runs = {'nfn': (nfn.system, nfn.simulate()),
-            'ctpd': (ctpd, nfb.simulate(ctpd, nfn.timepts)),
-            'ctpd_scenario3': (drop.system, drop.simulate())}
+    be = args.backend
+    runs = {'nfn': (nfn.system, nfn.simulate(backend=be)),
+            'ctpd': (ctpd, nfb.simulate(ctpd, nfn.timepts, backend=be)),
+            'ctpd_scenario3': (drop.system, drop.simulate(backend=be))}
 
     for key, (loop, resp) in runs.items():
         idx = np.linspace(0, resp.time.size - 1, args.points).round()
@@ -89,7 +104,6 @@ def main(argv=None):
                        f'({loop.nstates} states)')
         path = os.path.join(args.out, f'frozen_poles_{key}.png')
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         print(f"  wrote {os.path.relpath(path)}")
 
     loop, resp = runs['nfn']
@@ -110,7 +124,6 @@ def main(argv=None):
                                    'NFN loop')
     path = os.path.join(args.out, 'lyapunov_scenario1.png')
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     print(f"  wrote {os.path.relpath(path)}")
 
 

@@ -1,8 +1,10 @@
-"""The arm at a hanging equilibrium, and the Bode plot of the CT-PD loop.
+"""
+The arm at a hanging equilibrium, and the Bode plot of the CT-PD loop
+=====================================================================
 
 1. ``control.find_operating_point`` finds the hanging equilibrium of the
    two-link arm with zero torque (q = [-pi/2, 0]: angles are measured from
-   the horizontal); ``nfblocks.analysis.linearize_at`` linearizes the plant
+   the horizontal); :func:`nfblocks.linearize_at` linearizes the plant
    there analytically (compared with ``control.linearize``).  Without
    friction the hanging arm is a lossless double pendulum: its poles are on
    the imaginary axis.
@@ -10,11 +12,18 @@
    linearized at its own operating point: its poles are the roots of
    s^2 + Kv s + Kp, twice, and the transfer from the disturbance torque
    ``tau_d`` to the joint angles is ``-M(q)^-1 / (s^2 + Kv s + Kp)``.
-   Bode plot for Kp = 100 and 400 (Kv = 20), exact and perturbed payload.
+   Bode plot for Kp = 100 and 400 (Kv = 20), exact and perturbed payload
+   (true m2 = 0.8 kg against the nominal 1 kg).
+
+It prints the equilibrium, the plant's poles and their difference from
+``control.linearize``, and for each CT-PD loop its equilibrium, poles and
+DC gain from ``tau_d`` to ``q``; it writes ``ctpd_bode.png`` into the
+output folder::
 
     python examples/operating_point_bode.py [--out DIR]
 
-Writes ctpd_bode.png into DIR (default docs/img of the repository).
+``--out`` defaults to the current folder (the README's figure is made with
+``--out docs/img``).
 """
 
 import argparse
@@ -29,12 +38,10 @@ import control as ct                                    # noqa: E402
 import nfblocks as nfb                                  # noqa: E402
 from nfblocks.analysis import linearize_at              # noqa: E402
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-
-
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--out', default=os.path.join(HERE, '..', 'docs', 'img'))
+    ap = argparse.ArgumentParser(description=__doc__.strip().partition('\n')[0])
+    ap.add_argument('--out', default='.',
+                    help='folder for ctpd_bode.png (default: the current one)')
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
 
@@ -104,7 +111,6 @@ def main(argv=None):
     fig.tight_layout()
     path = os.path.join(args.out, 'ctpd_bode.png')
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     print(f"wrote {os.path.relpath(path)}")
 
 

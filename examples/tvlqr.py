@@ -1,10 +1,12 @@
-"""Finite-horizon, time-varying LQR on the plant's linearization along q_d.
+"""
+Time-varying LQR on the plant's linearization along q_d
+=======================================================
 
 The nominal trajectory is the paper's ``q_d(t) = [sin t, cos t]`` with the
-torque that produces it, ``u_d = M(q_d) ddq_d + Vm dq_d + G`` (inverse
-dynamics).  ``nfblocks.analysis.linearize_along`` gives the plant's
+torque that produces it, ``u_d = M(q_d) ddq_d + Vm dq_d + G`` (the arm's
+inverse dynamics).  :func:`nfblocks.linearize_along` gives the plant's
 ``A(t) = d f/d x`` and ``B(t) = d f/d tau`` along ``(q_d, dq_d, u_d)``
-(analytic); the Riccati differential equation
+(analytic); the Riccati differential equation ::
 
     -dP/dt = A^T P + P A - P B R^-1 B^T P + Q,   P(T) = P_inf(T)
 
@@ -18,9 +20,15 @@ Compared, on the same quadratic cost ``J = int dx^T Q dx + du^T R du dt``
 * PD with the same feedforward, ``tau = u_d + Kp e + Kv de``;
 * the TV-LQR.
 
-    python examples/tvlqr.py [--out DIR] [--horizon T]
+It prints the linearization and Riccati timings, the range of the gains
+K(t), and a table of J, the MSE per joint and the largest torque of each
+controller; it writes ``tvlqr.png`` (the errors on a log scale and some
+gains K(t)) into the output folder::
 
-Writes tvlqr.png into DIR (default docs/img of the repository).
+    python examples/tvlqr.py [--out DIR] [--horizon 10]
+
+``--out`` defaults to the current folder (the README's figure is made with
+``--out docs/img``).
 """
 
 import argparse
@@ -37,7 +45,6 @@ import control as ct                                    # noqa: E402
 import nfblocks as nfb                                  # noqa: E402
 from nfblocks.analysis import linearize_along           # noqa: E402
 
-HERE = os.path.dirname(os.path.abspath(__file__))
 N = 2
 IN = [f'{b}[{i}]' for b in ('q', 'dq', 'qd', 'dqd', 'ddqd') for i in range(N)]
 OUT = [f'tau[{i}]' for i in range(N)]
@@ -119,10 +126,14 @@ def cost(resp, xd, ud):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--out', default=os.path.join(HERE, '..', 'docs', 'img'))
-    ap.add_argument('--horizon', type=float, default=10.0)
+    ap = argparse.ArgumentParser(description=__doc__.strip().partition('\n')[0])
+    ap.add_argument('--out', default='.',
+                    help='folder for tvlqr.png (default: the current one)')
+    ap.add_argument('--horizon', type=float, default=10.0,
+                    help='horizon (s), default 10')
     args = ap.parse_args(argv)
+    if args.horizon <= 0.1:
+        ap.error(f'--horizon must be above 0.1 s, got {args.horizon:g}')
     os.makedirs(args.out, exist_ok=True)
     T = args.horizon
 
@@ -189,7 +200,6 @@ def main(argv=None):
     fig.tight_layout()
     path = os.path.join(args.out, 'tvlqr.png')
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     print(f"wrote {os.path.relpath(path)}")
 
 

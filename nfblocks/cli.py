@@ -10,8 +10,8 @@
     must be creatable and writable, and empty unless ``--force``.
 ``nfblocks fmu build [--out PATH]``
     Build the bundled two-link-arm FMU (needs fmpy and a C compiler).
-``nfblocks sweep SPEC.toml --out PATH [--workers N] [--scheduler ADDRESS]``
-    Run the parameter sweep or Monte Carlo study described by SPEC.toml
+``nfblocks sweep FILE.toml --out PATH [--workers N] [--scheduler ADDRESS]``
+    Run the parameter sweep or Monte Carlo study described by FILE.toml
     (docs/sweeps.md), appending one JSON record per run to the results
     file (a rerun resumes), and print a summary table (``--plot PATH``:
     a plot of a metric over a 1-D or 2-D grid).
@@ -220,7 +220,7 @@ def main(argv=None):
         'sweep', help='run a parameter sweep or Monte Carlo study from a '
                       'TOML spec (docs/sweeps.md): writes the results file '
                       '--out (and the plot --plot)', description=_SWEEP)
-    w.add_argument('spec', metavar='SPEC.toml', help='the sweep spec')
+    w.add_argument('spec', metavar='FILE.toml', help='the sweep spec')
     w.add_argument('--out', metavar='PATH', required=True,
                    help='results file (JSON lines, one record per run); '
                         'an existing file is resumed')
