@@ -26,10 +26,12 @@ def sigint_held():
     Examples
     --------
     >>> import os, signal
+    >>> before = signal.signal(signal.SIGINT, signal.default_int_handler)
     >>> with sigint_held() as hits:
     ...     os.kill(os.getpid(), signal.SIGINT)
     >>> hits
     [2]
+    >>> _ = signal.signal(signal.SIGINT, before)   # (SIG_IGN in a background job)
     """
     hits = []
     if threading.current_thread() is not threading.main_thread() or \

@@ -198,8 +198,9 @@ def test_every_claim_is_evaluated_and_reported(results, tmp_path):
     for c in claims:
         assert c['claim'] in report
     assert '0.0843' in report and 'Readings used' in report
-    assert sorted(os.path.basename(p) for p in paths) == [
-        f'fig{k}.png' for k in range(3, 10)]
+    assert sorted(os.path.basename(p) for p in paths) == sorted(
+        [f'fig{k}.png' for k in range(3, 10)]
+        + ['torques4.png', 'weights1.png'])
     for p in paths:
         assert os.path.getsize(p) > 10_000
     assert set(saved['alternatives']) == set(paper.ALTERNATIVES)
