@@ -205,19 +205,26 @@ def _runs(responses, joints):
     return runs, [int(i) for i in joints], n
 
 
+def _pair(name, value, what, order):
+    """``value`` as an increasing pair of finite floats, else ValueError
+    ("``name`` must be a pair ``what``" / "must have finite ``order``")."""
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair {what}, got "
+                         f"{value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise ValueError(f"{name} must have finite {order}, got {value!r}")
+    return lo, hi
+
+
 def _window(window, window_label):
     """``((t0, t1), label)`` or ``(None, None)``."""
     if window is None:
         if window_label is not None:
             raise ValueError("window_label needs a window=(t0, t1)")
         return None, None
-    try:
-        t0, t1 = (float(w) for w in window)
-    except (TypeError, ValueError):
-        raise ValueError(f"window must be a pair (t0, t1) of times (s), got "
-                         f"{window!r}") from None
-    if not (math.isfinite(t0) and math.isfinite(t1) and t1 > t0):
-        raise ValueError(f"window must have finite t0 < t1, got {window!r}")
+    t0, t1 = _pair('window', window, '(t0, t1) of times (s)', 't0 < t1')
     if window_label is None:
         window_label = 'event window'
     elif not isinstance(window_label, str):
@@ -491,14 +498,7 @@ def _zoom_args(ylim, inset, unit):
                          f"{inset!r}")
     if ylim is None:
         return None, inset
-    try:
-        lo, hi = (float(v) for v in ylim)
-    except (TypeError, ValueError):
-        raise ValueError(f"ylim must be a pair (low, high) in {unit}, got "
-                         f"{ylim!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
-        raise ValueError(f"ylim must have finite low < high, got {ylim!r}")
-    return (lo, hi), inset
+    return _pair('ylim', ylim, f'(low, high) in {unit}', 'low < high'), inset
 
 
 def _zoom(axes, runs, joints, base, unit, ylim, inset, window, symmetric):

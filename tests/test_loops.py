@@ -241,35 +241,3 @@ def test_a_response_of_a_loop_without_inputs_plots():
     cplt = resp.plot()
     assert len(cplt.axes.ravel()) == loop.noutputs
     plt.close('all')
-
-
-def test_plots_take_one_response_a_list_or_a_dict():
-    """The README's hand-built loop exposes e and tau only: the plots find
-    the joints from whichever of q, e, tau a response has."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    from nfblocks import plotting
-    arm = nfb.TwoLinkArm()
-    blocks = [nfb.arm_plant(arm), nfb.sinusoid_reference(),
-              nfb.filtered_error(5.0),
-              nfb.nfn_estimator([[-35, -15, 30, 75, 100],
-                                 [10, 20, 75, 110, 170]], [1.8, 1.5],
-                                modification=None),
-              nfb.torque_sum(20.0, robust=False)]
-    outs = ['e[0]', 'e[1]', 'tau[0]', 'tau[1]']
-    loop = ct.interconnect(blocks, outlist=outs, outputs=outs,
-                           inplist=['plant.tau_d[0]', 'plant.tau_d[1]'],
-                           inputs=['tau_d[0]', 'tau_d[1]'],
-                           ignore_outputs=['de[0]', 'de[1]'])
-    resp = nfb.simulate(loop, 0.5)
-    for arg in (resp, [resp, resp], {'run': resp}):
-        fig = plotting.plot_errors(arg)
-        assert len(fig.axes) == 2
-        assert [ax.get_ylabel() for ax in fig.axes] == ['e1 (rad)',
-                                                         'e2 (rad)']
-    fig = plotting.plot_weights(resp)
-    assert len(fig.axes[0].lines) == 100          # the NFN's 100 weights
-    with pytest.raises(TypeError, match='TimeResponseData'):
-        plotting.plot_errors('resp')
-    plt.close('all')

@@ -48,8 +48,8 @@ def scenario3():
 
 
 def readme_loop():
-    """The README's hand-built loop (as in tests/test_loops.py): outputs
-    e[i] and tau[i] only; returns (loop, its NFN block)."""
+    """The README's hand-built loop: outputs e[i] and tau[i] only; returns
+    (loop, its NFN block)."""
     arm = nfb.TwoLinkArm()
     nfn = nfb.nfn_estimator([[-35, -15, 30, 75, 100],
                              [10, 20, 75, 110, 170]], [1.8, 1.5],
