@@ -3,6 +3,7 @@ Blocks, StateSpace gains and summing junctions."""
 
 import math
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -263,7 +264,7 @@ def test_generated_module_bakes_constants_and_views_params():
     src = cl.source
     assert 'W[5] = W[0] - W[3]' in src or ' - W[' in src  # a junction
     assert '_const_array(' in src and "'<i8'" in src     # perm is baked
-    assert '.reshape((2, 2))' in src                     # G is a view
+    assert re.search(r'_view\(a, \d+, \(2, 2\)\)', src)    # G is a view
     assert 'BlockParams' in src
     assert cl.rhs_address == cl.module.rhs.address
     args = cl.pack(PARAMS)
@@ -500,3 +501,22 @@ def test_warm_cache_in_a_new_process_compiles_nothing(tmp_path):
     assert cold['kernel_overloads'] > 0
     assert warm['x'] == cold['x']
     assert warm['seconds'] < cold['seconds']
+
+
+def test_view_intrinsic_is_the_slice_reshaped_and_writes_through():
+    """``_view(a, off, shape)`` (what the generated modules use for array
+    params and states) equals ``a[off:off+prod(shape)].reshape(shape)`` and
+    shares ``a``'s memory."""
+    view = compiled._view
+
+    @numba.njit
+    def get(a, off):
+        v = view(a, off, (2, 3))
+        v[1, 2] = -1.0
+        return v.copy()
+
+    a = np.arange(10.0)
+    expect = a[3:9].reshape(2, 3).copy()
+    expect[1, 2] = -1.0
+    np.testing.assert_array_equal(get(a, 3), expect)
+    assert a[8] == -1.0                       # written through to a

@@ -511,10 +511,15 @@ _JIT_CACHE = {}
 
 def _njit(fn):
     """One dispatcher per kernel function (cached on disk for module-level
-    functions)."""
+    functions).  Called from Python (the scheduled backend) it runs its own
+    compiled code; called from jitted code (the compiled backend's
+    generated module) numba inlines it at its IR level, so the whole loop
+    is optimised as one function (constant sizes folded, no per-call
+    argument passing or reference counting)."""
     disp = _JIT_CACHE.get(fn)
     if disp is None:
-        disp = _numba.njit(cache=_cacheable(fn), nogil=True)(fn)
+        disp = _numba.njit(cache=_cacheable(fn), nogil=True,
+                           inline='always')(fn)
         _JIT_CACHE[fn] = disp
     return disp
 

@@ -19,7 +19,17 @@ code:
 ``rhs_impl(dy, t, x, args, u)``, ``out_impl(t, x, u, args, y)``
     the same evaluation over arrays with a given input (the cfunc wraps
     ``rhs_impl``); ``out(t, x, args, y)`` interpolates the inputs from
-    ``args`` first, ``outputs_all`` loops ``out_impl`` over a time grid.
+    ``args`` first, ``outputs_all`` loops ``out_impl`` over the columns of
+    a time grid.
+
+numba inlines the kernels into ``rhs_impl`` and ``out_impl`` at its IR
+level, and those into the cfunc and ``outputs_all``
+(``nfblocks.blocks._block._njit``), so LLVM optimises each entry point as
+one function: the blocks' sizes and other constants fold into it, and a
+kernel call costs no argument passing or reference counting.  The views of
+``args`` (params, workspace) and of the states are made by an intrinsic
+that writes pointer, shape and strides directly (no slice clamping, no
+runtime reshape call).
 
 Every leaf must be an :class:`nfblocks.Block` whose kernels numba compiles
 (:func:`nfblocks.blocks._block.jit_kernels`) or a continuous-time
@@ -44,7 +54,7 @@ slots               content
                     backend then reports a failure instead of a result
 params              each block's params in field order (scalars, then
                     arrays flattened in C order); the generated code makes
-                    float views / reshaped views of them, never copies
+                    views of them (``_view``), never copies
 workspace           leaf outputs ``Y``, gathered leaf inputs, a zero input,
                     the interpolated external input ``u``
 grid                ``nt`` times, then the ``ninputs x nt`` values (row per
@@ -100,6 +110,7 @@ and Jacobian estimates and agree to the tolerance only.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import importlib
@@ -109,6 +120,7 @@ import math
 import os
 import sys
 import threading
+import warnings
 
 import numpy as np
 from control.statesp import StateSpace
@@ -185,6 +197,50 @@ def _const_array(hexdata, dtype, shape):
     """A constant array from its bytes (used by the generated modules)."""
     return np.frombuffer(bytes.fromhex(hexdata), dtype=dtype).reshape(
         shape).copy()
+
+
+if numba is not None:
+    from numba.core import cgutils as _cgutils, types as _types
+    from numba.core.imputils import impl_ret_borrowed as _borrowed
+    from numba.extending import intrinsic as _intrinsic
+    from numba.np.arrayobj import make_array as _make_array, \
+        populate_array as _populate_array
+
+    @_intrinsic
+    def _view(typingctx, a, off, shape):
+        """``a[off:off + prod(shape)].reshape(shape)`` of a 1-D C array in
+        jitted code (used by the generated modules): the view's pointer,
+        shape and strides written directly, without the slice's clamping
+        or the runtime call behind numba's ``reshape``."""
+        if not (isinstance(a, _types.Array) and a.ndim == 1
+                and a.layout == 'C' and isinstance(off, _types.Integer)
+                and isinstance(shape, _types.BaseTuple) and len(shape)
+                and all(isinstance(s, _types.Integer) for s in shape)):
+            return None
+        retty = a.copy(ndim=len(shape), layout='C')
+
+        def codegen(context, builder, sig, args):
+            aryty, offty, shapety = sig.args
+            ary = _make_array(aryty)(context, builder, args[0])
+            out = _make_array(retty)(context, builder)
+            dims = [context.cast(builder, v, t, _types.intp) for v, t in
+                    zip(_cgutils.unpack_tuple(builder, args[2]), shapety)]
+            itemsize = context.get_constant(
+                _types.intp,
+                context.get_abi_sizeof(context.get_data_type(aryty.dtype)))
+            strides, acc = [], itemsize
+            for d in reversed(dims):
+                strides.insert(0, acc)
+                acc = builder.mul(acc, d)
+            start = context.cast(builder, args[1], offty, _types.intp)
+            _populate_array(out, data=builder.gep(ary.data, [start]),
+                            shape=dims, strides=strides,
+                            itemsize=itemsize, meminfo=ary.meminfo)
+            return _borrowed(context, builder, retty, out._getvalue())
+
+        return retty(a, off, shape), codegen
+else:                                      # pragma: no cover - no numba
+    _view = None
 
 
 def _resolve(module, qualname):
@@ -368,6 +424,12 @@ def _term(gain, ref):
     return f"{float(gain)!r} * {ref}"
 
 
+def _v(base, off, size):
+    """Source of the vector view ``base[off:off + size]`` (see
+    :func:`_view`)."""
+    return f"_view({base}, {off}, ({size},))"
+
+
 def _sum_expr(row, NY, xrow=None, xs=0):
     """Literal expression of ``xrow . x[xs:] + row . [Y, u]`` (W holds
     Y)."""
@@ -448,11 +510,8 @@ class _Codegen:
             if not shape:
                 vals.append(f"a[{off}]")
             else:
-                size = int(np.prod(shape))
-                v = f"a[{off}:{off + size}]"
-                if len(shape) > 1:
-                    v += f".reshape({tuple(int(s) for s in shape)!r})"
-                vals.append(v)
+                vals.append(f"_view(a, {off}, "
+                            f"{tuple(int(s) for s in shape)!r})")
         for name in sp.consts:
             vals.append(f"C{b}_{name}")
         cls = self.tuple_class(sp.fields)
@@ -473,7 +532,7 @@ class _Codegen:
         """Input expression of ``leaf`` (lines appended when it gathers
         into the input workspace)."""
         if leaf.ni == 0:
-            return 'Z[0:0]'
+            return _v('Z', 0, 0)
         NY = self.g.NY
         rows = self.G[leaf.ui:leaf.ui + leaf.ni]
         nnz = (rows != 0).sum(axis=1)
@@ -483,12 +542,12 @@ class _Codegen:
             if (gain == 1.0).all() and (np.diff(idx) == 1).all():
                 lo, hi = int(idx[0]), int(idx[-1]) + 1
                 if hi <= NY and (hi <= leaf.yo or lo >= leaf.yo + leaf.no):
-                    return f"W[{lo}:{hi}]"
+                    return _v('W', lo, hi - lo)
                 if lo >= NY:
-                    return f"u[{lo - NY}:{hi - NY}]"
+                    return _v('u', lo - NY, hi - lo)
         for i in range(leaf.ni):
             lines.append(f"L[{leaf.ui + i}] = {_sum_expr(rows[i], NY)}")
-        return f"L[{leaf.ui}:{leaf.ui + leaf.ni}]"
+        return _v('L', leaf.ui, leaf.ni)
 
     def srcs_valid(self, leaf, valid):
         rows = self.G[leaf.ui:leaf.ui + leaf.ni, :self.g.NY]
@@ -510,14 +569,15 @@ class _Codegen:
         uexpr_final = {}
         for b, gather in steps:
             leaf, sp = g.leaves[b], specs[b]
-            xs = f"x[{leaf.xs}:{leaf.xs + leaf.nx}]"
-            ys = f"W[{leaf.yo}:{leaf.yo + leaf.no}]"
+            xs = _v('x', leaf.xs, leaf.nx)
+            ys = _v('W', leaf.yo, leaf.no)
             if sp.ss is not None:
                 # y = C x + D U, U = G [Y, u]: one literal sum per output
                 lines += self.ss_lines(leaf, sp.ss[2], sp.ss[3], 'W',
                                        leaf.yo)
             elif sp.stateout:
-                lines.append(f"{ys} = x[{leaf.xs}:{leaf.xs + leaf.no}]")
+                lines.append(f"for i in range({leaf.no}):")
+                lines.append(f"    W[{leaf.yo} + i] = x[{leaf.xs} + i]")
             elif sp.output is not None:
                 if gather:
                     final = self.srcs_valid(leaf, valid)
@@ -527,7 +587,7 @@ class _Codegen:
                     else:
                         uexpr_final.pop(b, None)
                 else:
-                    uexpr = f"Z[0:{leaf.ni}]"
+                    uexpr = _v('Z', 0, leaf.ni)
                 k = self.kernel(b, 'out', sp.output)
                 lines.append(f"{k}(t, {xs}, {uexpr}, p{b}, {ys})")
             blocked = (dep_i @ (~valid).astype(np.int64)) > 0
@@ -539,21 +599,22 @@ class _Codegen:
                 # dx = A x + B U: one literal sum per state
                 lines += self.ss_lines(leaf, sp.ss[0], sp.ss[1], dy, leaf.xs)
                 continue
-            xs = f"x[{leaf.xs}:{leaf.xs + leaf.nx}]"
+            xs = _v('x', leaf.xs, leaf.nx)
             uexpr = uexpr_final.get(b)
             if uexpr is None:
                 uexpr = self.gather(leaf, lines)
             k = self.kernel(b, 'upd', sp.update)
             lines.append(f"{k}(t, {xs}, {uexpr}, p{b}, "
-                         f"{dy}[{leaf.xs}:{leaf.xs + leaf.nx}])")
+                         f"{_v(dy, leaf.xs, leaf.nx)})")
 
     # -- module -------------------------------------------------------------
     def source(self, kernel_lines_marker='#@KERNELS'):
         g, lay = self.g, self.lay
         NX, NU = g.NX, g.NU
-        ws = [f"W = a[{lay.W}:{lay.W + g.NY}]",
-              f"L = a[{lay.L}:{lay.L + g.NUL}]",
-              f"Z = a[{lay.Z}:{lay.U}]"]
+        NYS = g.flat.Cy.shape[0]
+        ws = [f"W = {_v('a', lay.W, g.NY)}",
+              f"L = {_v('a', lay.L, g.NUL)}",
+              f"Z = {_v('a', lay.Z, lay.U - lay.Z)}"]
         rhs = list(ws)
         self.body(self.rhs_steps, self.updates, rhs)
         out = list(ws)
@@ -589,7 +650,7 @@ class _Codegen:
         if NU:
             interp = [
                 "",
-                "@_njit",
+                "@_inline",
                 "def interp(t, a, u):",
                 f"    nt = int(a[{_NT}])",
                 "    if nt == 1:",
@@ -614,14 +675,16 @@ class _Codegen:
         src = [
             '"""Generated by nfblocks.engine.compiled (do not edit)."""',
             "import numba as _numba",
+            "import numpy as _np",
             "from numba import carray as _carray",
             "from collections import namedtuple as _namedtuple",
             "from math import nan as _nan",
             "from nfblocks.blocks._block import _njit as _kjit",
             "from nfblocks.engine.compiled import (_const_array, _resolve,"
-            " _cfunc_sig, _njit_opts)",
+            " _view, _cfunc_sig, _njit_opts)",
             "",
             "_njit = _numba.njit(**_njit_opts)",
+            "_inline = _numba.njit(inline='always', **_njit_opts)",
             "",
             kernel_lines_marker,
             "",
@@ -630,12 +693,12 @@ class _Codegen:
             *interp,
             "",
             "",
-            "@_njit",
+            "@_inline",
             "def rhs_impl(dy, t, x, a, u):",
             "    " + ind.join(rhs + ['return']),
             "",
             "",
-            "@_njit",
+            "@_inline",
             "def out_impl(t, x, u, a, y):",
             "    " + ind.join(out + ['return']),
             "",
@@ -646,7 +709,7 @@ class _Codegen:
             f"    a[{_NFEV}] += 1.0",
             f"    if t > a[{_TCAP}]:",
             f"        t = a[{_TCAP}]",
-            f"    u = a[{lay.U}:{lay.U + NU}]",
+            f"    u = {_v('a', lay.U, NU)}",
             f"    dy = _carray(dy_p, ({NX},))",
             "    try:",
             f"        {call_interp}",
@@ -663,15 +726,24 @@ class _Codegen:
             "",
             "@_njit",
             "def out(t, x, a, y):",
-            f"    u = a[{lay.U}:{lay.U + NU}]",
+            f"    u = {_v('a', lay.U, NU)}",
             f"    {call_interp}",
             "    out_impl(t, x, u, a, y)",
             "",
             "",
             "@_njit",
-            "def outputs_all(times, XT, UT, a, YT):",
+            "def outputs_all(times, X, U, a, Y):",
+            f"    x = _np.empty({NX})",
+            f"    u = _np.empty({NU})",
+            f"    y = _np.empty({NYS})",
             "    for k in range(times.size):",
-            "        out_impl(times[k], XT[k], UT[k], a, YT[k])",
+            f"        for i in range({NX}):",
+            "            x[i] = X[i, k]",
+            f"        for i in range({NU}):",
+            "            u[i] = U[i, k]",
+            "        out_impl(times[k], x, u, a, y)",
+            f"        for i in range({NYS}):",
+            "            Y[i, k] = y[i]",
             "",
         ]
         return '\n'.join(src)
@@ -780,6 +852,26 @@ class CompiledLoop:
                 f"states, cache {self.cache}>")
 
 
+@contextlib.contextmanager
+def _quiet_ssa_check():
+    """Silence numba's ``NumbaIRAssumptionWarning`` while generated code
+    compiles.
+
+    Inlining a kernel at numba's IR level when that kernel itself inlines a
+    helper (the NFN's :func:`~nfblocks.blocks.regressors.sigmoid_terms`)
+    trips a pedantic SSA check of numba ("variable ... is not in scope",
+    numba issues 7802 and 8130) that says nothing about the code produced.
+    The compiled states are checked against the scheduled backend's for
+    every bundled loop (``tests/test_contract.py``), so the warning is only
+    noise to a user compiling a loop; other warnings pass through."""
+    with warnings.catch_warnings():
+        if numba is not None:
+            from numba.core.errors import NumbaIRAssumptionWarning
+            warnings.filterwarnings('ignore',
+                                    category=NumbaIRAssumptionWarning)
+        yield
+
+
 def _load(modname, path, source, inject):
     """Import the generated module (from ``path`` or, in memory, from
     ``source`` with the kernels ``inject``-ed)."""
@@ -791,7 +883,8 @@ def _load(modname, path, source, inject):
         mod = importlib.util.module_from_spec(spec)
         sys.modules[modname] = mod
         try:
-            spec.loader.exec_module(mod)
+            with _quiet_ssa_check():
+                spec.loader.exec_module(mod)
         except BaseException:
             sys.modules.pop(modname, None)
             raise
@@ -800,7 +893,8 @@ def _load(modname, path, source, inject):
     mod = types.ModuleType(modname)
     mod.__dict__.update(inject)
     sys.modules[modname] = mod
-    exec(compile(source, f'<{modname}>', 'exec'), mod.__dict__)
+    with _quiet_ssa_check():
+        exec(compile(source, f'<{modname}>', 'exec'), mod.__dict__)
     return mod
 
 
@@ -968,15 +1062,16 @@ def _check_all(graph):
 
 
 def _warm_up(cl):
-    """Compile (and write numba's cache of) the lazily compiled entry
-    points once, at the default params."""
+    """Compile (and write numba's cache of) ``outputs_all`` once, at the
+    default params (the ``rhs`` cfunc compiled when the module was
+    imported; ``rhs_impl``, which the cfunc inlines, compiles on its first
+    call from Python, :meth:`CompiledBackend.rhs`)."""
     mod, graph = cl.module, cl.graph
     a = cl.pack(None)
-    x = np.zeros(graph.NX)
-    y = np.zeros(graph.flat.Cy.shape[0])
-    mod.rhs_impl(np.zeros(graph.NX), 0.0, x, a, np.zeros(graph.NU))
-    mod.outputs_all(np.zeros(1), x.reshape(1, -1), np.zeros((1, graph.NU)),
-                    a, y.reshape(1, -1))
+    with _quiet_ssa_check():
+        mod.outputs_all(np.zeros(1), np.zeros((graph.NX, 1)),
+                        np.zeros((graph.NU, 1)), a,
+                        np.zeros((cl.noutputs, 1)))
 
 
 def _schedule_names(graph, rhs_steps, updates):
@@ -988,6 +1083,39 @@ def _schedule_names(graph, rhs_steps, updates):
 # ---------------------------------------------------------------------------
 # The backend
 # ---------------------------------------------------------------------------
+
+class _Result:
+    """One CyRK result, freed (``c_free``) when the last array on its
+    storage is garbage collected: the states at ``t_eval`` are handed on
+    without a copy."""
+
+    __slots__ = ('ptr', 'free', '__array_interface__')
+
+    def __init__(self, ptr, free):
+        self.ptr, self.free = ptr, free
+        self.__array_interface__ = None
+
+    def array(self, address, rows, cols):
+        """The ``(rows, cols)`` float64 array at ``address`` (CyRK's
+        storage), owned by this result."""
+        self.__array_interface__ = {
+            'data': (address, False), 'shape': (rows, cols),
+            'typestr': '<f8', 'version': 3}
+        return np.asarray(self)
+
+    def __del__(self):
+        if self.ptr:
+            ptr, self.ptr = self.ptr, None
+            self.free(ptr)
+
+
+def _within(Y, max_state):
+    """Whether every entry of ``Y`` is finite with ``|y| <= max_state`` (two
+    reductions, no temporary array)."""
+    lo, hi = float(Y.min()), float(Y.max())
+    return (math.isfinite(lo) and math.isfinite(hi) and -max_state <= lo
+            and hi <= max_state)
+
 
 class CompiledBackend:
     """The compiled backend of :func:`nfblocks.simulate`.
@@ -1054,7 +1182,8 @@ class CompiledBackend:
         Returns
         -------
         Y : ndarray, shape (nstates, len(t_eval))
-            States at ``t_eval`` (the columns reached, when it fails).
+            States at ``t_eval`` (the columns reached, when it fails): the
+            transpose of the solver's rows (one per time), not a copy.
         nfev : int
             Right-hand-side evaluations.
         ok : bool
@@ -1093,81 +1222,85 @@ class CompiledBackend:
         args = self.args
         args[_TCAP] = math.inf if tcap is None else float(tcap)
         mcode = int(find_method(method))
-        Y = np.empty((nx, te.size))
+        YT = None                     # rows: the states at te[:done]
         done, nfev, t, x = 0, 0, a, x0
         with sigint_held() as interrupted:
             while True:
                 Ys, nf, status, message, t, x = self._slice(
                     cy, t, b, x, te[done:], mcode, rt, at, ms)
                 nfev += nf
-                k = Ys.shape[1]
-                ok_cols = (np.isfinite(Ys) & (np.abs(Ys) <= max_state)).all(
-                    axis=0)
-                if not ok_cols.all():
-                    col = int(np.flatnonzero(~ok_cols)[0])
-                    Y[:, done:done + col] = Ys[:, :col]
-                    _check_state(float(te[done + col]), Ys[:, col],
-                                 max_state, Y[:, :done + col], nfev)
-                Y[:, done:done + k] = Ys
+                k = Ys.shape[0]
+                if done == 0 and status != _MAX_STEPS:
+                    YT = Ys                   # the whole run in one slice
+                else:
+                    if YT is None:
+                        YT = np.empty((te.size, nx))
+                    YT[done:done + k] = Ys
+                if k and not _within(Ys, max_state):
+                    row = int(np.flatnonzero(~(np.isfinite(Ys) & (
+                        np.abs(Ys) <= max_state)).all(axis=1))[0])
+                    _check_state(float(te[done + row]), Ys[row], max_state,
+                                 YT[:done + row].T, nfev)
                 done += k
                 if prog is not None:
                     prog(t)
+                Y = YT[:done].T
                 if status != _MAX_STEPS:
                     ok = status >= 0 and t >= b
                     if not ok and status != _RAISED:
-                        _check_failure(t, x, message, Y[:, :done], nfev)
-                    return Y[:, :done], nfev, ok, message, t
-                _check_state(t, x, max_state, Y[:, :done], nfev)
+                        _check_failure(t, x, message, Y, nfev)
+                    return Y, nfev, ok, message, t
+                _check_state(t, x, max_state, Y, nfev)
                 if interrupted:
-                    raise _Stopped('interrupted', t, 'interrupted',
-                                   Y[:, :done], nfev)
-                _check_budget(t, nfev, max_nfev, deadline, Y[:, :done])
+                    raise _Stopped('interrupted', t, 'interrupted', Y, nfev)
+                _check_budget(t, nfev, max_nfev, deadline, Y)
 
     def _slice(self, cy, a, b, x0, te, mcode, rt, at, ms):
         """One CyRK call of at most :data:`SLICE_STEPS` steps: the states at
-        the points of ``te`` reached, nfev, CyRK's status code and message,
-        the time reached and the state there."""
+        the points of ``te`` reached (one row each), nfev, CyRK's status
+        code and message, the time reached and the state there."""
         nx = self.loop.nstates
         args = self.args
         args[_NFEV] = 0.0
+        # storage for the points of te reserved at once (not grown by
+        # doubling), up to 64 MB
+        rows = min(te.size + 1, max(1, (1 << 26) // (8 * (nx + 1))))
         ptr = cy.c_numba_cysolve_ivp(
-            self.loop.rhs_address, a, b, x0.ctypes.data, nx, mcode, 0, 0,
+            self.loop.rhs_address, a, b, x0.ctypes.data, nx, mcode, rows, 0,
             args.ctypes.data, args.nbytes, SLICE_STEPS, 2000, False,
             te.ctypes.data if te.size else None, te.size, None, None, 0,
             rt.ctypes.data, rt.size, at.ctypes.data, at.size, ms, 0.0, True)
         if not ptr:
             raise RuntimeError("CyRK returned no result")
-        try:
-            status = int(cy.c_get_status(ptr))
-            size = int(cy.c_get_size(ptr))
-            ndy = int(cy.c_get_num_dy(ptr))
-            if size:
-                Y = np.ctypeslib.as_array(cy.c_get_y_ptr(ptr),
-                                          shape=(size, ndy)).T.copy()
-            else:
-                Y = np.empty((nx, 0))
-            t_reached = float(cy.c_get_t_now(ptr))
-            if not a <= t_reached <= b:           # failed before a step
-                t_reached = float(np.ctypeslib.as_array(
-                    cy.c_get_t_ptr(ptr), shape=(size,))[-1]) if size else a
-            ynow = cy.c_get_y_now(ptr)
-            if ynow:
-                x = np.ctypeslib.as_array(ynow, shape=(nx,)).copy()
-            else:                                 # pragma: no cover
-                x = Y[:, -1].copy() if size else x0.copy()
-            argp = ctypes.cast(cy.c_get_args_ptr(ptr),
-                               ctypes.POINTER(ctypes.c_double))
-            nfev = int(argp[_NFEV])
-            buf = ctypes.create_string_buffer(512)
-            cy.c_get_msg_buf(ptr, ctypes.addressof(buf), 512)
-            message = buf.value.decode('utf-8', 'replace')
-            if argp[_ERR]:
-                status = _RAISED
-                message = (f"a block raised an exception in the right-hand "
-                           f"side at t = {argp[_ERRT]!r} (call rhs() there "
-                           f"to see it); solver: {message}")
-        finally:
-            cy.c_free(ptr)
+        result = _Result(ptr, cy.c_free)  # frees it when the last array goes
+        status = int(cy.c_get_status(ptr))
+        size = int(cy.c_get_size(ptr))
+        ndy = int(cy.c_get_num_dy(ptr))
+        if size:                      # CyRK's storage itself, not a copy
+            Y = result.array(ctypes.cast(cy.c_get_y_ptr(ptr),
+                                         ctypes.c_void_p).value, size, ndy)
+        else:
+            Y = np.empty((0, nx))
+        t_reached = float(cy.c_get_t_now(ptr))
+        if not a <= t_reached <= b:           # failed before a step
+            t_reached = float(np.ctypeslib.as_array(
+                cy.c_get_t_ptr(ptr), shape=(size,))[-1]) if size else a
+        ynow = cy.c_get_y_now(ptr)
+        if ynow:
+            x = np.ctypeslib.as_array(ynow, shape=(nx,)).copy()
+        else:                                 # pragma: no cover
+            x = Y[-1].copy() if size else x0.copy()
+        argp = ctypes.cast(cy.c_get_args_ptr(ptr),
+                           ctypes.POINTER(ctypes.c_double))
+        nfev = int(argp[_NFEV])
+        buf = ctypes.create_string_buffer(512)
+        cy.c_get_msg_buf(ptr, ctypes.addressof(buf), 512)
+        message = buf.value.decode('utf-8', 'replace')
+        if argp[_ERR]:
+            status = _RAISED
+            message = (f"a block raised an exception in the right-hand "
+                       f"side at t = {argp[_ERRT]!r} (call rhs() there "
+                       f"to see it); solver: {message}")
         return Y, nfev, status, message, t_reached, x
 
     def outputs(self, times, X, U):
@@ -1175,27 +1308,52 @@ class CompiledBackend:
         len) and inputs ``U`` (ninputs, len)."""
         times = np.ascontiguousarray(times, dtype=float).reshape(-1)
         n = times.size
-        XT = np.ascontiguousarray(np.asarray(X, dtype=float).reshape(
-            self.loop.nstates, n).T)
-        UT = np.ascontiguousarray(np.asarray(U, dtype=float).reshape(
-            self.loop.ninputs, n).T)
-        YT = np.empty((n, self.loop.noutputs))
-        self.loop.module.outputs_all(times, XT, UT, self.args, YT)
-        return YT.T.copy()
+        X = np.ascontiguousarray(np.asarray(X, dtype=float).reshape(
+            self.loop.nstates, n))
+        U = np.ascontiguousarray(np.asarray(U, dtype=float).reshape(
+            self.loop.ninputs, n))
+        Y = np.empty((self.loop.noutputs, n))
+        fn = self.loop.module.outputs_all
+        if fn.signatures:
+            fn(times, X, U, self.args, Y)
+        else:                              # its first call compiles it
+            with _quiet_ssa_check():
+                fn(times, X, U, self.args, Y)
+        return Y
 
     def rhs(self, t, x, u):
         """One right-hand-side evaluation at ``(t, x, u)`` (no ``tcap``, not
         counted)."""
         dy = np.empty(self.loop.nstates)
-        x = np.ascontiguousarray(x, dtype=float).reshape(-1)
-        u = np.ascontiguousarray(u, dtype=float).reshape(-1)
-        self.loop.module.rhs_impl(dy, float(t), x, self.args, u)
+        x, u = self._xu(x, u)
+        fn = self.loop.module.rhs_impl
+        if fn.signatures:
+            fn(dy, float(t), x, self.args, u)
+        else:                              # its first call compiles it
+            with _quiet_ssa_check():
+                fn(dy, float(t), x, self.args, u)
         return dy
 
     def output(self, t, x, u):
         """The system outputs at one ``(t, x, u)``."""
         y = np.empty(self.loop.noutputs)
+        x, u = self._xu(x, u)
+        fn = self.loop.module.out_impl
+        if fn.signatures:
+            fn(float(t), x, u, self.args, y)
+        else:                              # its first call compiles it
+            with _quiet_ssa_check():
+                fn(float(t), x, u, self.args, y)
+        return y
+
+    def _xu(self, x, u):
+        """``x``, ``u`` as C float vectors of the loop's sizes (the
+        generated code reads them without bounds checks)."""
         x = np.ascontiguousarray(x, dtype=float).reshape(-1)
         u = np.ascontiguousarray(u, dtype=float).reshape(-1)
-        self.loop.module.out_impl(float(t), x, u, self.args, y)
-        return y
+        for name, v, n in (('x', x, self.loop.nstates),
+                           ('u', u, self.loop.ninputs)):
+            if v.size != n:
+                raise ValueError(f"{name} must have {n} entries, got "
+                                 f"{v.size}")
+        return x, u
