@@ -17,6 +17,11 @@ the same process:
    scenario-1 NFN with Lambda = 1e4, Kv = 1e5 (over 0.01 s: RK45 needs
    about 3.3 million evaluations per second of it, and Radau is slower
    still, see the README) and the CT-PD loop with Kp = 1e8, Kv = 2e4 (1 s).
+   The table also gives each loop's most oscillatory Jacobian eigenvalue
+   along the run and its damping ratio, which say why: the NFN loop's
+   fast modes are lightly damped oscillations (about 2e5 rad/s, damping
+   0.015), which every accurate method must resolve, where the CT-PD
+   loop's are real and strongly damped, which Radau steps over.
 
 `nfblocks paper` end to end is timed from the shell (see README.md):
 ``nfblocks paper --backend scheduled`` vs the default.
@@ -33,6 +38,7 @@ import numpy as np
 
 import nfblocks as nfb
 import nfblocks.paper.scenarios as sc
+from nfblocks.engine.jacobian import LoopJacobian
 
 
 def _three_link(T):
@@ -146,14 +152,37 @@ def bench_stiff(T_nfn):
                                             solve_ivp_method='Radau'), 1)
         diff = np.abs(rr.states[:, -1] - ri.states[:, -1]).max() / max(
             np.abs(rr.states[:, -1]).max(), 1.0)
+        im, zeta = _fast_mode(loop, params, rr)
         rows.append((name, f'{tr:.2f}', rr.nfev, f'{ti:.3f}', ri.nfev,
                      f'{ti / tr:.3g}', 'met' if ti <= tr / 20 else 'NOT met',
-                     f'{diff:.1e}', 'met' if diff <= 1e-6 else 'NOT met'))
+                     f'{diff:.1e}', 'met' if diff <= 1e-6 else 'NOT met',
+                     f'{im:.3g}', f'{zeta:.2g}'))
     table('4. stiff loops on the scheduled backend: Radau with the loop '
           'Jacobian vs RK45', rows,
           ('loop', 'RK45 s', 'RK45 evals', 'Radau+jac s', 'Radau evals',
            'Radau/RK45', 'target <= 1/20', 'final state rel diff',
-           'target <= 1e-6'))
+           'target <= 1e-6', 'fastest |Im lambda| rad/s', 'its damping'))
+    print('An implicit method steps over fast modes that are strongly '
+          'damped (damping near 1);\na lightly damped fast oscillation must '
+          'be resolved by any accurate method, implicit or not.')
+
+
+def _fast_mode(loop, params, resp):
+    """The loop Jacobian's most oscillatory eigenvalue along ``resp``
+    (the largest ``|Im lambda|`` over the stored times after the first
+    tenth of the run) and its damping ratio ``-Re lambda / |lambda|``."""
+    lj = LoopJacobian(loop)
+    lj.update_params(params)
+    best = (0.0, 1.0)
+    for k in range(resp.time.size // 10, resp.time.size):
+        A = lj.jacobian(resp.time[k], resp.states[:, k],
+                        np.zeros(loop.ninputs))[0]
+        ev = np.linalg.eigvals(A)
+        j = int(np.argmax(np.abs(ev.imag)))
+        if abs(ev[j].imag) > best[0]:
+            best = (abs(ev[j].imag), -ev[j].real / abs(ev[j]))
+    lj.update_params(None)
+    return best
 
 
 def main(argv=None):
