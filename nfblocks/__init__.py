@@ -9,6 +9,7 @@ manipulators", Int. J. Robotics and Automation 26(1), 2011.
 from .blocks._block import Block, ParamSpec, param, initial_state
 from .models.arm import (Manipulator, Friction, TwoLinkArm, PlanarArm,
                          ThreeLinkArm, numerical_jacobians)
+from .models.serial import SerialArm
 from .blocks.plant import arm_plant
 from .blocks.reference import (sinusoid_reference, quintic_reference,
                                function_reference)

@@ -8,6 +8,8 @@ import numpy as np
 from ..models.arm import PlanarArm, TwoLinkArm, Friction, check_model, \
     numerical_jacobians
 from ..models.kernels import forward_dynamics, forward_jacobians
+from ..models import serial_kernels as _sk
+from ..models.serial import SerialArm, KERNEL_PARAMS as SERIAL_PARAMS
 from ._block import Block, param
 from ._util import ScalarConvert, VectorConvert, names, signals
 
@@ -182,6 +184,37 @@ def _planar_jacobian(t, x, u, p):
     return _linear_parts(n, J[0], J[1], J[2])
 
 
+def _serial_update(t, x, u, p, dx):
+    n = x.size // 2
+    for i in range(n):
+        dx[i] = x[n + i]
+    _sk.forward_dynamics(x[:n], x[n:], u[:n], u[n:], p.parents,
+                         p.joint_types, p.axes, p.rotations, p.translations,
+                         p.masses, p.coms, p.inertias, p.armature, p.g,
+                         p.viscous, p.coulomb, p.smoothing, dx[n:])
+
+
+class _SerialJacobian:
+    """The analytic Jacobian of a :class:`~nfblocks.SerialArm` plant, from
+    the model's ``jacobians`` (Python; a class, so the block pickles)."""
+
+    __slots__ = ('model',)
+
+    def __init__(self, model):
+        self.model = model
+
+    def __call__(self, t, x, u, p):
+        n = x.size // 2
+        Jq, Jdq, Jtau = self.model.jacobians(x[:n], x[n:], u[:n], u[n:])
+        return _linear_parts(n, Jq, Jdq, Jtau)
+
+    def __getstate__(self):
+        return self.model
+
+    def __setstate__(self, state):
+        self.model = state
+
+
 def _model_update(t, x, u, p, dx):
     """Python-only: calls the model object's ``forward_dynamics``."""
     n = x.size // 2
@@ -217,14 +250,20 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
         kernels, jitted by numba, with its numbers as run-time params; any
         other object meeting the :class:`~nfblocks.Manipulator` protocol is
         called through its ``forward_dynamics`` (a Python kernel that numba
-        does not compile, and no params).
+        does not compile, and no params).  A
+        :class:`~nfblocks.SerialArm` runs the serial kernels
+        (:mod:`nfblocks.models.serial_kernels`: RNEA, CRBA and a Cholesky
+        solve), jitted by numba, with its link data as block *constants*
+        (no run-time params), and its ``jacobians`` as the block's
+        analytic linearization.
     schedule : sequence of (float, Manipulator), optional
         Piecewise-constant parameter schedule: from each time on (s), the
         plant follows that model.  Scenario 3 of the paper (the load is
         dropped at 5 s) is ``schedule=[(5.0, model.replace(m2=0.8))]``.
-        For planar models the switch times and each segment's parameters
-        are constants of the block (``switch_times``, ``seg_masses``, ...):
-        before the first switch the block's params apply (so
+        A :class:`~nfblocks.SerialArm` plant refuses a schedule
+        (ValueError).  For planar models the switch times and each
+        segment's parameters are constants of the block
+        (``switch_times``, ``seg_masses``, ...): before the first switch the block's params apply (so
         ``params={'masses': ...}`` changes them), from a switch on that
         segment's fixed values.  Controllers that carry their own nominal
         model (CT-PD) do not see it.  The switch times are the block's
@@ -245,19 +284,23 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
 
     Notes
     -----
-    ========  =====================  ===================================
-    kind      names                  meaning
-    ========  =====================  ===================================
-    states    ``q[i]``, ``dq[i]``    joint angles (rad) and rates (rad/s)
-    inputs    ``tau[i]``             applied torque, N m (eq. 11)
-    inputs    ``tau_d[i]``           disturbance torque, N m (eq. 11)
-    outputs   ``q[i]``, ``dq[i]``    the states
-    params    ``masses``,            the true arm's tip masses (kg), link
-              ``lengths``, ``g``,    lengths (m), gravity (m/s^2) and
-              ``viscous``,           friction (planar models only; see
-              ``coulomb``,           :meth:`PlanarArm.kernel_params
-              ``smoothing``          <nfblocks.PlanarArm.kernel_params>`)
-    ========  =====================  ===================================
+    =========  =====================  ===================================
+    kind       names                  meaning
+    =========  =====================  ===================================
+    states     ``q[i]``, ``dq[i]``    joint angles (rad) and rates (rad/s)
+    inputs     ``tau[i]``             applied torque, N m (eq. 11)
+    inputs     ``tau_d[i]``           disturbance torque, N m (eq. 11)
+    outputs    ``q[i]``, ``dq[i]``    the states
+    params     ``masses``,            the true arm's tip masses (kg), link
+               ``lengths``, ``g``,    lengths (m), gravity (m/s^2) and
+               ``viscous``,           friction (planar models only; see
+               ``coulomb``,           :meth:`PlanarArm.kernel_params
+               ``smoothing``          <nfblocks.PlanarArm.kernel_params>`)
+    constants  ``parents``, ...,      a :class:`~nfblocks.SerialArm`'s link
+               ``g``, ``viscous``,    data, gravity and friction (see
+               ``coulomb``,           :meth:`SerialArm.kernel_params
+               ``smoothing``          <nfblocks.SerialArm.kernel_params>`)
+    =========  =====================  ===================================
 
     Dynamics (eq. 11): ``ddq = M^-1 (tau - Vm dq - G - F - tau_d)``.  The
     paper prints ``[dx3 dx4]^T = -M^-1 (N + tau)``; that sign is a typo.
@@ -290,7 +333,18 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
                     f"{value!r}")
             x0[sl] = v
     switch_times = np.array(times, dtype=float)
-    if all(isinstance(m, PlanarArm) for m in (model,) + models):
+    if isinstance(model, SerialArm):
+        if times:
+            raise ValueError(
+                "arm_plant does not take a schedule for a SerialArm (its "
+                "link data are constants of the block); build one plant "
+                "per model instead")
+        kp = model.kernel_params()
+        constants = {key: kp[key] for key in SERIAL_PARAMS}
+        update, jacobian = _serial_update, _SerialJacobian(model)
+        params = {}
+        times = ()
+    elif all(isinstance(m, PlanarArm) for m in (model,) + models):
         segs = [m.kernel_params() for m in models]
         constants = {'switch_times': switch_times}
         for key in KERNEL_PARAMS:
@@ -340,7 +394,8 @@ def plant_model(sys, params=None):
         ``model_at(t) -> Manipulator``: for a planar plant a new
         :class:`~nfblocks.PlanarArm` (a :class:`~nfblocks.TwoLinkArm` for
         two links) with the numbers of the segment that holds at ``t``;
-        for a plant around a user's model, that model object.
+        for a plant around a :class:`~nfblocks.SerialArm` or a user's
+        model, that model object.
 
     Examples
     --------
@@ -353,6 +408,9 @@ def plant_model(sys, params=None):
     >>> plant_model(plant, {'masses': [1.0, 0.5]})(0.0).m2
     0.5
     """
+    if isinstance(sys._kernel_jacobian, _SerialJacobian):
+        model = sys._kernel_jacobian.model
+        return lambda t: model
     p = sys.p if params is None else sys.param_tuple(params)
     if hasattr(p, 'models'):
         return lambda t: p.models[_segment(float(t), p.switch_times)]
