@@ -12,7 +12,7 @@ from .models.arm import (Manipulator, Friction, TwoLinkArm, PlanarArm,
 from .models.serial import SerialArm
 from .blocks.plant import arm_plant
 from .blocks.reference import (sinusoid_reference, quintic_reference,
-                               function_reference)
+                               function_reference, check_reference_limits)
 from .blocks.error import filtered_error
 from .blocks.disturbances import (Constant, Sinusoid, Window, SignalSum,
                                   FunctionSignal, disturbance,
@@ -20,6 +20,7 @@ from .blocks.disturbances import (Constant, Sinusoid, Window, SignalSum,
 from .blocks.robust import robust_term
 from .blocks.ctpd import ctpd_controller
 from .blocks.loops import torque_sum, closed_loop
+from .blocks.saturation import torque_saturation
 from .blocks.regressors import sigmoid, SigmoidTerms
 from .blocks.nfn import NFN, nfn_estimator
 from .blocks.nn import OneLayerNN, nn_estimator

@@ -59,6 +59,10 @@ def _bundled():
                                           kappa=10.0),
                         {'Df': [2.2, 0.9], 'kappa': 30.0}),
         'nn': (nfb.nn_estimator(), {'F': [40.0, 70.0]}),
+        'saturation': (nfb.blocks.saturation.torque_saturation([10.0, 5.0]),
+                       {'limits': [0.6, 0.3]}),
+        'saturation_smooth': (nfb.blocks.saturation.torque_saturation(
+            [10.0, 5.0], smooth=1.0), {'limits': [0.6, 0.5], 'smooth': 0.2}),
     }
 
 

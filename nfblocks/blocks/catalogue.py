@@ -115,6 +115,7 @@ def _bundled():
         ("robust_term('linear', 300.0)", nfb.robust_term('linear', 300.0)),
         ("robust_term('tanh', 50.0)", nfb.robust_term('tanh', 50.0)),
         ('torque_sum(Kv=20.0)', nfb.torque_sum(20.0)),
+        ('torque_saturation(50.0, n=2)', nfb.torque_saturation(50.0, n=2)),
         ('ctpd_controller(TwoLinkArm())', nfb.ctpd_controller(arm)),
         ('disturbance(Constant(20.0))',
          nfb.disturbance(nfb.Constant(20.0))),
@@ -124,7 +125,8 @@ def _bundled():
 #: Factory calls of the bundled blocks in the catalogue (built on demand).
 BUNDLED = ('arm_plant', 'sinusoid_reference', 'quintic_reference',
            'filtered_error', 'nfn_estimator', 'nn_estimator', 'robust_term',
-           'torque_sum', 'ctpd_controller', 'disturbance')
+           'torque_sum', 'torque_saturation', 'ctpd_controller',
+           'disturbance')
 
 
 def catalogue(blocks=None):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import control as ct
 
@@ -9,6 +11,7 @@ from ._block import Block, initial_state, param
 from ._util import GainConvert, gain_matrix, names, signals
 from .error import filtered_error
 from .reference import sinusoid_reference
+from .saturation import torque_saturation
 
 __all__ = ['torque_sum', 'closed_loop']
 
@@ -119,7 +122,7 @@ def _check_block(sys, argname):
 
 def closed_loop(plant, controller, reference=None, *, disturbance=None,
                 robust=None, Kv=None, Lambda=5.0, error=None,
-                name='closed_loop', outputs=None):
+                saturation=None, name='closed_loop', outputs=None):
     """Wire the paper's loop with :func:`control.interconnect`.
 
     Two kinds of controller are accepted, told apart by their outputs:
@@ -159,12 +162,26 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
         Filter gain of eq. 14 (default 5), unless ``error`` is given.
     error : control.InputOutputSystem, optional
         A custom filtered-error block.
+    saturation : control.InputOutputSystem, float, array_like or model, \
+optional
+        Actuator saturation between the controller's torque and the plant.
+        A block with inputs ``tau_c[i]`` and outputs ``tau[i]`` (e.g.
+        :func:`~nfblocks.torque_saturation` with ``smooth=``), or its
+        limits: a number, one per joint, or a model with ``effort_limits``
+        (a :class:`~nfblocks.SerialArm`), from which the hard clip
+        ``torque_saturation(saturation, n=n)`` is built.  The controller's
+        (or the torque sum's) output is then called ``tau_c[i]``, the
+        commanded torque, and ``tau[i]`` is the torque the plant receives:
+        a controller with outputs ``tau[i]`` enters the loop as a copy with
+        them renamed (same name, kernels and params).  Default None: no
+        saturation.
     name : str, optional
         Name of the loop (default ``'closed_loop'``).
     outputs : list of str, optional
         Signal names to expose (default: ``q``, ``dq``, ``qd``, ``e``, ``r``,
-        ``tau``, ``tau_d`` when a disturbance block is given, ``fhat`` and
-        ``v`` when present, each for all joints).
+        ``tau``, ``tau_c`` with a saturation, ``tau_d`` when a disturbance
+        block is given, ``fhat`` and ``v`` when present, each for all
+        joints).
 
     Returns
     -------
@@ -180,6 +197,13 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
     >>> loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
     >>> loop.nstates, loop.input_labels
     (4, ['tau_d[0]', 'tau_d[1]'])
+
+    The same loop with the torque the plant receives clipped to 30 N m:
+
+    >>> sat = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm),
+    ...                       saturation=30.0)
+    >>> [s for s in sat.output_labels if s.startswith('tau')]
+    ['tau[0]', 'tau[1]', 'tau_c[0]', 'tau_c[1]']
     """
     _check_block(plant, 'plant')
     _check_block(controller, 'controller')
@@ -187,12 +211,18 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
     outs = controller.output_labels
     if all(s in outs for s in signals('fhat', n)):
         estimator = True
-    elif all(s in outs for s in signals('tau', n)):
+    elif all(s in outs for s in signals('tau', n)) or (
+            saturation is not None
+            and all(s in outs for s in signals('tau_c', n))):
         estimator = False
     else:
         raise ValueError(
             f"controller must output fhat[0..{n - 1}] (an estimator) or "
             f"tau[0..{n - 1}] (a controller), got outputs {outs}")
+    if saturation is not None:
+        saturation = _saturation(saturation, n)
+        if not estimator:
+            controller = _commanding(controller, n)
     if reference is None:
         reference = sinusoid_reference(n=n)
     _check_block(reference, 'reference')
@@ -207,8 +237,10 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
     for arg, blk, base in (('reference', reference, 'qd'),
                            ('robust', robust, 'v'),
                            ('disturbance', disturbance, 'tau_d'),
+                           ('saturation', saturation, 'tau'),
                            ('controller', controller,
-                            'fhat' if estimator else 'tau')):
+                            'fhat' if estimator else
+                            'tau' if saturation is None else 'tau_c')):
         if blk is None:
             continue
         _check_block(blk, arg)
@@ -228,8 +260,11 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
             "outputs tau drives the plant directly)")
     syslist = [plant, reference, error, controller]
     if estimator:
-        syslist.append(torque_sum(20.0 if Kv is None else Kv, n,
-                                  robust=robust is not None))
+        syslist.append(torque_sum(
+            20.0 if Kv is None else Kv, n, robust=robust is not None,
+            outputs=None if saturation is None else signals('tau_c', n)))
+    if saturation is not None:
+        syslist.append(saturation)
     if robust is not None:
         syslist.append(_check_block(robust, 'robust'))
     if disturbance is not None:
@@ -243,6 +278,8 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
 
     if outputs is None:
         bases = ['q', 'dq', 'qd', 'e', 'r', 'tau']
+        if saturation is not None:
+            bases.append('tau_c')
         if disturbance is not None:
             bases.append('tau_d')
         if estimator:
@@ -272,3 +309,39 @@ def closed_loop(plant, controller, reference=None, *, disturbance=None,
                         for i, j in sorted(unused_in)))
     loop.x0 = initial_state(loop)
     return loop
+
+
+def _saturation(saturation, n):
+    """The saturation block of :func:`closed_loop`: given, or built from
+    limits; checked for ``tau_c[i]`` in and ``tau[i]`` out."""
+    if not isinstance(saturation, ct.InputOutputSystem):
+        try:
+            saturation = torque_saturation(saturation, n=n)
+        except (TypeError, ValueError) as exc:
+            raise type(exc)(f"saturation: {exc}") from None
+    ins, outs = saturation.input_labels, saturation.output_labels
+    if any(s not in ins for s in signals('tau_c', n)) or any(
+            s not in outs for s in signals('tau', n)):
+        raise ValueError(
+            f"saturation must have inputs {signals('tau_c', n)} and outputs "
+            f"{signals('tau', n)} (the plant has {n} joints), got inputs "
+            f"{ins} and outputs {outs}")
+    return saturation
+
+
+def _commanding(controller, n):
+    """``controller`` with its outputs ``tau[i]`` renamed ``tau_c[i]`` (a
+    shallow copy of the same name; the original is left as it was), or
+    itself when it outputs ``tau_c[i]`` already."""
+    outs = list(controller.output_labels)
+    tau, tau_c = signals('tau', n), signals('tau_c', n)
+    if all(s in outs for s in tau_c):
+        return controller
+    if any(s in outs for s in tau_c):
+        raise ValueError(
+            f"controller {controller.name!r} outputs both tau and some of "
+            f"tau_c; with a saturation it must output tau[i] (renamed "
+            f"tau_c[i] in the loop) or tau_c[i], got {outs}")
+    new = copy.copy(controller)
+    new.set_outputs([('tau_c' + s[3:]) if s in tau else s for s in outs])
+    return new

@@ -10,10 +10,13 @@ import math
 
 import numpy as np
 
+import control as ct
+
 from ._block import Block, param
 from ._util import VectorConvert, _floats, names, signals
 
-__all__ = ['sinusoid_reference', 'quintic_reference', 'function_reference']
+__all__ = ['sinusoid_reference', 'quintic_reference', 'function_reference',
+           'check_reference_limits']
 
 
 def _outputs(outputs, n):
@@ -213,3 +216,291 @@ def function_reference(fun, n, *, name='reference', outputs=None,
                    breakpoints=tuple(float(b) for b in breakpoints),
                    doc={'summary': 'reference from a user function (runs '
                         'in Python only: numba cannot compile it)'})
+
+
+# ---------------------------------------------------------------------------
+# joint-limit check
+# ---------------------------------------------------------------------------
+
+def check_reference_limits(reference, lower, upper=None, *, T, t0=0.0,
+                           params=None, dt=None, joint_names=None):
+    """Check that a reference's ``qd`` stays within joint position limits.
+
+    Parameters
+    ----------
+    reference : control.InputOutputSystem
+        A reference source (no states, no inputs) with outputs ``qd``,
+        ``dqd``, ``ddqd`` in this order (as the reference factories build
+        them): e.g. :func:`sinusoid_reference`, :func:`quintic_reference`,
+        :func:`function_reference` or a user's block.
+    lower : float, array_like or model with ``position_limits``
+        Lower position limits (rad or m), one for all joints or one per
+        joint; or a model such as :class:`~nfblocks.SerialArm`, whose
+        ``position_limits`` (and ``joint_names``) are used, with ``upper``
+        left out.  ``-inf``: no lower limit.
+    upper : float or array_like, optional
+        Upper position limits (``inf``: none); required unless ``lower``
+        is a model.
+    T : float
+        End of the checked interval ``[t0, T]`` (s).
+    t0 : float, optional
+        Its start (default 0).
+    params : dict, optional
+        Run-time params of the reference (e.g. ``{'qd_amplitude': ...}``),
+        as given to :func:`~nfblocks.simulate`; default its own.
+    dt : float, optional
+        Sampling step for references other than sinusoids (default
+        ``min(1e-3, (T - t0) / 1000)`` s).
+    joint_names : sequence of str, optional
+        Names for the message (default those of the model, if any).
+
+    Returns
+    -------
+    extremes : ndarray, shape (n, 2)
+        The smallest and largest ``qd_i`` over ``[t0, T]``.
+
+    Raises
+    ------
+    ValueError
+        When ``qd`` leaves the limits: for each joint that does, its index
+        (and name), the first time it is outside, the farthest value
+        outside and the time it reaches it.
+
+    Notes
+    -----
+    For a :func:`sinusoid_reference` (recognised by its kernel, read
+    through its params) the check is exact: the extremes and the first
+    time outside are computed in closed form.  Any other reference is
+    evaluated by its output kernel on a grid of step ``dt`` over
+    ``[t0, T]``, plus ``t0``, ``T`` and the breakpoints the block declares
+    (so a :func:`quintic_reference`, monotone between its breakpoints, is
+    checked exactly), and the first time outside is refined by bisection;
+    a peak narrower than ``dt`` between two samples can be missed.
+
+    Examples
+    --------
+    >>> import numpy as np, nfblocks as nfb
+    >>> from nfblocks.blocks.reference import check_reference_limits
+    >>> ref = nfb.sinusoid_reference([1.0, 0.5], 1.0)
+    >>> check_reference_limits(ref, -1.2, [1.2, 1.0], T=10.0).round(6)
+    array([[-1. ,  1. ],
+           [-0.5,  0.5]])
+    >>> check_reference_limits(ref, -0.8, 0.8, T=10.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: reference qd leaves the joint limits over [0, 10] s:
+      joint 0: qd[0] is above its upper limit 0.8 from t = 0.927295 s, reaching 1 at t = 1.5708 s
+      joint 0: qd[0] is below its lower limit -0.8 from t = 4.06889 s, reaching -1 at t = 4.71239 s
+    """
+    if not isinstance(reference, ct.InputOutputSystem):
+        raise TypeError(f"reference must be a control.InputOutputSystem, "
+                        f"got {reference!r}")
+    if reference.nstates or reference.ninputs:
+        raise ValueError(
+            f"reference {reference.name!r} must be a source (no states, no "
+            f"inputs), got {reference.nstates} states and "
+            f"{reference.ninputs} inputs")
+    if reference.noutputs == 0 or reference.noutputs % 3:
+        raise ValueError(
+            f"reference {reference.name!r} must have 3 n outputs (qd, dqd, "
+            f"ddqd), got {reference.noutputs}")
+    n = reference.noutputs // 3
+    t0 = float(t0)
+    T = float(T)
+    if not (math.isfinite(t0) and math.isfinite(T) and T > t0):
+        raise ValueError(f"T must be finite and > t0, got t0={t0}, T={T}")
+    model_limits = getattr(lower, 'position_limits', None)
+    if model_limits is not None:
+        if upper is not None:
+            raise ValueError("give upper only with numeric lower limits, "
+                             "not with a model")
+        if joint_names is None:
+            joint_names = getattr(lower, 'joint_names', None)
+        pl = _floats(model_limits, 'position_limits')
+        if pl.shape != (n, 2):
+            raise ValueError(
+                f"the model's position_limits have shape {pl.shape}, but the "
+                f"reference has {n} joints")
+        lo, hi = pl[:, 0].copy(), pl[:, 1].copy()
+    else:
+        if upper is None:
+            raise TypeError("upper limits are required (or give a model "
+                            "with position_limits as lower)")
+        lo, hi = (_limit_vector(v, n, nm) for v, nm in ((lower, 'lower'),
+                                                        (upper, 'upper')))
+    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
+        raise ValueError(f"the limits must satisfy lower <= upper, got lower"
+                         f" {lo.tolist()}, upper {hi.tolist()}")
+    if joint_names is not None:
+        joint_names = tuple(joint_names)
+        if len(joint_names) != n:
+            raise ValueError(f"joint_names must be {n} names, got "
+                             f"{joint_names!r}")
+    if dt is None:
+        dt = min(1e-3, (T - t0) / 1000)
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be > 0, got {dt!r}")
+
+    if isinstance(reference, Block) and _is_kernel(reference.kernels[1],
+                                                   _sinusoid_output):
+        v = reference.param_values(params)
+        extremes, found = _sinusoid_check(
+            v['qd_amplitude'], v['qd_omega'], v['qd_phase'], v['qd_offset'],
+            lo, hi, t0, T)
+    else:
+        extremes, found = _sampled_check(reference, n, lo, hi, t0, T, dt,
+                                         params)
+    if found:
+        lines = []
+        for j, side, t_out, t_peak, peak in sorted(found,
+                                                   key=lambda f: f[2]):
+            label = f"joint {j}" + (f" ({joint_names[j]!r})"
+                                    if joint_names is not None else '')
+            limit = hi[j] if side == 'upper' else lo[j]
+            where = 'above' if side == 'upper' else 'below'
+            lines.append(f"  {label}: qd[{j}] is {where} its {side} limit "
+                         f"{limit:.6g} from t = {t_out:.6g} s, reaching "
+                         f"{peak:.6g} at t = {t_peak:.6g} s")
+        raise ValueError(f"reference qd leaves the joint limits over "
+                         f"[{t0:g}, {T:g}] s:\n" + '\n'.join(lines))
+    return extremes
+
+
+def _is_kernel(fn, kernel):
+    """Whether ``fn`` is ``kernel`` (by module and name, so also when this
+    module was imported twice, as pytest's importlib mode does)."""
+    return fn is kernel or (
+        getattr(fn, '__module__', None) == kernel.__module__
+        and getattr(fn, '__qualname__', None) == kernel.__qualname__)
+
+
+def _limit_vector(value, n, name):
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise TypeError(f"{name} must be a number or {n} numbers, got "
+                        f"{value!r}")
+    arr = _floats(value, name)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or {n} values (the "
+                         f"reference has {n} joints), got shape {arr.shape}")
+    return arr.astype(float)
+
+
+def _sin_exit(A, w, ph, c, U, t0, T):
+    """First ``t`` in ``[t0, T)`` from which ``A sin(w t + ph) + c > U``
+    (``A, w > 0``), or None."""
+    s = (U - c) / A
+    if s >= 1.0:
+        return None
+    if s < -1.0:
+        return t0
+    a = math.asin(s)                   # sin th > s on (a, pi - a) + 2 pi k
+    th0 = w * t0 + ph
+    k = math.floor((th0 - a) / (2 * math.pi))
+    if th0 < math.pi - a + 2 * math.pi * k:
+        return t0
+    t_out = (a + 2 * math.pi * (k + 1) - ph) / w
+    return t_out if t_out < T else None
+
+
+def _sin_peak(A, w, ph, c, t0, T):
+    """``(t, value)``: where ``A sin(w t + ph) + c`` (``A, w > 0``) first
+    reaches its largest value over ``[t0, T]``."""
+    th0 = w * t0 + ph
+    m = math.ceil((th0 - math.pi / 2) / (2 * math.pi))
+    tp = (math.pi / 2 + 2 * math.pi * m - ph) / w
+    if tp <= T:
+        return max(tp, t0), A + c
+    y0, yT = A * math.sin(th0) + c, A * math.sin(w * T + ph) + c
+    return (t0, y0) if y0 >= yT else (T, yT)
+
+
+def _sinusoid_check(amp, omega, phase, offset, lo, hi, t0, T):
+    n = amp.size
+    extremes = np.empty((n, 2))
+    found = []
+    for j in range(n):
+        A, w, ph, c = (float(amp[j]), float(omega[j]), float(phase[j]),
+                       float(offset[j]))
+        if A < 0:                      # A sin(x) = |A| sin(x + pi)
+            A, ph = -A, ph + math.pi
+        if w < 0:                  # sin(-|w| t + ph) = sin(|w| t + pi - ph)
+            w, ph = -w, math.pi - ph
+        if A == 0 or w == 0:
+            y = A * math.sin(ph) + c
+            extremes[j] = y, y
+            if y > hi[j]:
+                found.append((j, 'upper', t0, t0, y))
+            elif y < lo[j]:
+                found.append((j, 'lower', t0, t0, y))
+            continue
+        t_max, y_max = _sin_peak(A, w, ph, c, t0, T)
+        t_min, y_min = _sin_peak(A, w, ph + math.pi, -c, t0, T)
+        y_min = -y_min
+        extremes[j] = y_min, y_max
+        if math.isfinite(hi[j]):
+            t_out = _sin_exit(A, w, ph, c, hi[j], t0, T)
+            if t_out is not None:
+                found.append((j, 'upper', t_out, t_max, y_max))
+        if math.isfinite(lo[j]):
+            t_out = _sin_exit(A, w, ph + math.pi, -c, -lo[j], t0, T)
+            if t_out is not None:
+                found.append((j, 'lower', t_out, t_min, y_min))
+    return extremes, found
+
+
+def _qd_function(reference, n, params):
+    """``qd(t)`` from the block's output kernel (or python-control's output
+    for a system that is not a Block)."""
+    if isinstance(reference, Block):
+        out = reference.kernels[1]
+        p = reference.param_tuple(params)
+        x, u = np.zeros(0), np.zeros(0)
+        y = np.empty(reference.noutputs)
+
+        def qd(t):
+            out(float(t), x, u, p, y)
+            return y[:n].copy()
+    else:
+        def qd(t):
+            return np.asarray(reference.output(float(t), [], [], params),
+                              dtype=float).reshape(-1)[:n]
+    return qd
+
+
+def _sampled_check(reference, n, lo, hi, t0, T, dt, params):
+    qd = _qd_function(reference, n, params)
+    m = int(math.ceil((T - t0) / dt))
+    times = np.concatenate([t0 + dt * np.arange(m), [T], [
+        b for b in getattr(reference, 'breakpoints', ()) if t0 < b < T]])
+    times = np.unique(times)
+    Q = np.array([qd(t) for t in times])           # (len(times), n)
+    extremes = np.column_stack([Q.min(axis=0), Q.max(axis=0)])
+    found = []
+    for j in range(n):
+        for side, excess in (('upper', Q[:, j] - hi[j]),
+                             ('lower', lo[j] - Q[:, j])):
+            out = np.flatnonzero(excess > 0)
+            if not out.size:
+                continue
+            k = out[0]
+            t_out = times[k]
+            if k > 0:                   # bisect: inside at a, outside at b
+                a, b = times[k - 1], times[k]
+                sign = 1.0 if side == 'upper' else -1.0
+                limit = hi[j] if side == 'upper' else lo[j]
+                for _ in range(100):
+                    mid = 0.5 * (a + b)
+                    if not a < mid < b:
+                        break
+                    if sign * (qd(mid)[j] - limit) > 0:
+                        b = mid
+                    else:
+                        a = mid
+                t_out = b
+            worst = int(np.argmax(excess))
+            found.append((j, side, float(t_out), float(times[worst]),
+                          float(Q[worst, j])))
+    return extremes, found
