@@ -1,8 +1,11 @@
 """nfblocks.plotting: every figure on a scenario run, the README's hand-built
 loop, a three-link loop and a dict of runs; the full-scale strips of the
-error plot; the weight norms against the hopping bound of eq. (31); bad
-input; the lazy import."""
+error plot; the weight norms against the hopping bound of eq. (31); the
+fixed layout (every text inside the figure, no panel over another, the
+legend clear of them all, one draw per save) for 1 to 6 joints; bad input;
+the lazy import."""
 
+import io
 import os
 import subprocess
 import sys
@@ -128,6 +131,84 @@ def check_style(fig):
         for a in [ax] + ax.child_axes:
             assert not leg.overlaps(a.get_window_extent()), \
                 'the legend covers an axes'
+    check_layout(fig)
+
+
+#: Slack (pixels) of the containment checks below: extents are rounded to
+#: pixels when drawn.
+PX = 0.5
+
+
+def inside(box, fig):
+    f = fig.bbox
+    return (box.x0 >= f.x0 - PX and box.y0 >= f.y0 - PX
+            and box.x1 <= f.x1 + PX and box.y1 <= f.y1 + PX)
+
+
+def parts(ax, renderer):
+    """The boxes of an axes (not of its child axes): the axes, its axes'
+    texts (tick labels, offset texts, labels), its titles."""
+    out = [ax.get_window_extent(renderer)]
+    for axis in (ax.xaxis, ax.yaxis):
+        box = axis.get_tightbbox(renderer)
+        if box is not None:
+            out.append(box)
+    return out + [t.get_window_extent(renderer) for t in ax.get_children()
+                  if isinstance(t, matplotlib.text.Text) and t.get_text()]
+
+
+def check_layout(fig, slack=0.1):
+    """The layout, after a draw: every panel's texts (tick labels,
+    offset texts, titles, axis labels) and those of its full-scale strip
+    inside the figure; no two panels' tight boxes overlapping, nor a
+    strip's its panel's texts; the figure title above every panel; the
+    legend inside the figure and clear of every panel and strip, texts
+    included; no more than ``slack`` inches between the outermost texts
+    and the figure's edges, nor between vertically adjacent panels."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    full = {ax: ax.get_tightbbox(r) for ax in fig.axes}      # with strips
+    for ax, box in full.items():
+        assert inside(box, fig), (ax.get_title(loc='left'), box, fig.bbox)
+        for strip in ax.child_axes:
+            assert inside(strip.get_tightbbox(r), fig), 'a strip outside'
+            assert not any(a.overlaps(b) for a in parts(strip, r)
+                           for b in parts(ax, r)), 'a strip over its panel'
+    axes = list(full)
+    for i, a in enumerate(axes):
+        for b in axes[i + 1:]:
+            assert not full[a].overlaps(full[b]), \
+                ('panels overlap', a.get_title(loc='left'),
+                 b.get_title(loc='left'))
+    edges = list(full.values())
+    if fig.legends:
+        leg = fig.legends[0].get_window_extent(r)
+        assert inside(leg, fig), (leg, fig.bbox)
+        for ax, box in full.items():
+            assert not leg.overlaps(box), \
+                ('the legend covers a panel', ax.get_title(loc='left'))
+        edges.append(leg)
+    sup = [t for t in fig.texts if t.get_text()]
+    for t in sup:
+        box = t.get_window_extent(r)
+        assert inside(box, fig)
+        assert all(box.y0 > b.y1 for b in full.values()), \
+            'the figure title over a panel'
+        edges.append(box)
+    # no room wasted: the outermost texts near the edges; the rows as
+    # close as the closest two (one spacing for all rows)
+    u = matplotlib.transforms.Bbox.union(edges)
+    room = slack * fig.dpi
+    assert u.x0 <= room and u.y0 <= room
+    assert u.x1 >= fig.bbox.x1 - room and u.y1 >= fig.bbox.y1 - room
+    gaps = [full[a].y0 - full[b].y1 for a in axes for b in axes
+            if b.get_subplotspec().colspan.start
+            == a.get_subplotspec().colspan.start
+            and b.get_subplotspec().rowspan.start
+            == a.get_subplotspec().rowspan.start + 1]
+    assert all(g > 0 for g in gaps)
+    if gaps:
+        assert min(gaps) <= room, gaps
 
 
 def window_spans(ax):
@@ -501,6 +582,126 @@ def test_plot_lyapunov_is_the_analysis_function_in_the_module_style(
     f, axes = plt.subplots(2, 1)
     assert plotting.plot_lyapunov(mon, axes=axes) is f
     assert all(ax.get_legend() is not None for ax in axes)
+
+
+# ---------------------------------------------------------------- layout
+
+@pytest.fixture(scope='module')
+def six_joints():
+    """Two hand-made runs of six joints (outputs q, qd, e, tau): a start-up
+    transient in every error and torque (the zoom clips it), joints of
+    magnitudes 1e-4 to 10 (angles, errors) and 1e-3 to 1e7 (torques: tick
+    labels of every width, an offset text), and a run whose label is
+    long enough to be wrapped in the legend."""
+    t = np.linspace(0.0, 2.0, 201)
+    runs = {}
+    for k, label in enumerate(('hand-made', 'a hand-made run whose label is '
+                                            'long enough to be wrapped')):
+        outs, labels = [], []
+        for base in ('q', 'qd', 'e', 'tau'):
+            for i in range(6):
+                scale = 10.0 ** (2 * i - 3 if base == 'tau' else i - 4)
+                wave = np.sin(2 * t + i + k)
+                if base in ('e', 'tau'):
+                    wave = 0.1 * wave + 3.0 * np.exp(-10 * t)
+                outs.append(scale * wave)
+                labels.append(f'{base}[{i}]')
+        runs[label] = ct.TimeResponseData(t, np.array(outs),
+                                          output_labels=labels,
+                                          issiso=False, sysname=label)
+    return runs
+
+
+def runs_of(n, request):
+    """``({label: response}, joints)``: runs of ``n`` = 1, 2, 3 or 6
+    joints from this module's fixtures (1: joint 2 of scenario 3)."""
+    if n in (1, 2):
+        return request.getfixturevalue('scenario3')[0], \
+            [1] if n == 1 else None
+    if n == 3:
+        return request.getfixturevalue('three_link')[0], None
+    return request.getfixturevalue('six_joints'), None
+
+
+@pytest.mark.parametrize('n', [1, 2, 3, 6])
+@pytest.mark.parametrize('kind, inset', [
+    ('tracking', None), ('errors', True), ('errors', False),
+    ('torques', True), ('torques', False)])
+def test_layout_of_the_run_figures(kind, inset, n, request):
+    """Every text inside the figure, no panel over another, the legend
+    (the runs, the window) clear of every panel and strip, for 1 to 6
+    joints, with and without the full-scale strips."""
+    runs, joints = runs_of(n, request)
+    kw = {} if inset is None else {'inset': inset}
+    fig = RUN_PLOTS[kind][0](runs, joints=joints, window=WINDOW,
+                             window_label=WINDOW_LABEL, **kw)
+    assert len(fig.axes) == n
+    assert [len(ax.child_axes) for ax in fig.axes] == [int(bool(inset))] * n
+    assert fig.get_layout_engine() is None
+    assert fig.get_figheight() == pytest.approx(
+        plotting.STYLE['panel_height'] * n + 0.7)
+    assert len(legend_texts(fig)) == len(runs) + 1 + (kind == 'tracking')
+    check_layout(fig)
+    if inset:           # the strips in their own column, beyond the panels
+        r = fig.canvas.get_renderer()
+        right = max(ax.get_tightbbox(r, bbox_extra_artists=[]).x1
+                    for ax in fig.axes)
+        assert all(s.get_window_extent().x0 > right
+                   for ax in fig.axes for s in ax.child_axes)
+
+
+def test_the_layout_follows_the_texts(six_joints, scenario3):
+    """Wider tick labels and a wider legend take their room from the
+    panels: the six-joint torques (labels up to 1e7, a wrapped run label)
+    leave narrower panels than scenario 3's."""
+    narrow = plotting.plot_torques(scenario3[0], inset=False)
+    wide = plotting.plot_torques(six_joints, inset=False)
+    w = [f.axes[0].get_position().width for f in (narrow, wide)]
+    assert w[1] < w[0]
+    for fig in (narrow, wide):
+        check_layout(fig)
+    # the legend's column: as wide as the legend, at the right edge
+    r = wide.canvas.get_renderer()
+    leg = wide.legends[0].get_window_extent(r)
+    assert leg.x1 == pytest.approx(wide.bbox.x1, abs=0.1 * wide.dpi)
+    assert max(ax.get_tightbbox(r).x1 for ax in wide.axes) < leg.x0
+
+
+def test_layout_of_the_weight_and_lyapunov_figures(scenario1, three_link):
+    """Without a legend (the raw weights), two columns of panels (the
+    weight norms of 2 and 3 joints), log axes and math text (Lyapunov)."""
+    rest, scen, _ = scenario1
+    figs = [plotting.plot_weights(rest),
+            plotting.plot_weight_norms(rest, 'nfn', system=scen.system,
+                                       window=WINDOW),
+            plotting.plot_weight_norms(three_link[0]['NFN'], 'nfn',
+                                       system=three_link[1]),
+            plotting.plot_lyapunov(nfb.lyapunov_monitor(scen.system, rest))]
+    assert figs[0].legends == []
+    assert [len(f.axes) for f in figs] == [1, 4, 6, 2]
+    for fig in figs:
+        assert fig.get_layout_engine() is None
+        check_layout(fig)
+
+
+def test_a_figure_is_drawn_once_per_save(scenario1, monkeypatch):
+    """No layout engine, whatever rcParams ask for: saving draws the
+    figure once (a layout engine draws it once more, to measure it)."""
+    from matplotlib.figure import Figure
+    draws, real = [], Figure.draw
+
+    def counted(self, renderer):
+        draws.append(self)
+        return real(self, renderer)
+
+    monkeypatch.setattr(Figure, 'draw', counted)
+    with matplotlib.rc_context({'figure.constrained_layout.use': True}):
+        fig = plotting.plot_errors(scenario1[0], title='from rest')
+    assert fig.get_layout_engine() is None
+    assert [len(ax.child_axes) for ax in fig.axes] == [1, 1]
+    fig.savefig(io.BytesIO(), format='png', dpi=50)
+    assert draws == [fig]
+    check_layout(fig)
 
 
 # ------------------------------------------------------------- bad input
