@@ -189,6 +189,41 @@ def test_prismatic_and_unaligned_joints_match_pinocchio(pin, rng):
     _check_against_pinocchio(pin, arm, model, rng, 1e-12)
 
 
+def test_branched_tree_matches_pinocchio(pin, rng):
+    """Two joints on the same parent (a tree, not a chain): the inertia
+    entries between the branches are zero, every algorithm matches
+    Pinocchio, and nothing is read from uninitialised memory (run twice
+    after filling the heap with NaN-valued arrays)."""
+    def link(name, mass, com):
+        return (f'<link name="{name}"><inertial><origin xyz="{com}"/>'
+                f'<mass value="{mass}"/><inertia ixx="0.02" ixy="0.001" '
+                f'ixz="0" iyy="0.03" iyz="0" izz="0.04"/></inertial></link>')
+
+    def joint(name, parent, child, xyz, axis):
+        return (f'<joint name="{name}" type="revolute"><parent link='
+                f'"{parent}"/><child link="{child}"/><origin xyz="{xyz}" '
+                f'rpy="0.1 0.2 0.3"/><axis xyz="{axis}"/><limit lower="-2" '
+                f'upper="2" effort="10" velocity="3"/></joint>')
+
+    urdf = ('<robot name="tree"><link name="base"/>'
+            + joint('trunk', 'base', 'a', '0 0 0.1', '0 0 1')
+            + link('a', 2.0, '0.1 0 0')
+            + joint('left', 'a', 'b', '0.3 0.1 0', '0 1 0')
+            + link('b', 1.0, '0.2 0 0.05')
+            + joint('right', 'a', 'c', '0.3 -0.1 0', '1 0 0')
+            + link('c', 0.7, '0 0.2 0') + '</robot>')
+    model = pin.buildModelFromXML(urdf)
+    arm = nfb.SerialArm.from_pinocchio(model)
+    for _ in range(2):
+        junk = [np.full((3, 3), np.nan) for _ in range(50)]
+        del junk
+        q = rng.uniform(-1, 1, 3)
+        M = arm.inertia(q)
+        assert np.all(np.isfinite(M))
+        assert M[1, 2] == 0.0 and M[2, 1] == 0.0    # branches do not couple
+    _check_against_pinocchio(pin, arm, model, rng, 1e-12)
+
+
 # ---------------------------------------------------------------------------
 # UR5 and Panda
 # ---------------------------------------------------------------------------

@@ -90,8 +90,9 @@ def _real(name, value, allow_zero=False):
     return v
 
 
-def _frozen(arr):
-    arr = np.array(arr, dtype=float)
+def _frozen(arr, dtype=float):
+    """A read-only C-contiguous copy of ``arr`` as ``dtype``."""
+    arr = np.array(arr, dtype=dtype, order='C')
     arr.setflags(write=False)
     return arr
 
@@ -175,11 +176,121 @@ def _check_friction(friction, n):
     return friction
 
 
+def _friction_params(friction, n):
+    """The kernel parameters viscous, coulomb, smoothing of ``friction``."""
+    f = friction if friction is not None else Friction()
+    return dict(viscous=_frozen(np.broadcast_to(
+                    np.asarray(f.viscous, dtype=float), (n,))),
+                coulomb=_frozen(np.broadcast_to(
+                    np.asarray(f.coulomb, dtype=float), (n,))),
+                smoothing=float(f.smoothing))
+
+
 def _rebuild_model(cls, kwargs):
     return cls(**kwargs)
 
 
-class PlanarArm:
+class _ArmModel:
+    """The value semantics, argument checks and kernel calls that
+    :class:`PlanarArm` and :class:`~nfblocks.SerialArm` share.
+
+    A subclass defines ``n``, ``_init_kwargs()`` (its constructor's
+    keywords), ``_key()`` (what equality and the hash compare), the kernel
+    module ``_kernels``, the kernel parameters ``_kp`` and ``_dargs`` (the
+    kernels' arguments between the state and the output).
+    """
+
+    # -- value semantics ------------------------------------------------------
+    def __setattr__(self, name, value):
+        raise AttributeError(f"{type(self).__name__} is immutable; use "
+                             f"replace()")
+
+    def __delattr__(self, name):
+        raise AttributeError(f"{type(self).__name__} is immutable")
+
+    def __eq__(self, other):
+        if type(other) is not type(self):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self):
+        return hash((type(self).__name__,) + self._key())
+
+    def _changed(self, changes):
+        """The constructor keywords with ``changes`` (TypeError if unknown)."""
+        kw = self._init_kwargs()
+        unknown = set(changes) - set(kw)
+        if unknown:
+            raise TypeError(
+                f"unknown {type(self).__name__} parameter(s) "
+                f"{sorted(unknown)}; expected some of {sorted(kw)}")
+        kw.update(changes)
+        return kw
+
+    # -- arguments ------------------------------------------------------------
+    def _vec(self, name, value):
+        """``value`` as a new float array of shape (n,); errors name it."""
+        try:
+            a = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be an array of {self.n} numbers, "
+                            f"got {value!r}") from None
+        if a.shape != (self.n,):
+            raise ValueError(f"{name} must have shape ({self.n},), got shape "
+                             f"{a.shape}")
+        return a
+
+    def _forward_args(self, q, dq, tau, tau_d):
+        """``q, dq, tau, tau_d`` checked (``tau_d`` zeros when None)."""
+        q, dq, tau = (self._vec('q', q), self._vec('dq', dq),
+                      self._vec('tau', tau))
+        td = np.zeros(self.n) if tau_d is None else self._vec('tau_d', tau_d)
+        return q, dq, tau, td
+
+    # -- dynamics through the kernels ----------------------------------------
+    def friction(self, dq):
+        """Joint friction torque ``F(dq)`` (zero without friction).
+
+        Parameters
+        ----------
+        dq : array_like, shape (n,)
+            Joint rates.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+        """
+        dq = self._vec('dq', dq)
+        F = np.empty(self.n)
+        kp = self._kp
+        self._kernels.friction(dq, kp['viscous'], kp['coulomb'],
+                               kp['smoothing'], F)
+        return F
+
+    def _bias(self, q, dq):
+        """``Vm dq + G + F``, (n,)."""
+        q, dq = self._vec('q', q), self._vec('dq', dq)
+        N = np.empty(self.n)
+        self._kernels.bias(q, dq, *self._dargs, N)
+        return N
+
+    def _forward_dynamics(self, q, dq, tau, tau_d):
+        """``M^-1 (tau - Vm dq - G - F - tau_d)``, (n,)."""
+        q, dq, tau, td = self._forward_args(q, dq, tau, tau_d)
+        ddq = np.empty(self.n)
+        self._kernels.forward_dynamics(q, dq, tau, td, *self._dargs, ddq)
+        return ddq
+
+    def _inverse_dynamics(self, q, dq, ddq):
+        """``M ddq + Vm dq + G + F``, (n,)."""
+        q, dq, ddq = (self._vec('q', q), self._vec('dq', dq),
+                      self._vec('ddq', ddq))
+        tau = np.empty(self.n)
+        self._kernels.inverse_dynamics(q, dq, ddq, *self._dargs, tau)
+        return tau
+
+
+class PlanarArm(_ArmModel):
     """Planar n-link arm with point masses at the link tips.
 
     Link k has length ``lengths[k]`` and a point mass ``masses[k]`` at its
@@ -211,6 +322,8 @@ class PlanarArm:
     >>> arm2.kernel_params()['masses']
     array([1., 1.])
     """
+
+    _kernels = _k
 
     def __init__(self, masses=(1.0, 1.0, 1.0), lengths=(1.0, 1.0, 1.0),
                  g=9.8, friction=None):
@@ -244,25 +357,13 @@ class PlanarArm:
         set_(self, 'g', g)
         set_(self, 'n', n)
         set_(self, 'friction_model', friction)
-        f = friction if friction is not None else Friction()
         kp = dict(masses=_frozen(masses), lengths=_frozen(lengths), g=g,
-                  viscous=_frozen(np.broadcast_to(
-                      np.asarray(f.viscous, dtype=float), (n,))),
-                  coulomb=_frozen(np.broadcast_to(
-                      np.asarray(f.coulomb, dtype=float), (n,))),
-                  smoothing=float(f.smoothing))
+                  **_friction_params(friction, n))
         set_(self, '_kp', kp)
-        set_(self, '_kargs', (kp['masses'], kp['lengths'], g, kp['viscous'],
+        set_(self, '_dargs', (kp['masses'], kp['lengths'], g, kp['viscous'],
                               kp['coulomb'], kp['smoothing']))
 
     # -- value semantics ------------------------------------------------------
-    def __setattr__(self, name, value):
-        raise AttributeError(f"{type(self).__name__} is immutable; use "
-                             f"replace()")
-
-    def __delattr__(self, name):
-        raise AttributeError(f"{type(self).__name__} is immutable")
-
     def _init_kwargs(self):
         return dict(masses=self.masses, lengths=self.lengths, g=self.g,
                     friction=self.friction_model)
@@ -272,14 +373,6 @@ class PlanarArm:
         return (kp['masses'].tobytes(), kp['lengths'].tobytes(), kp['g'],
                 kp['viscous'].tobytes(), kp['coulomb'].tobytes(),
                 kp['smoothing'])
-
-    def __eq__(self, other):
-        if type(other) is not type(self):
-            return NotImplemented
-        return self._key() == other._key()
-
-    def __hash__(self):
-        return hash((type(self).__name__,) + self._key())
 
     def __repr__(self):
         args = ', '.join(f'{k}={v!r}' for k, v in self._init_kwargs().items())
@@ -298,14 +391,7 @@ class PlanarArm:
         >>> TwoLinkArm().replace(m2=0.8).m2
         0.8
         """
-        kw = self._init_kwargs()
-        unknown = set(changes) - set(kw)
-        if unknown:
-            raise TypeError(
-                f"unknown {type(self).__name__} parameter(s) "
-                f"{sorted(unknown)}; expected some of {sorted(kw)}")
-        kw.update(changes)
-        return type(self)(**kw)
+        return type(self)(**self._changed(changes))
 
     def kernel_params(self):
         """The numbers the kernels (and the blocks) read.
@@ -320,17 +406,6 @@ class PlanarArm:
         return dict(self._kp)
 
     # -- model terms ------------------------------------------------------------
-    def _vec(self, name, value):
-        try:
-            a = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise TypeError(f"{name} must be an array of {self.n} numbers, "
-                            f"got {value!r}") from None
-        if a.shape != (self.n,):
-            raise ValueError(f"{name} must have shape ({self.n},), got shape "
-                             f"{a.shape}")
-        return a
-
     def joint_positions(self, q):
         """Forward kinematics: the base, the joints and the tip, in the
         plane of the arm.
@@ -427,20 +502,9 @@ class PlanarArm:
         return float(_k.energy(q, dq, self._kp['masses'],
                                self._kp['lengths'], self.g))
 
-    def friction(self, dq):
-        """Joint friction torque F(dq), shape (n,) (zero without friction)."""
-        dq = self._vec('dq', dq)
-        F = np.empty(self.n)
-        kp = self._kp
-        _k.friction(dq, kp['viscous'], kp['coulomb'], kp['smoothing'], F)
-        return F
-
     def bias(self, q, dq):
         """Return ``N(q, dq) + F(dq) = Vm dq + G + F``, (n,)."""
-        q, dq = self._vec('q', q), self._vec('dq', dq)
-        N = np.empty(self.n)
-        _k.bias(q, dq, *self._kargs, N)
-        return N
+        return self._bias(q, dq)
 
     def bias_jacobians(self, q, dq):
         """Derivatives of ``N + F = Vm dq + G + F``: ``(dN/dq, dN/d dq)``,
@@ -448,7 +512,7 @@ class PlanarArm:
         q, dq = self._vec('q', q), self._vec('dq', dq)
         dNdq = np.empty((self.n, self.n))
         dNddq = np.empty((self.n, self.n))
-        _k.bias_jacobians(q, dq, *self._kargs, dNdq, dNddq)
+        _k.bias_jacobians(q, dq, *self._dargs, dNdq, dNddq)
         return dNdq, dNddq
 
     def forward_dynamics(self, q, dq, tau, tau_d=None):
@@ -465,20 +529,11 @@ class PlanarArm:
         -------
         ddq : ndarray, shape (n,)
         """
-        q, dq, tau = (self._vec('q', q), self._vec('dq', dq),
-                      self._vec('tau', tau))
-        td = np.zeros(self.n) if tau_d is None else self._vec('tau_d', tau_d)
-        ddq = np.empty(self.n)
-        _k.forward_dynamics(q, dq, tau, td, *self._kargs, ddq)
-        return ddq
+        return self._forward_dynamics(q, dq, tau, tau_d)
 
     def inverse_dynamics(self, q, dq, ddq):
         """Torques ``M ddq + Vm dq + G + F`` that produce ``ddq`` (no tau_d)."""
-        q, dq, ddq = (self._vec('q', q), self._vec('dq', dq),
-                      self._vec('ddq', ddq))
-        tau = np.empty(self.n)
-        _k.inverse_dynamics(q, dq, ddq, *self._kargs, tau)
-        return tau
+        return self._inverse_dynamics(q, dq, ddq)
 
     def jacobians(self, q, dq, tau, tau_d=None):
         """Analytic derivatives of :meth:`forward_dynamics`.
@@ -493,11 +548,9 @@ class PlanarArm:
         -------
         (d ddq/dq, d ddq/d dq, d ddq/d tau) : tuple of (n, n) arrays
         """
-        q, dq, tau = (self._vec('q', q), self._vec('dq', dq),
-                      self._vec('tau', tau))
-        td = np.zeros(self.n) if tau_d is None else self._vec('tau_d', tau_d)
+        q, dq, tau, td = self._forward_args(q, dq, tau, tau_d)
         J = np.empty((3, self.n, self.n))
-        _k.forward_jacobians(q, dq, tau, td, *self._kargs, J[0], J[1], J[2])
+        _k.forward_jacobians(q, dq, tau, td, *self._dargs, J[0], J[1], J[2])
         return J[0], J[1], J[2]
 
 

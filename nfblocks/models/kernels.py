@@ -59,6 +59,8 @@ import math
 
 import numpy as np
 
+from ._jit import JITTED as _JITTED, jit as _jit
+
 __all__ = ['chain_tables', 'inertia', 'inertia_derivative', 'coriolis',
            'gravity', 'potential', 'energy', 'friction',
            'friction_derivative', 'bias', 'bias_jacobians',
@@ -405,18 +407,10 @@ def forward_jacobians(q, dq, tau, tau_d, masses, lengths, g, viscous,
 # numba: every name above becomes a dispatcher (compiled lazily, once)
 # ---------------------------------------------------------------------------
 
-try:
-    import numba as _numba
-except ImportError:                         # pragma: no cover - no numba
-    _numba = None
-
 #: Whether the module-level kernels are numba dispatchers.
-JITTED = _numba is not None
+JITTED = _JITTED
 
 if JITTED:
-    def _jit(fn, inline='never'):
-        return _numba.njit(cache=True, nogil=True, inline=inline)(fn)
-
     # the helpers are inlined into their callers at numba's IR level, so
     # no array reference counting happens per call in the inner loops
     _sech2 = _jit(_sech2, 'always')

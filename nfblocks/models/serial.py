@@ -28,7 +28,8 @@ import threading
 
 import numpy as np
 
-from .arm import Friction, _check_friction, _real
+from .arm import (Friction, _ArmModel, _check_friction, _friction_params,
+                  _frozen, _real)
 from . import serial_kernels as _sk
 
 __all__ = ['SerialArm', 'KERNEL_PARAMS']
@@ -56,12 +57,6 @@ def _pinocchio():
             "SerialArm needs Pinocchio for this (pip install pin, or the "
             "'robots' extra of nfblocks)") from None
     return pinocchio
-
-
-def _ro(arr, dtype=float):
-    arr = np.array(arr, dtype=dtype, order='C')
-    arr.setflags(write=False)
-    return arr
 
 
 def _first_attr(obj, names):
@@ -103,7 +98,7 @@ def _rebuild_serial(kwargs):
     return SerialArm(**kwargs)
 
 
-class SerialArm:
+class SerialArm(_ArmModel):
     """A serial (tree) rigid-body arm of 1-DoF revolute/prismatic joints.
 
     Usually built with :meth:`from_urdf` or :meth:`from_pinocchio`; the
@@ -196,6 +191,8 @@ class SerialArm:
     array([0.])
     """
 
+    _kernels = _sk
+
     def __init__(self, *, parents, joint_types, axes, rotations,
                  translations, masses, coms, inertias, armature=None,
                  g=(0.0, 0.0, -9.81), friction=None, joint_names=None,
@@ -259,18 +256,13 @@ class SerialArm:
                 self._floats(key, value, (n,), finite=False)
         if not isinstance(name, str):
             raise TypeError(f"name must be a string, got {name!r}")
-        f = friction if friction is not None else Friction()
-        kp = dict(parents=_ro(parents, np.int64),
-                  joint_types=_ro(joint_types, np.int64), axes=_ro(axes),
-                  rotations=_ro(rotations), translations=_ro(translations),
-                  masses=_ro(masses), coms=_ro(coms),
-                  inertias=_ro(inertias), armature=_ro(armature),
-                  g=_ro(gvec),
-                  viscous=_ro(np.broadcast_to(
-                      np.asarray(f.viscous, dtype=float), (n,))),
-                  coulomb=_ro(np.broadcast_to(
-                      np.asarray(f.coulomb, dtype=float), (n,))),
-                  smoothing=float(f.smoothing))
+        kp = dict(parents=_frozen(parents, np.int64),
+                  joint_types=_frozen(joint_types, np.int64),
+                  axes=_frozen(axes), rotations=_frozen(rotations),
+                  translations=_frozen(translations), masses=_frozen(masses),
+                  coms=_frozen(coms), inertias=_frozen(inertias),
+                  armature=_frozen(armature), g=_frozen(gvec),
+                  **_friction_params(friction, n))
         set_ = object.__setattr__
         set_(self, 'n', n)
         set_(self, 'name', name)
@@ -280,13 +272,12 @@ class SerialArm:
         set_(self, 'g', tuple(float(v) for v in gvec))
         set_(self, 'friction_model', friction)
         set_(self, 'armature', kp['armature'])
-        set_(self, 'position_limits', _ro(position_limits))
-        set_(self, 'velocity_limits', _ro(limits['velocity_limits']))
-        set_(self, 'effort_limits', _ro(limits['effort_limits']))
+        set_(self, 'position_limits', _frozen(position_limits))
+        set_(self, 'velocity_limits', _frozen(limits['velocity_limits']))
+        set_(self, 'effort_limits', _frozen(limits['effort_limits']))
         set_(self, '_kp', kp)
         set_(self, '_kargs', tuple(kp[k] for k in _LINK_DATA))
-        set_(self, '_fargs', (kp['g'], kp['viscous'], kp['coulomb'],
-                              kp['smoothing']))
+        set_(self, '_dargs', tuple(kp[k] for k in KERNEL_PARAMS))
         set_(self, '_pin', None)
         set_(self, '_local', threading.local())
 
@@ -565,13 +556,6 @@ class SerialArm:
         return data
 
     # -- value semantics ------------------------------------------------------
-    def __setattr__(self, name, value):
-        raise AttributeError(f"{type(self).__name__} is immutable; use "
-                             f"replace()")
-
-    def __delattr__(self, name):
-        raise AttributeError(f"{type(self).__name__} is immutable")
-
     def _init_kwargs(self):
         kp = self._kp
         kw = {k: kp[k] for k in _LINK_DATA}
@@ -589,14 +573,6 @@ class SerialArm:
         return (self.n, self.name, self.joint_names) + arrays + (
             kp['smoothing'], self.position_limits.tobytes(),
             self.velocity_limits.tobytes(), self.effort_limits.tobytes())
-
-    def __eq__(self, other):
-        if type(other) is not type(self):
-            return NotImplemented
-        return self._key() == other._key()
-
-    def __hash__(self):
-        return hash((type(self).__name__,) + self._key())
 
     def __repr__(self):
         kinds = ''.join('R' if k == 'revolute' else 'P'
@@ -621,15 +597,9 @@ class SerialArm:
         >>> arm.replace(g=[0.0, -9.8, 0.0]).g
         (0.0, -9.8, 0.0)
         """
-        kw = self._init_kwargs()
-        unknown = set(changes) - set(kw)
-        if unknown:
-            raise TypeError(
-                f"unknown {type(self).__name__} parameter(s) "
-                f"{sorted(unknown)}; expected some of {sorted(kw)}")
+        kw = self._changed(changes)
         if 'g' in changes:
-            changes['g'] = _gravity_vector(changes['g'], self.g)
-        kw.update(changes)
+            kw['g'] = _gravity_vector(kw['g'], self.g)
         return type(self)(**kw)
 
     def kernel_params(self):
@@ -650,17 +620,6 @@ class SerialArm:
         return dict(self._kp)
 
     # -- model terms ------------------------------------------------------------
-    def _vec(self, name, value):
-        try:
-            a = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise TypeError(f"{name} must be an array of {self.n} numbers, "
-                            f"got {value!r}") from None
-        if a.shape != (self.n,):
-            raise ValueError(f"{name} must have shape ({self.n},), got shape "
-                             f"{a.shape}")
-        return a
-
     def inertia(self, q):
         """Joint-space inertia matrix ``M(q)``, (n, n) (CRBA)."""
         q = self._vec('q', q)
@@ -684,20 +643,9 @@ class SerialArm:
         _sk.gravity(q, *self._kargs, self._kp['g'], G)
         return G
 
-    def friction(self, dq):
-        """Joint friction torque ``F(dq)``, (n,) (zero without friction)."""
-        dq = self._vec('dq', dq)
-        F = np.empty(self.n)
-        kp = self._kp
-        _sk.friction(dq, kp['viscous'], kp['coulomb'], kp['smoothing'], F)
-        return F
-
     def bias(self, q, dq):
         """Return ``Vm dq + G + F``, (n,) (RNEA with ``ddq = 0``)."""
-        q, dq = self._vec('q', q), self._vec('dq', dq)
-        N = np.empty(self.n)
-        _sk.bias(q, dq, *self._kargs, *self._fargs, N)
-        return N
+        return self._bias(q, dq)
 
     def potential(self, q):
         """Potential energy (J) of the bodies in gravity."""
@@ -723,21 +671,12 @@ class SerialArm:
         -------
         ddq : ndarray, shape (n,)
         """
-        q, dq, tau = (self._vec('q', q), self._vec('dq', dq),
-                      self._vec('tau', tau))
-        td = np.zeros(self.n) if tau_d is None else self._vec('tau_d', tau_d)
-        ddq = np.empty(self.n)
-        _sk.forward_dynamics(q, dq, tau, td, *self._kargs, *self._fargs, ddq)
-        return ddq
+        return self._forward_dynamics(q, dq, tau, tau_d)
 
     def inverse_dynamics(self, q, dq, ddq):
         """Efforts ``M ddq + Vm dq + G + F`` that produce ``ddq`` (no
         tau_d)."""
-        q, dq, ddq = (self._vec('q', q), self._vec('dq', dq),
-                      self._vec('ddq', ddq))
-        tau = np.empty(self.n)
-        _sk.inverse_dynamics(q, dq, ddq, *self._kargs, *self._fargs, tau)
-        return tau
+        return self._inverse_dynamics(q, dq, ddq)
 
     def jacobians(self, q, dq, tau, tau_d=None):
         """Analytic derivatives of :meth:`forward_dynamics` (Pinocchio's
@@ -753,9 +692,7 @@ class SerialArm:
         -------
         (d ddq/dq, d ddq/d dq, d ddq/d tau) : tuple of (n, n) arrays
         """
-        q, dq, tau = (self._vec('q', q), self._vec('dq', dq),
-                      self._vec('tau', tau))
-        td = np.zeros(self.n) if tau_d is None else self._vec('tau_d', tau_d)
+        q, dq, tau, td = self._forward_args(q, dq, tau, tau_d)
         pin = _pinocchio()
         model, data = self._model(pin), self._data()
         eff = tau - td - self.friction(dq)

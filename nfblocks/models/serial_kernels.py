@@ -55,6 +55,8 @@ A single revolute joint about ``z`` carrying 2 kg at 0.5 m along ``x``,
 gravity along ``-y``: ``M = m l^2`` and ``G = m g l cos q``.
 
 >>> import numpy as np
+
+from ._jit import JITTED as _JITTED, jit as _jit
 >>> from nfblocks.models import serial_kernels as sk
 >>> data = dict(parents=np.array([-1]), joint_types=np.array([0]),
 ...             axes=np.array([[0.0, 0.0, 1.0]]),
@@ -80,6 +82,7 @@ import math
 
 import numpy as np
 
+from ._jit import JITTED as _JITTED, jit as _jit
 from .kernels import cholesky, cholesky_solve
 
 __all__ = ['joint_transforms', 'rnea', 'crba', 'gravity', 'potential',
@@ -88,6 +91,138 @@ __all__ = ['joint_transforms', 'rnea', 'crba', 'gravity', 'potential',
 
 REVOLUTE = 0
 PRISMATIC = 1
+
+
+# ---------------------------------------------------------------------------
+# 3-vectors and spatial vectors, inlined into the kernels
+# ---------------------------------------------------------------------------
+#
+# A 3-vector is a tuple ``(x0, x1, x2)`` of floats; ``A[i, k:k + 3]`` is
+# read with ``_load`` and written with ``_store``.  A spatial motion is a
+# pair of 3-vectors ``(l, w)`` (linear, angular), a spatial force a pair
+# ``(f, n)`` (force, moment).  Each formula is written once, here.
+
+def _load(A, i, k):
+    """The 3-vector ``A[i, k:k + 3]``."""
+    return (A[i, k], A[i, k + 1], A[i, k + 2])
+
+
+def _store(A, i, k, x):
+    """Write the 3-vector ``x`` into ``A[i, k:k + 3]``."""
+    A[i, k] = x[0]
+    A[i, k + 1] = x[1]
+    A[i, k + 2] = x[2]
+
+
+def _add_to(A, i, k, x):
+    """Add the 3-vector ``x`` to ``A[i, k:k + 3]``."""
+    A[i, k] += x[0]
+    A[i, k + 1] += x[1]
+    A[i, k + 2] += x[2]
+
+
+def _set_column(A, i, k, x):
+    """Write the 3-vector ``x`` into the column ``A[i, :, k]``."""
+    A[i, 0, k] = x[0]
+    A[i, 1, k] = x[1]
+    A[i, 2, k] = x[2]
+
+
+def _add(a, b):
+    """``a + b``."""
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _scale(s, x):
+    """``s x`` for a scalar ``s``."""
+    return (s * x[0], s * x[1], s * x[2])
+
+
+def _dot(a, b):
+    """``a . b``."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cross(a, b):
+    """``a x b``."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0])
+
+
+def _add_cross(c, a, b):
+    """``c + a x b``."""
+    return (c[0] + a[1] * b[2] - a[2] * b[1],
+            c[1] + a[2] * b[0] - a[0] * b[2],
+            c[2] + a[0] * b[1] - a[1] * b[0])
+
+
+def _rot(R, i, x):
+    """``R[i] x``."""
+    return (R[i, 0, 0] * x[0] + R[i, 0, 1] * x[1] + R[i, 0, 2] * x[2],
+            R[i, 1, 0] * x[0] + R[i, 1, 1] * x[1] + R[i, 1, 2] * x[2],
+            R[i, 2, 0] * x[0] + R[i, 2, 1] * x[1] + R[i, 2, 2] * x[2])
+
+
+def _rot_t(R, i, x):
+    """``R[i]^T x``."""
+    return (R[i, 0, 0] * x[0] + R[i, 1, 0] * x[1] + R[i, 2, 0] * x[2],
+            R[i, 0, 1] * x[0] + R[i, 1, 1] * x[1] + R[i, 2, 1] * x[2],
+            R[i, 0, 2] * x[0] + R[i, 1, 2] * x[1] + R[i, 2, 2] * x[2])
+
+
+def _place(R, P, i, x):
+    """The point ``P[i] + R[i] x`` (``x`` in the frame placed by ``i``)."""
+    return (P[i, 0] + R[i, 0, 0] * x[0] + R[i, 0, 1] * x[1]
+            + R[i, 0, 2] * x[2],
+            P[i, 1] + R[i, 1, 0] * x[0] + R[i, 1, 1] * x[1]
+            + R[i, 1, 2] * x[2],
+            P[i, 2] + R[i, 2, 0] * x[0] + R[i, 2, 1] * x[1]
+            + R[i, 2, 2] * x[2])
+
+
+def _motion_to_child(R, P, i, l, w):
+    """A parent's motion ``(l, w)`` in frame ``i``: R^T (l + w x p), R^T w."""
+    return _rot_t(R, i, _add_cross(l, w, _load(P, i, 0))), _rot_t(R, i, w)
+
+
+def _force_to_parent(R, P, i, f, n):
+    """A force ``(f, n)`` of frame ``i`` in its parent's: Rf, Rn + p x Rf."""
+    u = _rot(R, i, f)
+    return u, _add_cross(_rot(R, i, n), _load(P, i, 0), u)
+
+
+def _motion_cross(l, w, ml, mw):
+    """Motion cross product ``(l, w) x (ml, mw)``: w x ml + l x mw, w x mw."""
+    return _add_cross(_cross(w, ml), l, mw), _cross(w, mw)
+
+
+def _force_cross(l, w, f, n):
+    """Force cross product ``(l, w) x* (f, n)``: w x f, w x n + l x f."""
+    return _cross(w, f), _add_cross(_cross(w, n), l, f)
+
+
+def _inertia_times(m, h, I, l, w):
+    """A body inertia times a motion: ``(m l + w x h, I_o w + h x l)``."""
+    # h = m c; I is the symmetric I_o as (I00, I01, I02, I11, I12, I22)
+    Iw = (I[0] * w[0] + I[1] * w[1] + I[2] * w[2],
+          I[1] * w[0] + I[3] * w[1] + I[4] * w[2],
+          I[2] * w[0] + I[4] * w[1] + I[5] * w[2])
+    return _add_cross(_scale(m, l), w, h), _add_cross(Iw, h, l)
+
+
+def _joint_motion(joint_types, axes, i, s):
+    """The motion ``S_i s`` of joint ``i`` moving at ``s``, ``(l, w)``."""
+    z = (0.0, 0.0, 0.0)
+    if joint_types[i] == REVOLUTE:
+        return z, _scale(s, _load(axes, i, 0))
+    return _scale(s, _load(axes, i, 0)), z
+
+
+def _joint_force(joint_types, axes, i, f, n):
+    """The component ``S_i . (f, n)`` of a force along joint ``i``."""
+    if joint_types[i] == REVOLUTE:
+        return _dot(_load(axes, i, 0), n)
+    return _dot(_load(axes, i, 0), f)
 
 
 # ---------------------------------------------------------------------------
@@ -103,10 +238,9 @@ def joint_transforms(q, joint_types, axes, rotations, translations, R, P):
     """
     n = q.size
     for i in range(n):
-        ax = axes[i, 0]
-        ay = axes[i, 1]
-        az = axes[i, 2]
+        e = _load(axes, i, 0)
         if joint_types[i] == REVOLUTE:
+            ax, ay, az = e
             c = math.cos(q[i])
             s = math.sin(q[i])
             t = 1.0 - c
@@ -119,22 +253,26 @@ def joint_transforms(q, joint_types, axes, rotations, translations, R, P):
             j20 = t * ax * az - s * ay
             j21 = t * ay * az + s * ax
             j22 = t * az * az + c
-            for r in range(3):
-                r0 = rotations[i, r, 0]
-                r1 = rotations[i, r, 1]
-                r2 = rotations[i, r, 2]
-                R[i, r, 0] = r0 * j00 + r1 * j10 + r2 * j20
-                R[i, r, 1] = r0 * j01 + r1 * j11 + r2 * j21
-                R[i, r, 2] = r0 * j02 + r1 * j12 + r2 * j22
-                P[i, r] = translations[i, r]
+            # column k of R[i]: rotations[i] times column k of exp(S q)
+            _set_column(R, i, 0, _rot(rotations, i, (j00, j10, j20)))
+            _set_column(R, i, 1, _rot(rotations, i, (j01, j11, j21)))
+            _set_column(R, i, 2, _rot(rotations, i, (j02, j12, j22)))
+            _store(P, i, 0, _load(translations, i, 0))
         else:
-            d = q[i]
             for r in range(3):
                 for k in range(3):
                     R[i, r, k] = rotations[i, r, k]
-                P[i, r] = translations[i, r] + d * (
-                    rotations[i, r, 0] * ax + rotations[i, r, 1] * ay
-                    + rotations[i, r, 2] * az)
+            _store(P, i, 0, _add(_load(translations, i, 0),
+                                 _scale(q[i], _rot(rotations, i, e))))
+
+
+def _placements(q, joint_types, axes, rotations, translations):
+    """New arrays ``(R, P)`` of the joint placements at ``q``."""
+    n = q.size
+    R = np.empty((n, 3, 3))
+    P = np.empty((n, 3))
+    joint_transforms(q, joint_types, axes, rotations, translations, R, P)
+    return R, P
 
 
 # ---------------------------------------------------------------------------
@@ -145,182 +283,55 @@ def _rnea_core(R, P, dq, ddq, parents, joint_types, axes, masses, coms,
                inertias, armature, g, tau, W):
     """RNEA with the joint transforms given; ``W`` (n, 18) is scratch."""
     n = dq.size
+    z = (0.0, 0.0, 0.0)
     # W[i, 0:6] velocity, W[i, 6:12] acceleration, W[i, 12:18] force
     for i in range(n):
         par = parents[i]
         if par < 0:
-            vl0 = 0.0
-            vl1 = 0.0
-            vl2 = 0.0
-            w0 = 0.0
-            w1 = 0.0
-            w2 = 0.0
-            al0 = -g[0]
-            al1 = -g[1]
-            al2 = -g[2]
-            aw0 = 0.0
-            aw1 = 0.0
-            aw2 = 0.0
+            vl, vw = z, z
+            al, aw = (-g[0], -g[1], -g[2]), z
         else:
-            vl0 = W[par, 0]
-            vl1 = W[par, 1]
-            vl2 = W[par, 2]
-            w0 = W[par, 3]
-            w1 = W[par, 4]
-            w2 = W[par, 5]
-            al0 = W[par, 6]
-            al1 = W[par, 7]
-            al2 = W[par, 8]
-            aw0 = W[par, 9]
-            aw1 = W[par, 10]
-            aw2 = W[par, 11]
-        p0 = P[i, 0]
-        p1 = P[i, 1]
-        p2 = P[i, 2]
-        # parent motion at the child's origin: (l + w x p, w), then R^T
-        l0 = vl0 + w1 * p2 - w2 * p1
-        l1 = vl1 + w2 * p0 - w0 * p2
-        l2 = vl2 + w0 * p1 - w1 * p0
-        m0 = al0 + aw1 * p2 - aw2 * p1
-        m1 = al1 + aw2 * p0 - aw0 * p2
-        m2 = al2 + aw0 * p1 - aw1 * p0
-        v0 = R[i, 0, 0] * l0 + R[i, 1, 0] * l1 + R[i, 2, 0] * l2
-        v1 = R[i, 0, 1] * l0 + R[i, 1, 1] * l1 + R[i, 2, 1] * l2
-        v2 = R[i, 0, 2] * l0 + R[i, 1, 2] * l1 + R[i, 2, 2] * l2
-        o0 = R[i, 0, 0] * w0 + R[i, 1, 0] * w1 + R[i, 2, 0] * w2
-        o1 = R[i, 0, 1] * w0 + R[i, 1, 1] * w1 + R[i, 2, 1] * w2
-        o2 = R[i, 0, 2] * w0 + R[i, 1, 2] * w1 + R[i, 2, 2] * w2
-        a0 = R[i, 0, 0] * m0 + R[i, 1, 0] * m1 + R[i, 2, 0] * m2
-        a1 = R[i, 0, 1] * m0 + R[i, 1, 1] * m1 + R[i, 2, 1] * m2
-        a2 = R[i, 0, 2] * m0 + R[i, 1, 2] * m1 + R[i, 2, 2] * m2
-        b0 = R[i, 0, 0] * aw0 + R[i, 1, 0] * aw1 + R[i, 2, 0] * aw2
-        b1 = R[i, 0, 1] * aw0 + R[i, 1, 1] * aw1 + R[i, 2, 1] * aw2
-        b2 = R[i, 0, 2] * aw0 + R[i, 1, 2] * aw1 + R[i, 2, 2] * aw2
-        # the joint: S dq (sl, sw) and S ddq
-        ex = axes[i, 0]
-        ey = axes[i, 1]
-        ez = axes[i, 2]
-        if joint_types[i] == REVOLUTE:
-            sl0 = 0.0
-            sl1 = 0.0
-            sl2 = 0.0
-            sw0 = ex * dq[i]
-            sw1 = ey * dq[i]
-            sw2 = ez * dq[i]
-            b0 += ex * ddq[i]
-            b1 += ey * ddq[i]
-            b2 += ez * ddq[i]
-        else:
-            sl0 = ex * dq[i]
-            sl1 = ey * dq[i]
-            sl2 = ez * dq[i]
-            sw0 = 0.0
-            sw1 = 0.0
-            sw2 = 0.0
-            a0 += ex * ddq[i]
-            a1 += ey * ddq[i]
-            a2 += ez * ddq[i]
-        v0 += sl0
-        v1 += sl1
-        v2 += sl2
-        o0 += sw0
-        o1 += sw1
-        o2 += sw2
-        # a += v x (S dq)  (motion cross product; S dq x S dq = 0)
-        a0 += o1 * sl2 - o2 * sl1 + v1 * sw2 - v2 * sw1
-        a1 += o2 * sl0 - o0 * sl2 + v2 * sw0 - v0 * sw2
-        a2 += o0 * sl1 - o1 * sl0 + v0 * sw1 - v1 * sw0
-        b0 += o1 * sw2 - o2 * sw1
-        b1 += o2 * sw0 - o0 * sw2
-        b2 += o0 * sw1 - o1 * sw0
-        W[i, 0] = v0
-        W[i, 1] = v1
-        W[i, 2] = v2
-        W[i, 3] = o0
-        W[i, 4] = o1
-        W[i, 5] = o2
-        W[i, 6] = a0
-        W[i, 7] = a1
-        W[i, 8] = a2
-        W[i, 9] = b0
-        W[i, 10] = b1
-        W[i, 11] = b2
+            vl, vw = _load(W, par, 0), _load(W, par, 3)
+            al, aw = _load(W, par, 6), _load(W, par, 9)
+        v, w = _motion_to_child(R, P, i, vl, vw)
+        a, b = _motion_to_child(R, P, i, al, aw)
+        # the joint: v += S dq, a += S ddq + v x (S dq)  (S dq x S dq = 0)
+        sl, sw = _joint_motion(joint_types, axes, i, dq[i])
+        dl, dw = _joint_motion(joint_types, axes, i, ddq[i])
+        v, w = _add(v, sl), _add(w, sw)
+        cl, cw = _motion_cross(v, w, sl, sw)
+        a, b = _add(_add(a, dl), cl), _add(_add(b, dw), cw)
+        _store(W, i, 0, v)
+        _store(W, i, 3, w)
+        _store(W, i, 6, a)
+        _store(W, i, 9, b)
         # body inertia about the joint origin: m, h = m c, I_o = I_c +
         # m (|c|^2 1 - c c^T)
         m = masses[i]
-        c0 = coms[i, 0]
-        c1 = coms[i, 1]
-        c2 = coms[i, 2]
-        h0 = m * c0
-        h1 = m * c1
-        h2 = m * c2
-        cc = c0 * c0 + c1 * c1 + c2 * c2
-        i00 = inertias[i, 0, 0] + m * (cc - c0 * c0)
-        i11 = inertias[i, 1, 1] + m * (cc - c1 * c1)
-        i22 = inertias[i, 2, 2] + m * (cc - c2 * c2)
-        i01 = inertias[i, 0, 1] - m * c0 * c1
-        i02 = inertias[i, 0, 2] - m * c0 * c2
-        i12 = inertias[i, 1, 2] - m * c1 * c2
-        # I a: (m a + b x h, I_o b + h x a)
-        fl0 = m * a0 + b1 * h2 - b2 * h1
-        fl1 = m * a1 + b2 * h0 - b0 * h2
-        fl2 = m * a2 + b0 * h1 - b1 * h0
-        fa0 = i00 * b0 + i01 * b1 + i02 * b2 + h1 * a2 - h2 * a1
-        fa1 = i01 * b0 + i11 * b1 + i12 * b2 + h2 * a0 - h0 * a2
-        fa2 = i02 * b0 + i12 * b1 + i22 * b2 + h0 * a1 - h1 * a0
-        # I v (momentum)
-        kl0 = m * v0 + o1 * h2 - o2 * h1
-        kl1 = m * v1 + o2 * h0 - o0 * h2
-        kl2 = m * v2 + o0 * h1 - o1 * h0
-        ka0 = i00 * o0 + i01 * o1 + i02 * o2 + h1 * v2 - h2 * v1
-        ka1 = i01 * o0 + i11 * o1 + i12 * o2 + h2 * v0 - h0 * v2
-        ka2 = i02 * o0 + i12 * o1 + i22 * o2 + h0 * v1 - h1 * v0
-        # + v x* (I v) = (w x kl, w x ka + v x kl)
-        fl0 += o1 * kl2 - o2 * kl1
-        fl1 += o2 * kl0 - o0 * kl2
-        fl2 += o0 * kl1 - o1 * kl0
-        fa0 += o1 * ka2 - o2 * ka1 + v1 * kl2 - v2 * kl1
-        fa1 += o2 * ka0 - o0 * ka2 + v2 * kl0 - v0 * kl2
-        fa2 += o0 * ka1 - o1 * ka0 + v0 * kl1 - v1 * kl0
-        W[i, 12] = fl0
-        W[i, 13] = fl1
-        W[i, 14] = fl2
-        W[i, 15] = fa0
-        W[i, 16] = fa1
-        W[i, 17] = fa2
+        c = _load(coms, i, 0)
+        h = _scale(m, c)
+        cc = _dot(c, c)
+        I = (inertias[i, 0, 0] + m * (cc - c[0] * c[0]),
+             inertias[i, 0, 1] - m * c[0] * c[1],
+             inertias[i, 0, 2] - m * c[0] * c[2],
+             inertias[i, 1, 1] + m * (cc - c[1] * c[1]),
+             inertias[i, 1, 2] - m * c[1] * c[2],
+             inertias[i, 2, 2] + m * (cc - c[2] * c[2]))
+        # f = I a + v x* (I v)
+        fl, fa = _inertia_times(m, h, I, a, b)
+        kl, ka = _inertia_times(m, h, I, v, w)
+        xl, xa = _force_cross(v, w, kl, ka)
+        _store(W, i, 12, _add(fl, xl))
+        _store(W, i, 15, _add(fa, xa))
     for i in range(n - 1, -1, -1):
-        ex = axes[i, 0]
-        ey = axes[i, 1]
-        ez = axes[i, 2]
-        if joint_types[i] == REVOLUTE:
-            tau[i] = ex * W[i, 15] + ey * W[i, 16] + ez * W[i, 17]
-        else:
-            tau[i] = ex * W[i, 12] + ey * W[i, 13] + ez * W[i, 14]
-        tau[i] += armature[i] * ddq[i]
+        f, fn = _load(W, i, 12), _load(W, i, 15)
+        tau[i] = _joint_force(joint_types, axes, i, f, fn) \
+            + armature[i] * ddq[i]
         par = parents[i]
         if par >= 0:
-            # to the parent: (R fl, R fa + p x R fl)
-            p0 = P[i, 0]
-            p1 = P[i, 1]
-            p2 = P[i, 2]
-            fl0 = R[i, 0, 0] * W[i, 12] + R[i, 0, 1] * W[i, 13] \
-                + R[i, 0, 2] * W[i, 14]
-            fl1 = R[i, 1, 0] * W[i, 12] + R[i, 1, 1] * W[i, 13] \
-                + R[i, 1, 2] * W[i, 14]
-            fl2 = R[i, 2, 0] * W[i, 12] + R[i, 2, 1] * W[i, 13] \
-                + R[i, 2, 2] * W[i, 14]
-            fa0 = R[i, 0, 0] * W[i, 15] + R[i, 0, 1] * W[i, 16] \
-                + R[i, 0, 2] * W[i, 17]
-            fa1 = R[i, 1, 0] * W[i, 15] + R[i, 1, 1] * W[i, 16] \
-                + R[i, 1, 2] * W[i, 17]
-            fa2 = R[i, 2, 0] * W[i, 15] + R[i, 2, 1] * W[i, 16] \
-                + R[i, 2, 2] * W[i, 17]
-            W[par, 12] += fl0
-            W[par, 13] += fl1
-            W[par, 14] += fl2
-            W[par, 15] += fa0 + p1 * fl2 - p2 * fl1
-            W[par, 16] += fa1 + p2 * fl0 - p0 * fl2
-            W[par, 17] += fa2 + p0 * fl1 - p1 * fl0
+            f, fn = _force_to_parent(R, P, i, f, fn)
+            _add_to(W, par, 12, f)
+            _add_to(W, par, 15, fn)
 
 
 def rnea(q, dq, ddq, parents, joint_types, axes, rotations, translations,
@@ -328,11 +339,8 @@ def rnea(q, dq, ddq, parents, joint_types, axes, rotations, translations,
     """Write the rigid-body torques ``tau = M ddq + C dq + G`` (no
     friction) into ``tau``; ``g`` is the gravity vector (zeros for none).
     """
-    n = q.size
-    R = np.empty((n, 3, 3))
-    P = np.empty((n, 3))
-    W = np.empty((n, 18))
-    joint_transforms(q, joint_types, axes, rotations, translations, R, P)
+    R, P = _placements(q, joint_types, axes, rotations, translations)
+    W = np.empty((q.size, 18))
     _rnea_core(R, P, dq, ddq, parents, joint_types, axes, masses, coms,
                inertias, armature, g, tau, W)
 
@@ -344,18 +352,19 @@ def rnea(q, dq, ddq, parents, joint_types, axes, rotations, translations,
 def _crba_core(R, P, parents, joint_types, axes, masses, coms, inertias,
                armature, M, C):
     """CRBA with the joint transforms given; ``C`` (n, 13) is scratch:
-    each row the composite inertia ``(m, h(3), I_o(9))``."""
+    each row the composite inertia ``(m, h(3), I_o(9))``.  ``M`` is
+    zeroed first: in a tree, joints on different branches are not
+    coupled and the walk up the tree never writes their entries."""
     n = masses.size
     for i in range(n):
+        for j in range(n):
+            M[i, j] = 0.0
+    for i in range(n):
         m = masses[i]
-        c0 = coms[i, 0]
-        c1 = coms[i, 1]
-        c2 = coms[i, 2]
-        cc = c0 * c0 + c1 * c1 + c2 * c2
+        c = _load(coms, i, 0)
+        cc = _dot(c, c)
         C[i, 0] = m
-        C[i, 1] = m * c0
-        C[i, 2] = m * c1
-        C[i, 3] = m * c2
+        _store(C, i, 1, _scale(m, c))
         for r in range(3):
             for k in range(3):
                 v = inertias[i, r, k] - m * coms[i, r] * coms[i, k]
@@ -363,83 +372,45 @@ def _crba_core(R, P, parents, joint_types, axes, masses, coms, inertias,
                     v += m * cc
                 C[i, 4 + 3 * r + k] = v
     for i in range(n - 1, -1, -1):
-        ex = axes[i, 0]
-        ey = axes[i, 1]
-        ez = axes[i, 2]
+        e = _load(axes, i, 0)
         m = C[i, 0]
-        h0 = C[i, 1]
-        h1 = C[i, 2]
-        h2 = C[i, 3]
+        h = _load(C, i, 1)
         # F = I^c S
         if joint_types[i] == REVOLUTE:
-            fl0 = ey * h2 - ez * h1
-            fl1 = ez * h0 - ex * h2
-            fl2 = ex * h1 - ey * h0
-            fa0 = C[i, 4] * ex + C[i, 5] * ey + C[i, 6] * ez
-            fa1 = C[i, 7] * ex + C[i, 8] * ey + C[i, 9] * ez
-            fa2 = C[i, 10] * ex + C[i, 11] * ey + C[i, 12] * ez
-            M[i, i] = ex * fa0 + ey * fa1 + ez * fa2 + armature[i]
+            fl = _cross(e, h)
+            fa = (_dot(_load(C, i, 4), e), _dot(_load(C, i, 7), e),
+                  _dot(_load(C, i, 10), e))
         else:
-            fl0 = m * ex
-            fl1 = m * ey
-            fl2 = m * ez
-            fa0 = h1 * ez - h2 * ey
-            fa1 = h2 * ex - h0 * ez
-            fa2 = h0 * ey - h1 * ex
-            M[i, i] = ex * fl0 + ey * fl1 + ez * fl2 + armature[i]
+            fl = _scale(m, e)
+            fa = _cross(h, e)
+        M[i, i] = _joint_force(joint_types, axes, i, fl, fa) + armature[i]
         j = i
         while parents[j] >= 0:
-            u0 = R[j, 0, 0] * fl0 + R[j, 0, 1] * fl1 + R[j, 0, 2] * fl2
-            u1 = R[j, 1, 0] * fl0 + R[j, 1, 1] * fl1 + R[j, 1, 2] * fl2
-            u2 = R[j, 2, 0] * fl0 + R[j, 2, 1] * fl1 + R[j, 2, 2] * fl2
-            n0 = R[j, 0, 0] * fa0 + R[j, 0, 1] * fa1 + R[j, 0, 2] * fa2
-            n1 = R[j, 1, 0] * fa0 + R[j, 1, 1] * fa1 + R[j, 1, 2] * fa2
-            n2 = R[j, 2, 0] * fa0 + R[j, 2, 1] * fa1 + R[j, 2, 2] * fa2
-            p0 = P[j, 0]
-            p1 = P[j, 1]
-            p2 = P[j, 2]
-            fl0 = u0
-            fl1 = u1
-            fl2 = u2
-            fa0 = n0 + p1 * u2 - p2 * u1
-            fa1 = n1 + p2 * u0 - p0 * u2
-            fa2 = n2 + p0 * u1 - p1 * u0
+            fl, fa = _force_to_parent(R, P, j, fl, fa)
             j = parents[j]
-            if joint_types[j] == REVOLUTE:
-                v = axes[j, 0] * fa0 + axes[j, 1] * fa1 + axes[j, 2] * fa2
-            else:
-                v = axes[j, 0] * fl0 + axes[j, 1] * fl1 + axes[j, 2] * fl2
+            v = _joint_force(joint_types, axes, j, fl, fa)
             M[i, j] = v
             M[j, i] = v
         par = parents[i]
         if par >= 0:
             # move the composite inertia into the parent's frame and add it
-            p0 = P[i, 0]
-            p1 = P[i, 1]
-            p2 = P[i, 2]
-            r0 = R[i, 0, 0] * h0 + R[i, 0, 1] * h1 + R[i, 0, 2] * h2
-            r1 = R[i, 1, 0] * h0 + R[i, 1, 1] * h1 + R[i, 1, 2] * h2
-            r2 = R[i, 2, 0] * h0 + R[i, 2, 1] * h1 + R[i, 2, 2] * h2
+            p = _load(P, i, 0)
+            r = _rot(R, i, h)
             C[par, 0] += m
-            C[par, 1] += r0 + m * p0
-            C[par, 2] += r1 + m * p1
-            C[par, 3] += r2 + m * p2
-            hp = 2.0 * (r0 * p0 + r1 * p1 + r2 * p2) \
-                + m * (p0 * p0 + p1 * p1 + p2 * p2)
+            _add_to(C, par, 1, _add(r, _scale(m, p)))
+            hp = 2.0 * _dot(r, p) + m * _dot(p, p)
+            # R I_o R^T: C[i, 4:13] becomes R I_o (column k is R times
+            # column k of I_o), and row a of R I_o R^T is R times its row a
+            for k in range(3):
+                t = _rot(R, i, (C[i, 4 + k], C[i, 7 + k], C[i, 10 + k]))
+                C[i, 4 + k] = t[0]
+                C[i, 7 + k] = t[1]
+                C[i, 10 + k] = t[2]
             for a in range(3):
+                row = _rot(R, i, _load(C, i, 4 + 3 * a))
                 for b in range(3):
-                    # (R I_o R^T)_ab
-                    acc = 0.0
-                    for k in range(3):
-                        t = R[i, a, 0] * C[i, 4 + k] \
-                            + R[i, a, 1] * C[i, 7 + k] \
-                            + R[i, a, 2] * C[i, 10 + k]
-                        acc += t * R[i, b, k]
-                    ra = r0 if a == 0 else (r1 if a == 1 else r2)
-                    rb = r0 if b == 0 else (r1 if b == 1 else r2)
-                    pa = P[i, a]
-                    pb = P[i, b]
-                    acc -= m * pa * pb + ra * pb + pa * rb
+                    acc = row[b] - (m * p[a] * p[b] + r[a] * p[b]
+                                    + p[a] * r[b])
                     if a == b:
                         acc += hp
                     C[par, 4 + 3 * a + b] += acc
@@ -449,11 +420,8 @@ def crba(q, parents, joint_types, axes, rotations, translations, masses,
          coms, inertias, armature, M):
     """Write the joint-space inertia matrix ``M(q)`` (n, n, armature on
     the diagonal) into ``M``."""
-    n = q.size
-    R = np.empty((n, 3, 3))
-    P = np.empty((n, 3))
-    C = np.empty((n, 13))
-    joint_transforms(q, joint_types, axes, rotations, translations, R, P)
+    R, P = _placements(q, joint_types, axes, rotations, translations)
+    C = np.empty((q.size, 13))
     _crba_core(R, P, parents, joint_types, axes, masses, coms, inertias,
                armature, M, C)
 
@@ -475,30 +443,26 @@ def potential(q, parents, joint_types, axes, rotations, translations,
     """Potential energy ``-sum_k m_k g . c_k`` (J) of the bodies, with
     ``c_k`` the centres of mass in the base frame."""
     n = q.size
-    R = np.empty((n, 3, 3))
-    P = np.empty((n, 3))
+    R, P = _placements(q, joint_types, axes, rotations, translations)
     oR = np.empty((n, 3, 3))
     oP = np.empty((n, 3))
-    joint_transforms(q, joint_types, axes, rotations, translations, R, P)
     acc = 0.0
     for i in range(n):
         par = parents[i]
-        for a in range(3):
-            if par < 0:
+        # (oR[i], oP[i]): the placement of joint i's frame in the base's
+        if par < 0:
+            for a in range(3):
                 for b in range(3):
                     oR[i, a, b] = R[i, a, b]
-                oP[i, a] = P[i, a]
-            else:
-                for b in range(3):
-                    oR[i, a, b] = oR[par, a, 0] * R[i, 0, b] \
-                        + oR[par, a, 1] * R[i, 1, b] \
-                        + oR[par, a, 2] * R[i, 2, b]
-                oP[i, a] = oP[par, a] + oR[par, a, 0] * P[i, 0] \
-                    + oR[par, a, 1] * P[i, 1] + oR[par, a, 2] * P[i, 2]
+            _store(oP, i, 0, _load(P, i, 0))
+        else:
+            for b in range(3):
+                _set_column(oR, i, b, _rot(oR, par, (R[i, 0, b], R[i, 1, b],
+                                                     R[i, 2, b])))
+            _store(oP, i, 0, _place(oR, oP, par, _load(P, i, 0)))
+        c = _place(oR, oP, i, _load(coms, i, 0))
         for a in range(3):
-            c = oP[i, a] + oR[i, a, 0] * coms[i, 0] \
-                + oR[i, a, 1] * coms[i, 1] + oR[i, a, 2] * coms[i, 2]
-            acc -= masses[i] * g[a] * c
+            acc -= masses[i] * g[a] * c[a]
     return acc
 
 
@@ -509,6 +473,7 @@ def friction(dq, viscous, coulomb, smoothing, F):
 
 
 def _add_friction(dq, viscous, coulomb, smoothing, out):
+    """Add the friction ``F(dq)`` to ``out``."""
     for i in range(dq.size):
         out[i] += viscous[i] * dq[i]
         if coulomb[i] != 0.0:
@@ -539,11 +504,9 @@ def forward_dynamics(q, dq, tau, tau_d, parents, joint_types, axes,
     """Write ``ddq = M^-1 (tau - C dq - G - F - tau_d)`` into ``ddq``
     (RNEA for the bias, CRBA for ``M``, a Cholesky solve)."""
     n = q.size
-    R = np.empty((n, 3, 3))
-    P = np.empty((n, 3))
+    R, P = _placements(q, joint_types, axes, rotations, translations)
     W = np.empty((n, 18))
     M = np.empty((n, n))
-    joint_transforms(q, joint_types, axes, rotations, translations, R, P)
     _crba_core(R, P, parents, joint_types, axes, masses, coms, inertias,
                armature, M, W)
     z = np.zeros(n)
@@ -560,22 +523,38 @@ def forward_dynamics(q, dq, tau, tau_d, parents, joint_types, axes,
 # numba: every name above becomes a dispatcher (compiled lazily, once)
 # ---------------------------------------------------------------------------
 
-try:
-    import numba as _numba
-except ImportError:                         # pragma: no cover - no numba
-    _numba = None
-
 #: Whether the module-level kernels are numba dispatchers.
-JITTED = _numba is not None
+JITTED = _JITTED
 
 if JITTED:
-    def _jit(fn, inline='never'):
-        return _numba.njit(cache=True, nogil=True, inline=inline)(fn)
-
+    # the kernels' building blocks are inlined into their callers at
+    # numba's IR level, so no array reference counting happens per call
     joint_transforms = _jit(joint_transforms, 'always')
+    _placements = _jit(_placements, 'always')
     _rnea_core = _jit(_rnea_core, 'always')
     _crba_core = _jit(_crba_core, 'always')
     _add_friction = _jit(_add_friction, 'always')
+    # the vector helpers are left to LLVM, which inlines them: as fast,
+    # and inlining them all at the IR level doubles the compile time
+    _load = _jit(_load)
+    _store = _jit(_store)
+    _add_to = _jit(_add_to)
+    _set_column = _jit(_set_column)
+    _add = _jit(_add)
+    _scale = _jit(_scale)
+    _dot = _jit(_dot)
+    _cross = _jit(_cross)
+    _add_cross = _jit(_add_cross)
+    _rot = _jit(_rot)
+    _rot_t = _jit(_rot_t)
+    _place = _jit(_place)
+    _motion_to_child = _jit(_motion_to_child)
+    _force_to_parent = _jit(_force_to_parent)
+    _motion_cross = _jit(_motion_cross)
+    _force_cross = _jit(_force_cross)
+    _inertia_times = _jit(_inertia_times)
+    _joint_motion = _jit(_joint_motion)
+    _joint_force = _jit(_joint_force)
     rnea = _jit(rnea)
     crba = _jit(crba)
     gravity = _jit(gravity)
