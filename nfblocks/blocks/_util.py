@@ -160,13 +160,16 @@ class GainConvert:
 class VectorConvert:
     """Param conversion for a per-joint vector: a scalar is broadcast to
     ``n`` entries; optional lower bound (``positive``: > 0,
-    ``nonnegative``: >= 0)."""
+    ``nonnegative``: >= 0); ``allow_inf``: ``+inf`` entries accepted (an
+    unlimited joint), NaN still refused."""
 
-    __slots__ = ('name', 'n', 'positive', 'nonnegative')
+    __slots__ = ('name', 'n', 'positive', 'nonnegative', 'allow_inf')
 
-    def __init__(self, name, n, *, positive=False, nonnegative=False):
+    def __init__(self, name, n, *, positive=False, nonnegative=False,
+                 allow_inf=False):
         self.name, self.n = name, int(n)
         self.positive, self.nonnegative = bool(positive), bool(nonnegative)
+        self.allow_inf = bool(allow_inf)
 
     def __call__(self, value):
         if isinstance(value, (bool, np.bool_, str, bytes)):
@@ -175,7 +178,15 @@ class VectorConvert:
         arr = _floats(value, self.name)
         if arr.ndim == 0:
             arr = np.full(self.n, float(arr))
-        if arr.shape != (self.n,) or not np.all(np.isfinite(arr)):
+        if self.allow_inf:
+            if arr.shape != (self.n,):
+                raise ValueError(f"{self.name} must be a scalar or {self.n} "
+                                 f"values, got shape {arr.shape}")
+            if np.any(np.isnan(arr)) or (self.positive and np.any(arr <= 0)):
+                bound = '> 0' if self.positive else 'a number'
+                raise ValueError(f"{self.name} must be {bound} (inf: "
+                                 f"unlimited), got {value!r}")
+        elif arr.shape != (self.n,) or not np.all(np.isfinite(arr)):
             raise ValueError(f"{self.name} must be a finite scalar or {self.n}"
                              f" finite values, got {value!r}")
         if self.positive and np.any(arr <= 0):
@@ -185,10 +196,14 @@ class VectorConvert:
         return np.ascontiguousarray(arr, dtype=float)
 
     def __getstate__(self):
-        return (self.name, self.n, self.positive, self.nonnegative)
+        return (self.name, self.n, self.positive, self.nonnegative,
+                self.allow_inf)
 
     def __setstate__(self, state):
-        (self.name, self.n, self.positive, self.nonnegative) = state
+        if len(state) == 4:                # pickled before allow_inf
+            state = state + (False,)
+        (self.name, self.n, self.positive, self.nonnegative,
+         self.allow_inf) = state
 
 
 class ScalarConvert:

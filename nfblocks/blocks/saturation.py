@@ -8,41 +8,9 @@ import math
 import numpy as np
 
 from ._block import Block, param
-from ._util import ScalarConvert, _floats, names, signals
+from ._util import ScalarConvert, VectorConvert, _floats, names, signals
 
 __all__ = ['torque_saturation']
-
-
-class LimitsConvert:
-    """Param conversion for per-joint limits: a scalar is broadcast to ``n``
-    entries; each limit > 0, ``inf`` allowed (an unlimited joint), NaN
-    refused.  A class, so the block pickles."""
-
-    __slots__ = ('name', 'n')
-
-    def __init__(self, name, n):
-        self.name, self.n = name, int(n)
-
-    def __call__(self, value):
-        if isinstance(value, (bool, np.bool_, str, bytes)):
-            raise TypeError(f"{self.name} must be a number or {self.n} "
-                            f"numbers, got {value!r}")
-        arr = _floats(value, self.name)
-        if arr.ndim == 0:
-            arr = np.full(self.n, float(arr))
-        if arr.shape != (self.n,):
-            raise ValueError(f"{self.name} must be a scalar or {self.n} "
-                             f"values, got shape {arr.shape}")
-        if np.any(np.isnan(arr)) or np.any(arr <= 0):
-            raise ValueError(f"{self.name} must be > 0 (inf: unlimited), got "
-                             f"{value!r}")
-        return np.ascontiguousarray(arr, dtype=float)
-
-    def __getstate__(self):
-        return (self.name, self.n)
-
-    def __setstate__(self, state):
-        self.name, self.n = state
 
 
 def torque_saturation(limits, *, n=None, smooth=None, name='saturation',
@@ -139,14 +107,15 @@ def torque_saturation(limits, *, n=None, smooth=None, name='saturation',
     elif n is None:
         n = 2
     n = int(n)
-    L = LimitsConvert('limits', n)(arr)
+    convert = VectorConvert('limits', n, positive=True, allow_inf=True)
+    L = convert(arr)
     d = 0.0 if smooth is None else ScalarConvert(
         'smooth', nonnegative=True)(smooth)
     return Block(
         None, _saturation_output,
         inputs=names(inputs, signals('tau_c', n), 'input', 'inputs'),
         outputs=names(outputs, signals('tau', n), 'output', 'outputs'),
-        params={'limits': param(L, LimitsConvert('limits', n),
+        params={'limits': param(L, convert,
                                 'effort limits L_i > 0 (N m; inf: none)'),
                 'smooth': param(d, ScalarConvert('smooth', nonnegative=True),
                                 'half-width of the C1 blend band around '
