@@ -99,6 +99,11 @@ if FMU_SKIP_REASON:                   # fmpy or a C compiler is missing
     _skip.append('fmu_scenario1.py')
     print(f'nfblocks docs: the gallery shows fmu_scenario1.py without running '
           f'it: {FMU_SKIP_REASON}')
+ROBOTS_SKIP_REASON = nfbdocs.robots_example_skip_reason()
+if ROBOTS_SKIP_REASON:                # the robots extra is not installed
+    _skip.append('robots_nfn.py')
+    print(f'nfblocks docs: the gallery shows robots_nfn.py without running '
+          f'it: {ROBOTS_SKIP_REASON}')
 
 sphinx_gallery_conf = {
     'examples_dirs': str(GALLERY_SRC),

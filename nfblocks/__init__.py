@@ -21,6 +21,7 @@ from .blocks.robust import robust_term
 from .blocks.ctpd import ctpd_controller
 from .blocks.loops import torque_sum, closed_loop
 from .blocks.saturation import torque_saturation
+from .blocks.design import nfn_centres
 from .blocks.regressors import sigmoid, SigmoidTerms
 from .blocks.nfn import NFN, nfn_estimator
 from .blocks.nn import OneLayerNN, nn_estimator

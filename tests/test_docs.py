@@ -133,17 +133,20 @@ def test_api_index_lists_the_modules(site):
     assert set(API_MODULES) <= texts
 
 
-def _fmu_example_skipped(site):
-    return 'the gallery shows fmu_scenario1.py without running it' in \
+def _example_skipped(site, script):
+    return f'the gallery shows {script}.py without running it' in \
         site.stdout
 
 
 @pytest.mark.parametrize('script', sorted(p.stem for p in
                                           EXAMPLES.glob('*.py')))
 def test_gallery_shows_a_figure_of_every_example(site, script):
-    if script == 'fmu_scenario1' and _fmu_example_skipped(site):
+    if script == 'fmu_scenario1' and _example_skipped(site, script):
         pytest.skip('fmpy or a C compiler is missing: the FMU example did '
                     'not run')
+    if script == 'robots_nfn' and _example_skipped(site, script):
+        pytest.skip('Pinocchio or example-robot-data is missing: the robots '
+                    'example did not run')
     images = sorted((site.out / '_images').glob(f'sphx_glr_{script}_0*.png'))
     assert images, f'the gallery has no figure of {script}.py'
     assert all(p.stat().st_size > 5_000 for p in images)

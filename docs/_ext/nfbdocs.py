@@ -142,6 +142,7 @@ EXAMPLE_ARGS = {
                                '--backend', 'scheduled'],
     'operating_point_bode.py': [],
     'own_blocks.py': ['--T', '2', '--backends', 'scheduled'],
+    'robots_nfn.py': ['--robot', 'ur5', '--T', '2', '--backend', 'scheduled'],
     'three_link_nfn.py': ['--T', '6', '--backend', 'scheduled'],
     'tvlqr.py': ['--horizon', '2'],
 }
@@ -182,6 +183,18 @@ def fmu_example_skip_reason():
         from nfblocks.fmu import bundled_arm_fmu
         bundled_arm_fmu()
     except Exception as exc:           # ImportError, BuildError, OSError
+        return f'{type(exc).__name__}: {exc}'
+    return ''
+
+
+def robots_example_skip_reason():
+    """Why the robots example cannot run here ('' when it can): it needs
+    Pinocchio and example-robot-data (the ``robots`` extra)."""
+    try:
+        import pinocchio  # noqa: F401
+        import example_robot_data
+        example_robot_data.load
+    except (ImportError, AttributeError) as exc:
         return f'{type(exc).__name__}: {exc}'
     return ''
 

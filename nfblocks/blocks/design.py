@@ -1,0 +1,183 @@
+"""Design helpers: numbers for the blocks, computed from a model.
+
+:func:`nfn_centres` places the output-partition centres ``Xf`` of the NFN
+estimator (:func:`~nfblocks.nfn_estimator`, eq. 19) from a nominal model
+and the reference, so that an arm of any size gets its centres without
+hand tuning.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import control as ct
+import numpy as np
+
+from ..models.arm import check_model
+
+__all__ = ['nfn_centres']
+
+
+def _positive(name, value):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+            value, (numbers.Real, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return v
+
+
+def _nonnegative(name, value, n):
+    try:
+        v = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number or {n} numbers, got "
+                        f"{value!r}") from None
+    if isinstance(value, (bool, np.bool_, str, bytes)) or v.ndim > 1 or \
+            (v.ndim == 1 and v.size != n):
+        raise ValueError(f"{name} must be a number or {n} numbers (one per "
+                         f"joint), got {value!r}")
+    if not np.all(np.isfinite(v)) or np.any(v < 0):
+        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+    return np.broadcast_to(v, (n,)).astype(float)
+
+
+def nfn_centres(model, reference, T, m=5, *, margin=0.1, min_margin=1.0,
+                dt=0.01):
+    """Output-partition centres for the NFN, from the torque the reference
+    needs.
+
+    For each joint ``i`` the ``m`` centres ``Xf_i`` are spread evenly over
+    ``[lo_i - pad_i, hi_i + pad_i]``, where ``[lo_i, hi_i]`` is the range of
+    the inverse-dynamics torque ``model.inverse_dynamics(qd, dqd, ddqd)``
+    along the reference over ``0 <= t <= T`` and ``pad_i = max(margin (hi_i
+    - lo_i), min_margin)``.
+
+    This is our rule, not the paper's: the paper chose its centres
+    "arbitrarily" (section 6) and gives them for the two-link arm only.  The
+    rule spans the torques that the reference needs on the nominal model
+    (friction included, no disturbance), with room for the model's error
+    and the disturbances the loop must reject.
+
+    Parameters
+    ----------
+    model : Manipulator
+        The nominal model (any :class:`~nfblocks.Manipulator`: a
+        :class:`~nfblocks.TwoLinkArm`, :class:`~nfblocks.PlanarArm`,
+        :class:`~nfblocks.SerialArm`, ...).
+    reference : control.InputOutputSystem
+        A reference block without inputs or states whose ``3 n`` outputs are
+        ``qd``, ``dqd``, ``ddqd`` in that order (every reference of
+        :mod:`nfblocks.blocks.reference`); it is evaluated through its
+        output function, ``reference.output(t, [], [])``, with its current
+        params.
+    T : float
+        Horizon (s), > 0.
+    m : int, optional
+        Number of output partitions per joint, at least 2 (default 5, the
+        paper's).
+    margin : float or array_like, shape (n,), optional
+        Margin on each side, as a fraction of the joint's torque range
+        (default 0.1: 10 %).
+    min_margin : float or array_like, shape (n,), optional
+        Least margin on each side, N m (N for a prismatic joint); default
+        1.  It keeps the centres of a joint whose torque hardly changes
+        apart (its range may be zero).
+    dt : float, optional
+        Spacing of the time grid the torque is evaluated on (default
+        0.01 s, the paper's output grid); the grid also holds ``T`` and the
+        reference's ``breakpoints`` in ``[0, T]``.
+
+    Returns
+    -------
+    centres : ndarray, shape (n, m)
+        Increasing along each row: the ``centres`` argument of
+        :func:`~nfblocks.nfn_estimator`.
+
+    Raises
+    ------
+    TypeError
+        `model` is not a manipulator, `reference` not a system, or a number
+        is not a number.
+    ValueError
+        ``m < 2``, ``T`` or ``dt`` not > 0, a negative margin, a reference
+        with inputs or states or without ``3 n`` outputs, or a torque that
+        is not finite.
+
+    Examples
+    --------
+    The paper's two-link arm and reference ``q_d = [sin t, cos t]`` over one
+    period.  The paper's hand-picked rows, ``[-35, -15, 30, 75, 100]`` and
+    ``[10, 20, 75, 110, 170]``, are much wider: its runs start at rest, off
+    the reference, and the start-up torques are far larger than those the
+    reference itself needs.
+
+    >>> import numpy as np, nfblocks as nfb
+    >>> from nfblocks.blocks.design import nfn_centres
+    >>> arm, ref = nfb.TwoLinkArm(), nfb.sinusoid_reference()
+    >>> Xf = nfn_centres(arm, ref, 2 * np.pi)
+    >>> Xf.round(1)
+    array([[ 7.2, 12.7, 18.2, 23.7, 29.1],
+           [-1.3,  2. ,  5.3,  8.5, 11.8]])
+    >>> est = nfb.nfn_estimator(Xf, [1.8, 1.5], modification=None)
+    >>> est.nstates
+    100
+    >>> nfn_centres(arm, ref, 2 * np.pi, m=1)
+    Traceback (most recent call last):
+    ...
+    ValueError: m must be an integer >= 2 (one centre cannot span a torque range), got 1
+    """
+    n = check_model(model)
+    if isinstance(m, (bool, np.bool_)) or not isinstance(
+            m, (numbers.Integral, np.integer)) or m < 2:
+        raise ValueError(f"m must be an integer >= 2 (one centre cannot "
+                         f"span a torque range), got {m!r}")
+    m = int(m)
+    T = _positive('T', T)
+    dt = _positive('dt', dt)
+    margin = _nonnegative('margin', margin, n)
+    min_margin = _nonnegative('min_margin', min_margin, n)
+    if not isinstance(reference, ct.InputOutputSystem):
+        raise TypeError(f"reference must be a control.InputOutputSystem (a "
+                        f"reference block), got {reference!r}")
+    if reference.ninputs or reference.nstates:
+        raise ValueError(
+            f"reference must be a source without inputs or states (outputs "
+            f"qd, dqd, ddqd), got {reference.ninputs} inputs and "
+            f"{reference.nstates} states")
+    if reference.noutputs != 3 * n:
+        raise ValueError(
+            f"reference must have 3 n = {3 * n} outputs (qd, dqd, ddqd for "
+            f"the model's {n} joints), got {reference.noutputs}")
+
+    k = int(math.ceil(T / dt - 1e-9))
+    times = [np.linspace(0.0, k * dt, k + 1)]
+    times[0] = times[0][times[0] < T]
+    breaks = [float(b) for b in getattr(reference, 'breakpoints', ())
+              if 0.0 <= b <= T]
+    times = np.unique(np.concatenate(times + [breaks, [T]]))
+    x, u = np.zeros(0), np.zeros(0)
+    tau = np.empty((times.size, n))
+    for j, t in enumerate(times):
+        y = np.asarray(reference.output(t, x, u), dtype=float).reshape(-1)
+        tau[j] = model.inverse_dynamics(y[:n], y[n:2 * n], y[2 * n:])
+    if not np.all(np.isfinite(tau)):
+        bad = times[np.argmax(~np.all(np.isfinite(tau), axis=1))]
+        raise ValueError(f"the inverse-dynamics torque along the reference "
+                         f"is not finite (first at t = {bad:g} s)")
+    lo, hi = tau.min(axis=0), tau.max(axis=0)
+    pad = np.maximum(margin * (hi - lo), min_margin)
+    # the ends exactly lo - pad and hi + pad; no row is all zero (pad > 0
+    # or hi > lo, m >= 2)
+    frac = np.linspace(0.0, 1.0, m)
+    a, b = lo - pad, hi + pad
+    centres = a[:, None] + (b - a)[:, None] * frac[None, :]
+    centres[:, -1] = b
+    if np.any(np.diff(centres, axis=1) <= 0):
+        raise ValueError(
+            f"the centres are not strictly increasing on some joint (torque "
+            f"range [{lo.tolist()}, {hi.tolist()}], margins {pad.tolist()}): "
+            f"give a positive min_margin")
+    return centres
