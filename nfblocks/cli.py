@@ -72,9 +72,9 @@ one, and other files in DIR are left alone. A refused DIR, --scenarios or
 
 #: Measured on a shared 2-core machine (seconds, rounded; ``time nfblocks
 #: paper --out DIR --force``, with and without --animate): a warm run (the
-#: compiled code cached: 10-16 s wall clock, its "total time" 7-11 s), and
+#: compiled code cached: 8-12 s wall clock, its "total time" 5-8 s), and
 #: what --animate adds for the four GIFs (404 frames: 7-11 s).
-_TIMES = {'warm': '10-15', 'anim': '5-10'}
+_TIMES = {'warm': '8-12', 'anim': '5-10'}
 
 _SWEEP = """\
 Run the parameter sweep or Monte Carlo study described by a TOML file
