@@ -523,3 +523,46 @@ def test_imports_and_runs_without_pinocchio():
                          text=True, check=True).stdout.split('\n')
     assert float(out[0]) == pytest.approx(-19.6)      # -m g l / (m l^2)
     assert out[1:3] == ['ImportError True', 'ImportError True']
+
+
+def test_model_derivatives_equal_central_differences(robot, rng):
+    """``inertia_derivative`` and ``bias_jacobians`` (Pinocchio's RNEA
+    derivatives, friction included) against central differences of the
+    numba kernels' ``inertia`` and ``bias``."""
+    arm = robot[0].replace(friction=nfb.Friction(viscous=0.3, coulomb=0.2))
+    n, h = arm.n, 1e-6
+    q, dq = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
+    E = np.eye(n)
+    num = np.stack([(arm.inertia(q + h * E[k]) - arm.inertia(q - h * E[k]))
+                    / (2 * h) for k in range(n)])
+    np.testing.assert_allclose(arm.inertia_derivative(q), num, atol=1e-7)
+    dNq, dNv = arm.bias_jacobians(q, dq)
+    nq = np.stack([(arm.bias(q + h * E[k], dq) - arm.bias(q - h * E[k], dq))
+                   / (2 * h) for k in range(n)], axis=1)
+    nv = np.stack([(arm.bias(q, dq + h * E[k]) - arm.bias(q, dq - h * E[k]))
+                   / (2 * h) for k in range(n)], axis=1)
+    scale = max(np.abs(nq).max(), 1.0)
+    np.testing.assert_allclose(dNq, nq, atol=1e-7 * scale)
+    np.testing.assert_allclose(dNv, nv, atol=1e-7 * scale)
+
+
+def test_ur5_ctpd_loop_linearizes_analytically(pin, erd):
+    """``linearize_along`` on the UR5 CT-PD loop uses the blocks' analytic
+    Jacobians (plant: ABA derivatives; CT-PD: RNEA derivatives) and agrees
+    with central differences of the whole loop to 1e-6 (relative to the
+    largest entry)."""
+    arm = _robot(pin, erd, 'ur5')[0]
+    n = arm.n
+    offset = np.array([0.0, -1.2, 1.5, -1.0, 1.4, 0.0])
+    ref = nfb.sinusoid_reference(amplitude=0.4, offset=offset)
+    masses = arm.kernel_params()['masses'] * np.r_[np.ones(n - 1), 1.2]
+    true = arm.replace(masses=masses)
+    loop = nfb.closed_loop(nfb.arm_plant(true, q0=offset),
+                           nfb.ctpd_controller(arm), ref)
+    resp = nfb.simulate(loop, 0.5, dt=0.05)
+    times = resp.time[[1, 5, 10]]
+    lin = nfb.linearize_along(loop, resp, times=times)
+    assert lin.method == 'analytic'
+    num = nfb.linearize_along(loop, resp, times=times, method='numerical')
+    for a, b in ((lin.A, num.A), (lin.B, num.B)):
+        assert np.abs(a - b).max() <= 1e-6 * max(np.abs(b).max(), 1.0)

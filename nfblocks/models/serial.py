@@ -678,6 +678,45 @@ class SerialArm(_ArmModel):
         tau_d)."""
         return self._inverse_dynamics(q, dq, ddq)
 
+    def _rnea_derivatives(self, q, dq, ddq):
+        """Pinocchio's ``computeRNEADerivatives`` at ``(q, dq, ddq)``:
+        ``(d tau/dq, d tau/d dq)`` of the rigid-body inverse dynamics
+        (gravity and armature included, friction not)."""
+        pin = _pinocchio()
+        model, data = self._model(pin), self._data()
+        pin.computeRNEADerivatives(model, data, q, dq, ddq)
+        return np.array(data.dtau_dq), np.array(data.dtau_dv)
+
+    def inertia_derivative(self, q):
+        """``dM/dq_k`` stacked as an (n, n, n) array (index k first), from
+        Pinocchio's RNEA derivatives (needs Pinocchio).
+
+        Column ``j`` of ``M`` is the inverse dynamics at ``dq = 0``,
+        ``ddq = e_j`` less that at ``ddq = 0``, so ``dM[k, :, j]`` is the
+        difference of their ``d tau/dq_k``.
+        """
+        q = self._vec('q', q)
+        n = self.n
+        zero = np.zeros(n)
+        base = self._rnea_derivatives(q, zero, zero)[0]
+        dM = np.empty((n, n, n))
+        for j in range(n):
+            e = np.zeros(n)
+            e[j] = 1.0
+            dM[:, :, j] = (self._rnea_derivatives(q, zero, e)[0] - base).T
+        return dM
+
+    def bias_jacobians(self, q, dq):
+        """Derivatives of ``N + F = Vm dq + G + F``: ``(dN/dq, dN/d dq)``,
+        (n, n) each, from Pinocchio's RNEA derivatives at ``ddq = 0``
+        (needs Pinocchio), friction included."""
+        q, dq = self._vec('q', q), self._vec('dq', dq)
+        dNdq, dNddq = self._rnea_derivatives(q, dq, np.zeros(self.n))
+        f = self.friction_model
+        if f is not None:
+            dNddq = dNddq + f.derivative(dq)
+        return dNdq, dNddq
+
     def jacobians(self, q, dq, tau, tau_d=None):
         """Analytic derivatives of :meth:`forward_dynamics` (Pinocchio's
         ``computeABADerivatives``, friction included).  Needs Pinocchio.
