@@ -21,11 +21,11 @@ reference (a 0.4 rad sinusoid about a bent pose, the arm starting on it).
 """
 
 import argparse
-import time
 
 import numpy as np
 
 import nfblocks as nfb
+from backends import _best
 
 OFFSET = np.array([0.0, -1.2, 1.5, -1.0, 1.4, 0.0])
 
@@ -57,15 +57,6 @@ def ur5_loop(arm, T):
     plant = nfb.arm_plant(arm, q0=0.4 * np.sin(phase) + OFFSET,
                           dq0=0.4 * np.cos(phase))
     return nfb.closed_loop(plant, nfn, ref)
-
-
-def _best(fn, repeat):
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def main(argv=None):

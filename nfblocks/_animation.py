@@ -26,6 +26,8 @@ import os
 
 import numpy as np
 
+from .models.arm import _real
+
 __all__ = ['animate_arm', 'plot_arm']
 
 #: Suffixes :func:`animate_arm` writes, and the matplotlib writer of each.
@@ -33,16 +35,6 @@ _WRITERS = {'.gif': 'pillow', '.mp4': 'ffmpeg'}
 
 
 # ---------------------------------------------------------------- checks
-
-def _positive(name, value):
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-            value, (numbers.Real, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return v
-
 
 def _trail(trail):
     if trail is None:
@@ -404,9 +396,9 @@ def animate_arm(response, model, *, path=None, fps=20.0, speed=1.0,
     """
     if path is not None:                   # refused before any drawing
         path, writer_name = _writer_for(path)
-    fps = _positive('fps', fps)
-    speed = _positive('speed', speed)
-    dpi = _positive('dpi', dpi)
+    fps = _real('fps', fps)
+    speed = _real('speed', speed)
+    dpi = _real('dpi', dpi)
     trail = _trail(trail)
     time, q, qd = _prepare(response, model, desired)
     times = _frame_times(time, fps, speed, frames)
@@ -584,7 +576,7 @@ def plot_arm(response, model, t=None, *, path=None, trail=2.0, desired=True,
         except TypeError:
             raise TypeError(f"path must be a file name (str or path-like), "
                             f"got {path!r}") from None
-    dpi = _positive('dpi', dpi)
+    dpi = _real('dpi', dpi)
     trail = _trail(trail)
     time, q, qd = _prepare(response, model, desired)
     t = float(time[-1]) if t is None else _instant(time, t)

@@ -153,11 +153,11 @@ def test_centres_bad_inputs(arm, ref):
         with pytest.raises(ValueError, match='m must be an integer'):
             nfn_centres(arm, ref, 1.0, m)
     for T in (0.0, -1.0, math.nan, math.inf):
-        with pytest.raises(ValueError, match='T must be finite and > 0'):
+        with pytest.raises(ValueError, match='T must be a finite number > 0'):
             nfn_centres(arm, ref, T)
-    with pytest.raises(TypeError, match='T must be a number'):
+    with pytest.raises(TypeError, match='T must be a real number'):
         nfn_centres(arm, ref, '1')
-    with pytest.raises(ValueError, match='dt must be finite and > 0'):
+    with pytest.raises(ValueError, match='dt must be a finite number > 0'):
         nfn_centres(arm, ref, 1.0, dt=0.0)
     with pytest.raises(ValueError, match='margin must be finite and >= 0'):
         nfn_centres(arm, ref, 1.0, margin=-0.1)

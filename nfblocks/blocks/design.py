@@ -14,19 +14,9 @@ import numbers
 import control as ct
 import numpy as np
 
-from ..models.arm import check_model
+from ..models.arm import _real, check_model
 
 __all__ = ['nfn_centres']
-
-
-def _positive(name, value):
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-            value, (numbers.Real, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return v
 
 
 def _nonnegative(name, value, n):
@@ -135,8 +125,8 @@ def nfn_centres(model, reference, T, m=5, *, margin=0.1, min_margin=1.0,
         raise ValueError(f"m must be an integer >= 2 (one centre cannot "
                          f"span a torque range), got {m!r}")
     m = int(m)
-    T = _positive('T', T)
-    dt = _positive('dt', dt)
+    T = _real('T', T)
+    dt = _real('dt', dt)
     margin = _nonnegative('margin', margin, n)
     min_margin = _nonnegative('min_margin', min_margin, n)
     if not isinstance(reference, ct.InputOutputSystem):
