@@ -454,3 +454,58 @@ def test_limits_from_a_serial_arm():
     assert not any(f'joint {j} ' in msg for j in (0, 1, 3, 4, 5))
     with pytest.raises(ValueError, match='position_limits have shape'):
         check_reference_limits(nfb.sinusoid_reference(), arm, T=1.0)
+
+
+def _tanh_sat_output(t, x, u, p, y):
+    for i in range(u.size):
+        y[i] = p.L * math.tanh(u[i] / p.L)
+
+
+def _tanh_sat_jacobian(t, x, u, p):
+    d = 1.0 / np.cosh(u / p.L) ** 2
+    return (np.zeros((0, 0)), np.zeros((0, u.size)), np.zeros((u.size, 0)),
+            np.diag(d))
+
+
+def _tanh_saturation(L=60.0):
+    """A user's own saturation Block (``L tanh(tau_c / L)``): the same
+    contract as torque_saturation, written outside the package."""
+    return nfb.Block(None, _tanh_sat_output, inputs=['tau_c[0]', 'tau_c[1]'],
+                     outputs=['tau[0]', 'tau[1]'], params={'L': L},
+                     feedthrough=np.eye(2, dtype=bool),
+                     jacobian=_tanh_sat_jacobian, name='tanh_saturation')
+
+
+def test_a_users_saturation_block_gets_what_the_bundled_one_gets():
+    """closed_loop(saturation=<user Block>): compiled and scheduled give the
+    same states, params change between compiled runs as rebuilding would,
+    the analytic Jacobian equals central differences, and the loop
+    pickles."""
+    loop = _ctpd_loop(_tanh_saturation(60.0))
+    t = np.linspace(0.0, 1.0, 101)
+    runs = {be: nfb.simulate(loop, t, backend=be)
+            for be in ('scheduled', 'compiled')}
+    assert runs['compiled'].backend == 'compiled'
+    _close(runs['compiled'].states, runs['scheduled'].states, 1e-9)
+    tau = _signal(runs['compiled'], loop, 'tau')
+    tau_c = _signal(runs['compiled'], loop, 'tau_c')
+    np.testing.assert_allclose(tau, 60.0 * np.tanh(tau_c / 60.0),
+                               rtol=1e-12, atol=1e-12)
+    assert np.abs(tau).max() < 60.0 < np.abs(tau_c).max()
+    b = nfb.simulate(loop, t, backend='compiled', params={'L': 30.0})
+    rebuilt = nfb.simulate(_ctpd_loop(_tanh_saturation(30.0)), t,
+                           backend='compiled')
+    _close(b.states, rebuilt.states, 1e-12)
+    sat = _tanh_saturation(60.0)
+    u = np.array([20.0, -90.0])
+    D = sat.jacobian(0.0, np.zeros(0), u, params={'L': 30.0})[3]
+    h, E = 1e-6, np.eye(2)        # central differences of the output
+    num = np.column_stack([
+        (sat.output(0.0, [], u + h * E[k], params={'L': 30.0})
+         - sat.output(0.0, [], u - h * E[k], params={'L': 30.0})) / (2 * h)
+        for k in range(2)])
+    # round-off of the differences: about 1e-16 * 30 / h = 3e-9
+    np.testing.assert_allclose(D, num, rtol=1e-7, atol=1e-8)
+    again = pickle.loads(pickle.dumps(loop))
+    _close(nfb.simulate(again, t, backend='compiled').states,
+           runs['compiled'].states, 1e-12)
