@@ -34,6 +34,11 @@ declaration        meaning
                    analytic linearization with the same ``p``
 ``breakpoints``,   solver hints: times where the block's functions jump, and
 ``max_step``       a step bound that resolves its fastest oscillation
+``events``         optional :class:`~nfblocks.Events`: state events (zero
+                   crossings of indicator functions of ``(t, x, u, p)``),
+                   time events, and the update at each (new states, a
+                   request to stop); :func:`nfblocks.simulate` locates and
+                   applies them
 =================  ==========================================================
 
 A static block (no states) passes ``update=None``; ``output=None`` means the
@@ -67,6 +72,8 @@ import numbers
 
 import numpy as np
 import control as ct
+
+from ._events import Events
 
 __all__ = ['Block', 'ParamSpec', 'param']
 
@@ -249,6 +256,9 @@ class Block(ct.NonlinearIOSystem):
         Times where the block's functions jump.
     max_step : float, optional
         Largest solver step that resolves the block (default inf).
+    events : Events, optional
+        The block's state and time events and its update at each (see
+        :class:`~nfblocks.Events`).
     name : str, optional
         System name.
     doc : dict, optional
@@ -265,7 +275,7 @@ class Block(ct.NonlinearIOSystem):
     def __init__(self, update, output, *, inputs, outputs, states=None,
                  params=None, constants=None, x0=None, feedthrough=True,
                  jacobian=None, breakpoints=(), max_step=math.inf,
-                 name=None, doc=None):
+                 events=None, name=None, doc=None):
         for what, fn in (('update', update), ('output', output),
                          ('jacobian', jacobian)):
             if fn is not None and not callable(fn):
@@ -331,6 +341,10 @@ class Block(ct.NonlinearIOSystem):
             raise ValueError(f"max_step of block {self.name!r} must be > 0, "
                              f"got {max_step!r}")
         self.max_step = max_step
+        if events is not None and not isinstance(events, Events):
+            raise TypeError(f"events of block {self.name!r} must be an "
+                            f"nfblocks.Events or None, got {events!r}")
+        self.events = events
         self.doc = dict(doc or {})
         self._p_key = None
         self.p = self.param_tuple(None)

@@ -28,6 +28,7 @@ the same solver settings, and returns the same ``TimeResponseData`` with
 
 from __future__ import annotations
 
+import functools
 import math
 import sys as _sys
 import time as _time
@@ -39,6 +40,7 @@ import scipy.optimize
 import control as ct
 
 from . import graph as _graph
+from . import hybrid as _hybrid
 from ..blocks._block import Block, initial_state, leaves
 
 __all__ = ['simulate', 'solver_hints', 'BackendNotice', 'SimulationError',
@@ -755,6 +757,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         not locate events: ``backend='auto'`` then runs the scheduled
         one.
 
+        The blocks' own events (:class:`~nfblocks.Events`: state events,
+        time events, an update of the states at each) are located and
+        applied whether or not ``events`` is given; see
+        :mod:`nfblocks.engine.hybrid`.  A loop with them runs on the
+        scheduled backend when ``backend='auto'``.
+
     Returns
     -------
     response : control.TimeResponseData
@@ -763,8 +771,10 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         name), ``nfev`` (right-hand-side evaluations), ``wall_time`` (s),
         ``segments`` (integration intervals), ``solver`` (the settings
         used), ``params``, ``t_events`` and ``x_events`` (with
-        ``events``; else None) and ``terminated_at`` (the time of a
-        terminal event; else None).
+        ``events``; else None), ``block_events`` (the blocks' events
+        applied, a list of :class:`~nfblocks.engine.hybrid.BlockEvent`;
+        empty without them) and ``terminated_at`` (the time of a terminal
+        event, or of a block's request to stop; else None).
 
     Raises
     ------
@@ -841,10 +851,14 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     if max_step is None:
         max_step = hint
     evs = None if events is None else _Events(events)
-    if evs is not None and backend in ('auto', 'compiled'):
+    hyb = _hybrid_of(sys)
+    if (evs is not None or hyb is not None) and \
+            backend in ('auto', 'compiled'):
         if backend == 'compiled':
-            raise ValueError("backend='compiled' does not locate events; "
-                             "pass backend='scheduled' (or 'auto')")
+            raise ValueError(
+                "backend='compiled' does not locate events" + (
+                    f" (blocks {hyb.names} declare events)" if hyb is not None
+                    else "") + "; pass backend='scheduled' (or 'auto')")
         backend = 'scheduled'
     t_build = _time.perf_counter()
     be = _select_backend(sys, backend)
@@ -895,6 +909,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     nfev_limit = math.inf if max_nfev is None else float(max_nfev)
     ufun = input_function(ugrid, uvals)
     done = 0                          # grid points filled so far
+    if hyb is None:
+        run = be.integrate
+    else:
+        hyb.ufun = ufun
+        hyb.start(t0, X0)
+        run = functools.partial(_hybrid.integrate, be, hyb)
 
     def partial():
         """The response up to the last grid point reached."""
@@ -913,7 +933,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         resp.backend, resp.nfev = be.name, nfev
         resp.wall_time = _time.perf_counter() - start
         resp.segments = list(segments)
-        _attach_events(resp, evs, sys.nstates)
+        _attach_events(resp, evs, sys.nstates, hyb)
         return resp
 
     def stop(kind, when, message, Ypart, signals=()):
@@ -948,7 +968,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         tcap = float(np.nextafter(b, a)) if not last or b in bps \
             else math.inf
         try:
-            ys, nf, ok, message, reached = be.integrate(
+            ys, nf, ok, message, reached = run(
                 a, b, x, teval, tcap, method, rtol, atol, max_step, **extra)
         except _Stopped as exc:
             nfev += exc.nfev
@@ -957,7 +977,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         if not ok:
             stop('failed', reached, f"the solver failed on the interval "
                  f"[{a}, {b}] s: {message}", ys)
-        if evs is not None and evs.terminated is not None:
+        if (evs is not None and evs.terminated is not None) or (
+                hyb is not None and hyb.terminated is not None):
             idx = np.flatnonzero(sel)[:ys.shape[1]]
             X[:, idx] = ys[:, :idx.size]
             done = int(idx[-1]) + 1 if idx.size else done
@@ -990,12 +1011,28 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     resp.segments = segments
     resp.solver = dict(kwargs, method=method, rtol=rtol, atol=atol,
                        max_step=max_step)
-    _attach_events(resp, evs, sys.nstates)
+    _attach_events(resp, evs, sys.nstates, hyb)
     return resp
 
 
-def _attach_events(resp, evs, nx):
+def _attach_events(resp, evs, nx, hyb=None):
     resp.t_events = resp.x_events = resp.terminated_at = None
+    resp.block_events = [] if hyb is None else list(hyb.events)
     if evs is not None:
         resp.t_events, resp.x_events = evs.results(nx)
         resp.terminated_at = evs.terminated
+    if hyb is not None and hyb.terminated is not None:
+        resp.terminated_at = hyb.terminated
+
+
+def _hybrid_of(sys):
+    """The loop's :class:`~nfblocks.engine.hybrid.Hybrid` (kept on it), or
+    None when no block declares events."""
+    cache = sys.__dict__.setdefault(_BACKEND_CACHE_ATTR, {})
+    if 'hybrid' not in cache:
+        try:
+            found = _hybrid.Hybrid.of(sys)
+        except Exception:        # not a graph the engine reads: no events
+            found = False
+        cache['hybrid'] = _hybrid.Hybrid(sys) if found else None
+    return cache['hybrid']

@@ -1,0 +1,357 @@
+"""Hybrid simulation: the state and time events of a loop's blocks.
+
+:func:`nfblocks.simulate` hands a loop whose blocks declare
+:class:`~nfblocks.Events` to :func:`integrate`, which runs the backend's
+integration between events:
+
+1. At the start of a run every block's ``start`` is called (an FMU block
+   resets its FMU there) and the first time event is taken.
+2. The loop is integrated towards the next time event (or the end of the
+   interval).  After every accepted step the indicators of every block are
+   evaluated at the step's end, with the block's inputs computed from the
+   loop's state; an indicator that changed sign (in its direction) is
+   located on the step's dense output by bisection to a few ulps of ``t``,
+   and the earliest crossing ends the integration there.
+3. At a state event the blocks whose indicators crossed are updated, at a
+   time event the blocks whose time event is due; their new continuous
+   states replace the old ones, a block asking to stop ends the run, and
+   the integration restarts from the event with a fresh step-size choice.
+
+**Reading** (how a crossing is located, after FMI practice): the event
+time is the right end of the final bisection bracket, where the indicator
+already has its new sign, so that a restart that leaves the indicator
+unchanged does not see the same crossing again.  An indicator that starts
+a run (or a restart) at exactly zero has no sign: its first crossing is
+the first strict sign change after it leaves zero.
+
+Limits: two crossings inside one step are seen only when they leave the
+indicator with a different sign at the step's end (an even number of
+crossings in one step is missed, as in every step-end test; a
+``max_step`` on the block bounds that); chattering (events piling up at
+one time, a Zeno ball) stops the run with a :class:`SimulationError` after
+:data:`MAX_EVENTS_AT_ONE_TIME` events within ``1e-12 (1 + |t|)`` of each
+other.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ..blocks._events import EventInfo, as_result
+
+__all__ = ['Hybrid', 'BlockEvent', 'integrate', 'MAX_EVENTS_AT_ONE_TIME']
+
+#: Events within ``1e-12 (1 + |t|)`` of each other before a run is said to
+#: chatter and stops.
+MAX_EVENTS_AT_ONE_TIME = 100
+
+
+class BlockEvent(NamedTuple):
+    """One event applied during a run (``resp.block_events``).
+
+    Attributes
+    ----------
+    time : float
+    block : str
+        The block's dotted name in the loop.
+    kind : str
+        ``'state'`` or ``'time'``.
+    crossed : tuple of int
+        The block's indicators that crossed (empty at a time event).
+    """
+
+    time: float
+    block: str
+    kind: str
+    crossed: tuple
+
+
+class _EventLeaf:
+    __slots__ = ('leaf', 'ev', 'zs', 'next_time')
+
+
+class Hybrid:
+    """The events of a loop's blocks, evaluated on the loop's state.
+
+    Parameters
+    ----------
+    sys : control.InterconnectedSystem or nfblocks.Block
+        The loop (or one block).
+    ufun : callable
+        ``ufun(t)``: the loop's inputs.
+
+    Attributes
+    ----------
+    nz : int
+        Indicators of all blocks.
+    events : list of BlockEvent
+        The events applied so far in this run.
+    terminated : float or None
+        The time a block asked to stop.
+    """
+
+    def __init__(self, sys, ufun=None):
+        from . import graph as _graph
+        self.graph = _graph.build(sys)
+        self.ufun = ufun
+        g = self.graph
+        self.order = g.schedule(np.ones(g.NY, dtype=bool))
+        self.items = []
+        zs = 0
+        for leaf in g.leaves:
+            ev = getattr(leaf.sys, 'events', None)
+            if ev is None:
+                continue
+            it = _EventLeaf()
+            it.leaf, it.ev, it.zs = leaf, ev, zs
+            it.next_time = math.inf
+            zs += ev.n
+            self.items.append(it)
+        self.nz = zs
+        self.names = [it.leaf.name for it in self.items]
+        self.direction = np.concatenate(
+            [it.ev.direction for it in self.items] or [np.zeros(0, int)])
+        self.events = []
+        self.terminated = None
+        self.pending = None         # (t, x) of a located state event
+
+    @staticmethod
+    def of(sys):
+        """Whether any block of ``sys`` declares events."""
+        from . import graph as _graph
+        return any(getattr(lf.sys, 'events', None) is not None
+                   for lf in _graph.build(sys).leaves)
+
+    # ------------------------------------------------------------ signals
+    def leaf_inputs(self, t, x):
+        """All leaves' inputs ``U`` at ``(t, x)``, in the graph's order."""
+        g = self.graph
+        flat = g.flat
+        u = self.ufun(t) if (self.ufun is not None and g.NU) else \
+            np.zeros(g.NU)
+        Bu = flat.B @ u if g.NU else np.zeros(g.NUL)
+        Y = np.zeros(g.NY)
+        for index, _ in self.order:
+            lf = g.leaves[index]
+            U = flat.A[lf.ui:lf.ui + lf.ni] @ Y + Bu[lf.ui:lf.ui + lf.ni]
+            Y[lf.yo:lf.yo + lf.no] = np.asarray(lf.sys._out(
+                t, x[lf.xs:lf.xs + lf.nx], U), dtype=float).reshape(-1)
+        return flat.A @ Y + Bu
+
+    def _block_args(self, it, t, x, U):
+        lf = it.leaf
+        return (float(t), np.ascontiguousarray(x[lf.xs:lf.xs + lf.nx]),
+                np.ascontiguousarray(U[lf.ui:lf.ui + lf.ni]), lf.sys.p)
+
+    def values(self, t, x):
+        """Every indicator at ``(t, x)``, shape (nz,)."""
+        z = np.empty(self.nz)
+        if not self.nz:
+            return z
+        U = self.leaf_inputs(t, x)
+        for it in self.items:
+            if it.ev.n:
+                zz = np.empty(it.ev.n)
+                it.ev.indicators(*self._block_args(it, t, x, U), zz)
+                z[it.zs:it.zs + it.ev.n] = zz
+        if not np.all(np.isfinite(z)):
+            bad = [f'{it.leaf.name}[{k}]' for it in self.items
+                   for k in range(it.ev.n) if not np.isfinite(z[it.zs + k])]
+            raise ValueError(f"event indicators {bad} are not finite at "
+                             f"t = {t!r}")
+        return z
+
+    # ------------------------------------------------------------ timing
+    def start(self, t0, x0):
+        """Call every block's ``start`` and take the first time events."""
+        self.events, self.terminated, self.pending = [], None, None
+        for it in self.items:
+            lf = it.leaf
+            nt = None
+            if it.ev.start is not None:
+                nt = it.ev.start(float(t0), np.array(
+                    x0[lf.xs:lf.xs + lf.nx], dtype=float), lf.sys.p)
+            it.next_time = min(math.inf if nt is None else float(nt),
+                               it.ev.next_fixed_time(t0))
+            if it.next_time < t0:
+                it.next_time = math.inf
+
+    def next_time(self):
+        """The earliest time event scheduled (inf: none)."""
+        return min((it.next_time for it in self.items), default=math.inf)
+
+    # ------------------------------------------------------ step checking
+    def crossings(self, z_old, z_new):
+        """Indicators that changed sign from ``z_old`` to ``z_new`` in their
+        direction (a value of exactly zero has no sign)."""
+        d = self.direction
+        up = (z_old < 0) & (z_new > 0) | (z_old < 0) & (z_new == 0)
+        down = (z_old > 0) & (z_new < 0) | (z_old > 0) & (z_new == 0)
+        return (up & (d >= 0)) | (down & (d <= 0))
+
+    def locate(self, t_old, t_new, z_old, sol):
+        """The earliest crossing in ``(t_old, t_new]`` on the dense output
+        ``sol``: ``(time, crossed mask)``, or None."""
+        z_new = self.values(t_new, sol(t_new))
+        hit = self.crossings(z_old, z_new)
+        if not hit.any():
+            return None
+        lo, hi, z_hi = t_old, t_new, z_new
+        for _ in range(200):
+            if hi - lo <= 4 * np.finfo(float).eps * max(1.0, abs(hi)):
+                break
+            mid = 0.5 * (lo + hi)
+            z_mid = self.values(mid, sol(mid))
+            if self.crossings(z_old, z_mid).any():
+                hi, z_hi = mid, z_mid
+            else:
+                lo = mid
+        return hi, self.crossings(z_old, z_hi)
+
+    # ------------------------------------------------------------ updates
+    def apply(self, t, x, crossed=None):
+        """Apply the events at ``t``: the state events of ``crossed`` (nz
+        mask) and every time event due; returns the new loop state."""
+        x = np.array(x, dtype=float)
+        U = None
+        tol = 1e-12 * (1.0 + abs(t))
+        for it in self.items:
+            mask = (crossed[it.zs:it.zs + it.ev.n] if crossed is not None
+                    else np.zeros(it.ev.n, dtype=bool))
+            due = it.next_time <= t + tol
+            if not (mask.any() or due):
+                continue
+            if U is None:
+                U = self.leaf_inputs(t, x)
+            lf = it.leaf
+            kind = 'state' if mask.any() else 'time'
+            self.events.append(BlockEvent(float(t), lf.name, kind, tuple(
+                int(k) for k in np.flatnonzero(mask))))
+            self._check_chatter(t)
+            res = EventInfo(float(t), np.array(mask), bool(due))
+            out = None
+            if it.ev.update is not None:
+                out = it.ev.update(*self._block_args(it, t, x, U), res)
+            out = as_result(out, lf.nx, lf.name)
+            if out.x is not None:
+                x[lf.xs:lf.xs + lf.nx] = out.x
+            nt = math.inf if out.next_time is None else out.next_time
+            it.next_time = min(nt if nt > t + tol else math.inf,
+                               it.ev.next_fixed_time(t + tol))
+            if out.terminate and self.terminated is None:
+                self.terminated = float(t)
+        return x
+
+    def _check_chatter(self, t):
+        from .simulation import SimulationError
+        n = len(self.events)
+        if n <= MAX_EVENTS_AT_ONE_TIME:
+            return
+        first = self.events[n - 1 - MAX_EVENTS_AT_ONE_TIME].time
+        if t - first <= 1e-12 * (1.0 + abs(t)):
+            names = sorted({e.block for e in self.events[-10:]})
+            raise SimulationError(
+                f"the events of {names} chatter: {MAX_EVENTS_AT_ONE_TIME} "
+                f"events within {t - first:.3g} s of t = {t:.9g} (a Zeno "
+                f"solution, or an update that does not move the indicator "
+                f"off zero)", t, None)
+
+
+class _StepEvents:
+    """The event check the backends run after every step: block events
+    first (the earliest crossing ends the step there), then the user's
+    solve_ivp-style events up to that time."""
+
+    def __init__(self, hybrid, user):
+        self.hybrid, self.user = hybrid, user
+        self.z = None
+        self.hit = None                    # (t, crossed) of a block event
+        self.x_hit = None                  # the loop state there
+        self.terminated = None
+
+    def start(self, t, x):
+        self.hit = None
+        if self.hybrid.nz:
+            self.z = self.hybrid.values(t, x)
+        if self.user is not None:
+            self.user.start(t, x)
+
+    def after_step(self, t_old, t_new, x_new, sol):
+        hyb = self.hybrid
+        found = None
+        if hyb.nz:
+            found = hyb.locate(t_old, t_new, self.z, sol)
+            if found is None:
+                self.z = hyb.values(t_new, x_new)
+        t_stop = found[0] if found is not None else t_new
+        if self.user is not None:
+            x_stop = x_new if found is None else sol(t_stop)
+            r = self.user.after_step(t_old, t_stop, x_stop, sol)
+            if r is not None:
+                self.terminated = r
+                return r
+        if found is not None:
+            self.hit = found
+            self.x_hit = np.asarray(sol(found[0]), dtype=float)
+            return found[0]
+        return None
+
+
+def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
+              *, events=None, **extra):
+    """``be.integrate`` from ``a`` to ``b`` with the events of ``hyb``: the
+    same arguments and return value ``(Y, nfev, ok, message, reached)``.
+
+    ``Y`` has a column for each point of ``teval`` reached; a point at a
+    time event holds the state after the event.  A block asking to stop
+    ends the integration there (``hyb.terminated`` is its time), as a
+    terminal user event does (``events.terminated``).
+    """
+    from .simulation import _Stopped
+    step = _StepEvents(hyb, events)
+    teval = np.asarray(teval, dtype=float)
+    Y = np.empty((np.size(x0), teval.size))
+    done, nfev, t, message = 0, 0, float(a), ''
+    x = np.array(x0, dtype=float)
+    while True:
+        tn = hyb.next_time()
+        end = min(b, tn)
+        if end > t:
+            # the points before end, then end itself (its column is dropped:
+            # a point at end is filled after the events there)
+            k = int(np.searchsorted(teval, end, side='left'))
+            te = np.append(teval[done:k], end)
+            try:
+                ys, nf, ok, message, reached = be.integrate(
+                    t, end, x, te, tcap, method, rtol, atol, max_step,
+                    events=step, **extra)
+            except _Stopped as exc:
+                exc.Y = np.concatenate([Y[:, :done], exc.Y[:, :k - done]],
+                                       axis=1)
+                exc.nfev += nfev
+                raise
+            nfev += nf
+            m = min(ys.shape[1], k - done)
+            Y[:, done:done + m] = ys[:, :m]
+            done += m
+            if not ok or step.terminated is not None:
+                return Y[:, :done], nfev, ok, message, reached
+            if step.hit is not None:
+                t, crossed = step.hit
+                x = hyb.apply(t, step.x_hit, crossed)
+                if hyb.terminated is not None:
+                    return Y[:, :done], nfev, True, 'a block asked to stop', t
+                continue
+            x = np.ascontiguousarray(ys[:, -1])
+            t = end
+        if tn <= t:                           # a time event at t
+            x = hyb.apply(t, x)
+            if hyb.terminated is not None:
+                return Y[:, :done], nfev, True, 'a block asked to stop', t
+            if t < b:
+                continue
+        Y[:, done:] = x[:, None]              # the points at b
+        return Y, nfev, True, message, b
