@@ -186,11 +186,15 @@ def _edited_fmu(src, dst, **attrs):
     return dst
 
 
-def test_refuses_event_indicators(arm_fmu, tmp_path):
+def test_event_indicators_become_block_events(arm_fmu, tmp_path):
+    """An FMU declaring event indicators is a block with events; this one's
+    C code refuses fmi2GetEventIndicators, and the run says so."""
     fmu = _edited_fmu(arm_fmu, tmp_path / 'ev.fmu', **{
         'numberOfEventIndicators="0"': 'numberOfEventIndicators="2"'})
-    with pytest.raises(ValueError, match=r'2 event indicator.*cosimulate'):
-        nfmu.fmu_plant(fmu)
+    plant = nfmu.fmu_plant(fmu)
+    assert plant.events.n == 2 and plant.events.direction.tolist() == [0, 0]
+    with pytest.raises(nfmu.FMUCallError, match='fmi2GetEventIndicators'):
+        nfb.simulate(plant, 0.1, inputs=np.zeros(plant.ninputs))
 
 
 def test_completed_integrator_step(arm_fmu, tmp_path):

@@ -445,11 +445,16 @@ def test_missing_interface(arm_fmu, tmp_path, private_tmp):
     assert _leftovers(private_tmp) == []
 
 
-def test_event_indicators_refused_without_leftovers(arm_fmu, tmp_path, private_tmp):
+def test_failing_event_indicators_leave_nothing(arm_fmu, tmp_path, private_tmp):
+    """An FMU whose fmi2GetEventIndicators fails: the run stops naming the
+    call, and the block, once gone, leaves no extraction folder."""
     path = _edited(arm_fmu, tmp_path / 'ev.fmu', replace={
         'numberOfEventIndicators="0"': 'numberOfEventIndicators="2"'})
-    with pytest.raises(nfmu.FMULoadError, match=r'2 event indicator.*cosimulate'):
-        nfmu.fmu_plant(path)
+    plant = nfmu.fmu_plant(path)
+    with pytest.raises(nfmu.FMUCallError, match='fmi2GetEventIndicators'):
+        nfb.simulate(plant, 0.1, inputs=np.zeros(plant.ninputs))
+    del plant
+    gc.collect()
     assert _leftovers(private_tmp) == []
 
 

@@ -190,6 +190,12 @@ def test_rerun_without_fmi2reset(msd_fmu):
     np.testing.assert_array_equal(r1.outputs, r2.outputs)
 
 
-def test_time_event_is_refused(msd_fmu):
-    with pytest.raises(ValueError, match=r'time event \(at t = 1\).*cosimulate'):
-        nfmu.fmu_plant(msd_fmu, mapping=MAPPING, parameters={'c': -0.1})
+def test_time_event_runs_and_a_rerun_without_fmi2reset_is_refused(msd_fmu):
+    """With c < 0 this FMU schedules a time event at t = 1: the block has
+    it; a second run would need fmi2Reset, which this FMU lacks."""
+    plant = nfmu.fmu_plant(msd_fmu, mapping=MAPPING, parameters={'c': -0.1})
+    assert plant.events is not None and plant.events.n == 0
+    resp = nfb.simulate(plant, 1.5, inputs=np.zeros(plant.ninputs))
+    assert [(e.time, e.kind) for e in resp.block_events] == [(1.0, 'time')]
+    with pytest.raises(nfmu.FMUError, match=r'fmi2Reset failed.*fmu_plant\(\) for each run'):
+        nfb.simulate(plant, 1.5, inputs=np.zeros(plant.ninputs))

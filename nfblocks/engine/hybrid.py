@@ -116,7 +116,9 @@ class Hybrid:
             [it.ev.direction for it in self.items] or [np.zeros(0, int)])
         self.events = []
         self.terminated = None
-        self.pending = None         # (t, x) of a located state event
+        self.outputs = None         # outputs(times, X) -> Y, set by simulate
+        self.nrecord = 0            # output points of the interval run
+        self.Y = []                 # the outputs of the points filled so far
 
     @staticmethod
     def of(sys):
@@ -167,7 +169,7 @@ class Hybrid:
     # ------------------------------------------------------------ timing
     def start(self, t0, x0):
         """Call every block's ``start`` and take the first time events."""
-        self.events, self.terminated, self.pending = [], None, None
+        self.events, self.terminated, self.Y = [], None, []
         for it in self.items:
             lf = it.leaf
             nt = None
@@ -244,6 +246,25 @@ class Hybrid:
             if out.terminate and self.terminated is None:
                 self.terminated = float(t)
         return x
+
+    def record(self, times, X, first):
+        """Compute the outputs at the points just filled (``first``: the
+        index of the first in the interval's ``teval``), before the next
+        event: a block that keeps discrete state outside ``x`` (an FMU)
+        gives the outputs of the mode they belong to.  Points from
+        :attr:`nrecord` on (the end of an interval that is not the last,
+        which starts the next one) are not output points."""
+        n = min(len(times), max(self.nrecord - first, 0))
+        if self.outputs is not None and n:
+            self.Y.append(np.asarray(self.outputs(np.asarray(times[:n]),
+                                                  X[:, :n])))
+
+    def recorded(self, n):
+        """The outputs of the first ``n`` points of the run."""
+        if not self.Y:
+            return None
+        Y = np.concatenate(self.Y, axis=1)
+        return Y[:, :n] if Y.shape[1] >= n else None
 
     def _check_chatter(self, t):
         from .simulation import SimulationError
@@ -336,6 +357,7 @@ def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
             nfev += nf
             m = min(ys.shape[1], k - done)
             Y[:, done:done + m] = ys[:, :m]
+            hyb.record(teval[done:done + m], Y[:, done:done + m], done)
             done += m
             if not ok or step.terminated is not None:
                 return Y[:, :done], nfev, ok, message, reached
@@ -354,4 +376,5 @@ def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
             if t < b:
                 continue
         Y[:, done:] = x[:, None]              # the points at b
+        hyb.record(teval[done:], Y[:, done:], done)
         return Y, nfev, True, message, b

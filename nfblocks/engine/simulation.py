@@ -913,6 +913,13 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         run = be.integrate
     else:
         hyb.ufun = ufun
+
+        def _outputs_at(times, Xs):
+            Us = np.empty((sys.ninputs, len(times)))
+            for i, tt in enumerate(times):
+                Us[:, i] = ufun(tt)
+            return be.outputs(np.asarray(times, dtype=float), Xs, Us)
+        hyb.outputs = _outputs_at
         hyb.start(t0, X0)
         run = functools.partial(_hybrid.integrate, be, hyb)
 
@@ -921,8 +928,10 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         Uo = np.empty((sys.ninputs, done))
         for i in range(done):
             Uo[:, i] = ufun(timepts[i])
-        Yo = be.outputs(timepts[:done], X[:, :done], Uo) if done else \
-            np.empty((sys.noutputs, 0))
+        Yo = hyb.recorded(done) if hyb is not None else None
+        if Yo is None:
+            Yo = be.outputs(timepts[:done], X[:, :done], Uo) if done \
+                else np.empty((sys.noutputs, 0))
         resp = ct.TimeResponseData(
             timepts[:done], Yo, X[:, :done], Uo,
             output_labels=sys.output_labels, state_labels=sys.state_labels,
@@ -967,6 +976,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     for a, b, sel, teval, last in _segments(timepts, bps):
         tcap = float(np.nextafter(b, a)) if not last or b in bps \
             else math.inf
+        if hyb is not None:
+            hyb.nrecord = teval.size if last else teval.size - 1
         try:
             ys, nf, ok, message, reached = run(
                 a, b, x, teval, tcap, method, rtol, atol, max_step, **extra)
@@ -998,7 +1009,9 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     Uout = np.empty((sys.ninputs, timepts.size))
     for i, t in enumerate(timepts):
         Uout[:, i] = ufun(t)
-    Y = be.outputs(timepts, X, Uout)
+    Y = hyb.recorded(timepts.size) if hyb is not None else None
+    if Y is None:
+        Y = be.outputs(timepts, X, Uout)
     resp = ct.TimeResponseData(
         timepts, Y, X, Uout, output_labels=sys.output_labels,
         state_labels=sys.state_labels, input_labels=sys.input_labels,

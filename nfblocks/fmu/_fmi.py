@@ -228,6 +228,7 @@ _SIGS = {
     'fmi2SetContinuousStates': (c_int, [_P, _P, c_size_t]),
     'fmi2GetDerivatives': (c_int, [_P, _P, c_size_t]),
     'fmi2GetContinuousStates': (c_int, [_P, _P, c_size_t]),
+    'fmi2GetEventIndicators': (c_int, [_P, _P, c_size_t]),
     # Co-Simulation
     'fmi2DoStep': (c_int, [_P, c_double, c_double, c_int]),
     'fmi2GetBooleanStatus': (c_int, [_P, c_int, _P]),
@@ -235,7 +236,7 @@ _SIGS = {
 }
 _ME_ONLY = {'fmi2EnterEventMode', 'fmi2NewDiscreteStates', 'fmi2EnterContinuousTimeMode',
             'fmi2CompletedIntegratorStep', 'fmi2SetTime', 'fmi2SetContinuousStates',
-            'fmi2GetDerivatives', 'fmi2GetContinuousStates'}
+            'fmi2GetDerivatives', 'fmi2GetContinuousStates', 'fmi2GetEventIndicators'}
 _CS_ONLY = {'fmi2DoStep', 'fmi2GetBooleanStatus', 'fmi2GetRealStatus'}
 _OPTIONAL = {'fmi2GetFMUstate', 'fmi2SetFMUstate', 'fmi2FreeFMUstate', 'fmi2Reset',
              'fmi2GetBooleanStatus', 'fmi2GetRealStatus'}

@@ -7,30 +7,48 @@ import ctypes
 
 import numpy as np
 
-from ._fmi import ME, FMUError, FMULoadError, FMUValueError, Instance, load
+from ._fmi import ME, FMUCallError, FMUError, FMULoadError, FMUValueError, Instance, load
 from ._names import article, loop_name, resolve_mapping, settable
 from ..blocks._block import Block, Jitted
+from ..blocks._events import EventResult, Events
 
 __all__ = ['fmu_plant']
 
 
 def _refuse(path, why):
     raise FMULoadError(
-        path, f"{why}. fmu_plant() wraps only Model Exchange FMUs "
-        "without events (a pure right-hand side); simulate this FMU as a Co-Simulation "
-        "FMU with nfblocks.cosimulate() instead, where the FMU handles its own events",
+        path, f"{why}. fmu_plant() wraps Model Exchange FMUs with state and time "
+        "events, not step events (fmi2CompletedIntegratorStep asking for an event); "
+        "simulate this FMU as a Co-Simulation FMU with nfblocks.cosimulate() instead, "
+        "where the FMU handles its own events",
         who='fmu_plant')
 
 
 def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='plant',
               inputs=None, outputs=None, strict=False, start_time=0.0):
-    """Wrap a Model Exchange FMU (FMI 2.0, no events) as a continuous block.
+    """Wrap a Model Exchange FMU (FMI 2.0) as a block, with its events.
 
     The block's dynamics are the FMU's state derivatives: every evaluation
     sets time, continuous states and inputs, then calls
-    ``fmi2GetDerivatives`` (or ``fmi2GetReal`` for outputs), so the block is
-    pure — the result depends only on ``(t, x, u)`` and nothing the FMU keeps
-    changes between calls.
+    ``fmi2GetDerivatives`` (or ``fmi2GetReal`` for outputs), so between
+    events the block is pure — the result depends only on ``(t, x, u)``
+    and the FMU's discrete states, which change only at events.
+
+    An FMU with event indicators (state events) or time events gets
+    :class:`~nfblocks.Events`: its indicators are ``fmi2GetEventIndicators``
+    (crossings either way, as FMI has no direction), and at each event
+    :func:`nfblocks.simulate` runs the FMI event iteration
+    (``fmi2EnterEventMode``, ``fmi2NewDiscreteStates`` until settled,
+    ``fmi2EnterContinuousTimeMode``), reads the states again (always, as
+    fmpy does, whatever ``valuesOfContinuousStatesChanged`` says), takes
+    the next time event and stops the run when the FMU sets
+    ``terminateSimulation``.  Each run starts from the FMU's initial
+    discrete states: the first one from the block as made, each later one
+    after ``fmi2Reset`` and initialization again (an FMU without a working
+    ``fmi2Reset`` runs once: a second run raises :class:`FMUError`).  The
+    outputs at each output time are read in the mode they belong to (a
+    time at an event: after it).  Step events (``fmi2CompletedIntegratorStep``
+    asking for an event) are not supported (see ``strict``).
 
     Parameters
     ----------
@@ -93,10 +111,10 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         The file is missing or is not a usable FMI 2.0 FMU (not a zip
         archive, no or broken ``modelDescription.xml``, an archive member
         outside the extraction folder, no binary for this platform), it has
-        no Model Exchange interface, or it needs events (event indicators,
-        time events, completedIntegratorStep): the message names the file
-        and says which, pointing to :func:`nfblocks.cosimulate` for FMUs with
-        events.  Also a ValueError.
+        no Model Exchange interface, or it needs step events
+        (``fmi2CompletedIntegratorStep`` asking for an event after
+        initialization): the message names the file and says which,
+        pointing to :func:`nfblocks.cosimulate`.  Also a ValueError.
     FMUValueError
         A parameter, start value, input or output is refused (unknown
         variable, wrong type, non-finite value, a discrete or non-Real
@@ -167,8 +185,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     start_time = _number('start_time', start_time)
     if md.modelExchange is None:
         _refuse(spath, "has no Model Exchange interface")
-    if md.numberOfEventIndicators:
-        _refuse(spath, f"has {md.numberOfEventIndicators} event indicator(s) (state events)")
+    nz = int(md.numberOfEventIndicators or 0)
     cis_needed = bool(md.modelExchange.needsCompletedIntegratorStep)
     if strict and cis_needed:
         _refuse(spath, "does not declare completedIntegratorStepNotNeeded=\"true\" "
@@ -231,6 +248,8 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     items = par_items + sv_items
 
     inst = Instance(lib, ME, name)
+    first_time_event = [None]     # the time event initialization scheduled
+    fresh = [True]                # initialized and not run yet
 
     def initialize():
         inst.setup_and_initialize(start_time, items)
@@ -240,8 +259,8 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                 f"fmu_plant: the FMU {spath!r} asks to terminate at initialization "
                 f"(fmi2NewDiscreteStates set terminateSimulation at t = {start_time:g}); "
                 "check its parameters and start values", path=spath)
-        if info.nextEventTimeDefined:
-            _refuse(spath, f"schedules a time event (at t = {info.nextEventTime:g})")
+        first_time_event[0] = (float(info.nextEventTime) if info.nextEventTimeDefined
+                               else None)
         inst.call('fmi2EnterContinuousTimeMode')
         if cis_needed:
             enter, term = np.zeros(1, dtype=np.intc), np.zeros(1, dtype=np.intc)
@@ -327,6 +346,56 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                 failed('fmi2SetReal', st, t)
 
     keep = (uvr, yvr)   # the value-reference arrays must outlive the block
+    has_events = bool(nz) or first_time_event[0] is not None
+    get_ind = f['fmi2GetEventIndicators'] if nz else None
+    zbuf = np.zeros(max(nz, 1))
+    zv, zp, zz = zbuf[:nz], zbuf.ctypes.data, np.zeros(nz)
+    ind_labels = [f'event indicator {k}' for k in range(nz)]
+
+    def indicators(t, x, u, z):
+        set_inputs(t, x, u)
+        st = get_ind(comp, zp, nz)
+        if st > 1 or st < 0:
+            failed('fmi2GetEventIndicators', st, t)
+        if zv.dot(zz) != 0.0:
+            non_finite(t, x, u, 'event indicators', zv, ind_labels)
+        z[:] = zv
+
+    def event(t, x, u):
+        # FMI 2.0 event mode: the values at the event (left limits) set, the
+        # discrete states iterated until settled, the states read again
+        set_inputs(t, x, u)
+        inst.call('fmi2EnterEventMode', time=t)
+        info = inst.event_iteration()
+        if info.terminateSimulation:
+            return EventResult(terminate=True)
+        inst.call('fmi2EnterContinuousTimeMode', time=t)
+        xnew = None
+        if nx:
+            st = f['fmi2GetContinuousStates'](comp, xp, nx)
+            if st > 1 or st < 0:
+                failed('fmi2GetContinuousStates', st, t)
+            xnew = xv.copy()
+        return EventResult(x=xnew, next_time=(float(info.nextEventTime)
+                                              if info.nextEventTimeDefined else None))
+
+    def start(t0):
+        # a run starts from the FMU's initial discrete states: the first one
+        # finds the FMU just initialized, later ones reset it
+        if not live[0]:
+            freed()
+        if not fresh[0]:
+            try:
+                inst.call('fmi2Reset')
+            except FMUCallError as exc:
+                raise FMUError(
+                    f"fmu_plant: the FMU {spath!r} of block {name!r} has events, so it "
+                    f"must start each run from its initial discrete states, but its "
+                    f"fmi2Reset failed ({exc}); make the block again with fmu_plant() "
+                    f"for each run", path=spath) from None
+            initialize()
+        fresh[0] = False
+        return first_time_event[0]
 
     def derivatives(t, x, u, dx):
         set_inputs(t, x, u)
@@ -371,6 +440,8 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         notes = 'not exposed as block signals: ' + '; '.join(
             f'{k} ({v})' for k, v in unexposed.items())
     calls = _FMUCalls(derivatives, outputs, nx, nu, ny, keep)
+    if has_events:
+        calls.indicators, calls.event, calls.start = indicators, event, start
     try:
         sys = FMUBlock(
             _fmu_update if nx else None, _fmu_output,
@@ -379,6 +450,8 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             states=state_labels if nx else None,
             constants={'fmu': calls}, x0=x0, feedthrough=feedthrough,
             jacobian=_fmu_jacobian, name=name,
+            events=Events(_fmu_indicators if nz else None, n=nz, update=_fmu_event,
+                          start=_fmu_start) if has_events else None,
             doc={'summary': f'Model Exchange FMU {md.modelName!r}',
                  'equations': 'the FMU\'s fmi2GetDerivatives / fmi2GetReal',
                  **({'notes': notes} if notes else {})})
@@ -432,6 +505,7 @@ class _FMUCalls:
 
     def __init__(self, derivatives, outputs, nx, nu, ny, keep):
         self.derivatives, self.outputs = derivatives, outputs
+        self.indicators = self.event = self.start = None
         self.nx, self.nu, self.ny = nx, nu, ny
         self._keep = keep
 
@@ -472,6 +546,18 @@ def _fmu_output(t, x, u, p, y):
 
 def _fmu_jacobian(t, x, u, p):
     return p.fmu.jacobian(t, x, u)
+
+
+def _fmu_indicators(t, x, u, p, z):
+    p.fmu.indicators(t, x, u, z)
+
+
+def _fmu_event(t, x, u, p, info):
+    return p.fmu.event(t, x, u)
+
+
+def _fmu_start(t0, x0, p):
+    return p.fmu.start(t0)
 
 
 class FMUBlock(Block):
