@@ -231,3 +231,39 @@ def test_user_events_and_block_events_together():
     v = E * G * t1
     d = (v + np.sqrt(v ** 2 - 2 * G * 0.5)) / G
     assert resp.t_events[0][1] == pytest.approx(t1 + d, abs=1e-9)
+
+
+def held(t, x, u, p, dx):
+    dx[0] = 0.0           # z: a discrete state
+
+
+def moved_away(t, x, u, p):
+    return abs(u[0] - x[0]) > 0.1
+
+
+def resample(t, x, u, p, info):
+    assert info.step_event and not info.time_event
+    return nfb.EventResult(x=[u[0]])
+
+
+def test_step_events_resample_a_drifting_input():
+    """A block that resamples its input u = t whenever it has drifted more
+    than 0.1 away, checked after every accepted step: at the start (z0 = -1
+    is far from u(0) = 0), then at the first step end past each threshold,
+    so consecutive samples are 0.1 to 0.1 + max_step apart and z always
+    equals the last sample time."""
+    ramp = ct.nlsys(None, lambda t, x, u, params: np.array([t]), inputs=0,
+                    outputs=['u'], name='ramp')
+    hold = nfb.Block(held, None, inputs=['u'], outputs=['z'], states=['z'],
+                     x0=[-1.0], name='hold',
+                     events=nfb.Events(step=moved_away, update=resample))
+    loop = ct.interconnect([ramp, hold], inputs=[], outputs=['z'])
+    t = np.linspace(0, 1, 101)
+    resp = nfb.simulate(loop, t, max_step=0.01)
+    times = np.array([e.time for e in resp.block_events])
+    assert {e.kind for e in resp.block_events} == {'step'}
+    assert times[0] == 0.0 and len(times) >= 8
+    gaps = np.diff(times)
+    assert np.all(gaps > 0.1) and np.all(gaps <= 0.1 + 0.01 + 1e-12)
+    k = np.searchsorted(times, t, side='right') - 1
+    np.testing.assert_allclose(resp.outputs[0], times[k], atol=1e-12)

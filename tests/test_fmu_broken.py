@@ -39,8 +39,8 @@ ARM_INPUTS = ['tau[0]', 'tau[1]', 'tau_d[0]', 'tau_d[1]']
 # start time fmi2NewDiscreteStates asks to terminate), u_max (fmi2SetReal of
 # a larger |u| fails and leaves the instance in its error state, where every
 # later call fails).  ud is a discrete Real input (fmi2SetReal refuses it in
-# continuous-time mode), ni an Integer input, nout = 2 ni an Integer output,
-# bi a Boolean input.
+# continuous-time mode: it may change in initialization and event mode), ni
+# an Integer input, nout = 2 ni an Integer output, bi a Boolean input.
 KNOBS_GUID = '{7b3f0c1e-5a2d-4c11-9e7a-0000000b0b0b}'
 
 KNOBS_C = r'''
@@ -49,7 +49,7 @@ KNOBS_C = r'''
 #include "fmi2Functions.h"
 enum { VR_X, VR_DERX, VR_U, VR_UD, VR_Y, VR_A, VR_NAN_AFTER, VR_T_STOP, VR_U_MAX, N_R };
 typedef struct {
-    double r[N_R]; int ni, bi; double t; int cs, initialized, terminated, broken;
+    double r[N_R]; int ni, bi; double t; int cs, initialized, terminated, broken, event_mode;
     const fmi2CallbackFunctions *cb; char name[64];
 } M;
 static fmi2Status fail(M *m, const char *msg) {
@@ -95,7 +95,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     M *m = (M *)c; size_t i; ALIVE(m);
     for (i = 0; i < n; i++) {
         if (vr[i] >= N_R || vr[i] == VR_DERX || vr[i] == VR_Y) return fail(m, "fmi2SetReal: bad value reference");
-        if (vr[i] == VR_UD && m->initialized && !m->cs)
+        if (vr[i] == VR_UD && m->initialized && !m->cs && !m->event_mode)
             return fail(m, "fmi2SetReal: the discrete input ud cannot be set in continuous-time mode");
         if (vr[i] == VR_U && fabs(val[i]) > m->r[VR_U_MAX]) return fail(m, "fmi2SetReal: u is out of range");
         m->r[vr[i]] = val[i]; }
@@ -120,12 +120,12 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 { (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK; }
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[])
 { (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK; }
-fmi2Status fmi2EnterEventMode(fmi2Component c) { ALIVE((M *)c); return fmi2OK; }
+fmi2Status fmi2EnterEventMode(fmi2Component c) { ALIVE((M *)c); ((M *)c)->event_mode = 1; return fmi2OK; }
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) {
     M *m = (M *)c; ALIVE(m); memset(e, 0, sizeof(*e));
     if (m->t >= m->r[VR_T_STOP]) e->terminateSimulation = fmi2True;
     return fmi2OK; }
-fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { ALIVE((M *)c); return fmi2OK; }
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) { ALIVE((M *)c); ((M *)c)->event_mode = 0; return fmi2OK; }
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean a, fmi2Boolean *e, fmi2Boolean *t)
 { M *m = (M *)c; (void)a; ALIVE(m); *e = fmi2False; *t = m->t >= m->r[VR_T_STOP]; return fmi2OK; }
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { M *m = (M *)c; ALIVE(m); m->t = t; return fmi2OK; }
@@ -671,20 +671,48 @@ def test_discard_without_terminate_is_still_an_error(arm_fmu):
 
 
 # -------------------------------------------- discrete and non-Real inputs
-def test_discrete_and_non_real_variables_are_not_exposed(knobs_fmu):
-    plant = nfmu.fmu_plant(knobs_fmu, start_values={'ud': 2.0})
-    assert plant.input_labels == ['u'] and plant.output_labels == ['y']
-    assert set(plant.unexposed) == {'ud', 'ni', 'bi', 'nout'}
-    assert 'discrete' in plant.unexposed['ud'] and 'Integer' in plant.unexposed['ni']
-    assert 'ud' in plant.doc['notes']
-    # ud keeps the start value given: der(x) = a x + u + ud = -1 * 1 + 0 + 2
-    np.testing.assert_array_equal(plant._rhs(0.0, np.array([1.0]), np.array([0.0])), [1.0])
-    for kwargs, phrase in ((dict(inputs=['u', 'ud']), r"'ud'.*discrete input"),
-                           (dict(inputs=['ni']), r"'ni'.*Integer input"),
-                           (dict(outputs=['nout']), r"'nout'.*Integer output"),
-                           (dict(inputs='u'), 'list of variable names')):
-        with pytest.raises(nfmu.FMUValueError, match=phrase):
-            nfmu.fmu_plant(knobs_fmu, **kwargs)
+def _knob_driver(t, x, u, p, dx):
+    dx[:] = 0.0
+
+
+def _knob_switch(t, x, u, p, info):
+    return nfb.EventResult(x=[2.0, p.ni_after, 1.0])
+
+
+def test_discrete_and_non_real_variables_are_block_signals(knobs_fmu):
+    """ud (discrete Real), ni (Integer) and bi (Boolean) are block inputs
+    set only in event mode (this FMU's fmi2SetReal refuses ud in
+    continuous-time mode), nout = 2 ni an Integer output.  A Python block
+    switches ud to 2, ni to 3 and bi on at its time event t = 0.5; the FMU
+    gets its event there, so x = e^-t, then 2 + (e^-0.5 - 2) e^-(t - 0.5)."""
+    plant = nfmu.fmu_plant(knobs_fmu)
+    assert plant.input_labels == ['u', 'ud', 'ni', 'bi']
+    assert plant.output_labels == ['y', 'nout']
+    assert plant.signal_types == {'u': 'Real', 'ud': 'Real', 'ni': 'Integer', 'bi': 'Boolean',
+                                  'y': 'Real', 'nout': 'Integer'}
+    assert plant.discrete_inputs == ['ud', 'ni', 'bi'] and plant.unexposed == {}
+    driver = nfb.Block(_knob_driver, None, inputs=[], outputs=['ud', 'ni', 'bi'],
+                       states=['ud', 'ni', 'bi'], params={'ni_after': 3.0}, name='driver',
+                       events=nfb.Events(times=[0.5], update=_knob_switch))
+    zero = ct.nlsys(None, lambda t, x, u, params: np.zeros(1), inputs=0, outputs=['u'],
+                    name='zero')
+    loop = ct.interconnect([zero, driver, plant], inputs=[], outputs=['y', 'nout'])
+    t = np.linspace(0, 1, 101)
+    resp = nfb.simulate(loop, t, rtol=1e-10, atol=1e-12)
+    assert [(e.time, e.block, e.kind) for e in resp.block_events] == [
+        (0.5, 'driver', 'time'), (0.5, 'plant', 'step')]
+    x = np.where(t < 0.5, np.exp(-t), 2 + (np.exp(-0.5) - 2) * np.exp(-(t - 0.5)))
+    np.testing.assert_allclose(resp.outputs[0], 2 * x, atol=1e-8)
+    np.testing.assert_array_equal(resp.outputs[1], np.where(t < 0.5, 0.0, 6.0))
+    # a start value given for a discrete input is where it starts
+    p2 = nfmu.fmu_plant(knobs_fmu, start_values={'ud': 2.0})
+    np.testing.assert_array_equal(p2._rhs(0.0, np.array([1.0]), np.array([0.0, 2.0, 0, 0])),
+                                  [1.0])
+    # a non-integer Integer input is refused, naming it
+    with pytest.raises(nfmu.FMUValueError, match=r"Integer input 'ni'.*whole number"):
+        nfb.simulate(loop, t, params={'ni_after': 2.5})
+    with pytest.raises(nfmu.FMUValueError, match='list of variable names'):
+        nfmu.fmu_plant(knobs_fmu, inputs='u')
 
 
 def test_the_failing_function_is_named(knobs_fmu):

@@ -106,8 +106,9 @@ def test_stair_fmu_time_events_and_its_discrete_output(stair_fmu):
     stair = nfmu.fmu_plant(stair_fmu)
     assert stair.events is not None and stair.events.n == 0
     assert 'y' in stair.output_labels
+    assert stair.input_labels == ['gain'] and stair.discrete_inputs == ['gain']
     t = np.linspace(0, 3.5, 36)
-    resp = nfb.simulate(stair, t, **TOL)
+    resp = nfb.simulate(stair, t, inputs=1.0, **TOL)
     assert [(e.time, e.kind) for e in resp.block_events] == [
         (1.0, 'time'), (2.0, 'time'), (3.0, 'time')]
     x, y, _, _ = hf.stair_analytic(t)
@@ -118,6 +119,16 @@ def test_stair_fmu_time_events_and_its_discrete_output(stair_fmu):
     ref = hf.fmpy_reference(stair_fmu, 3.5)
     assert hf.fmpy_event_times(ref, 'count').tolist() == [1.0, 2.0, 3.0]
     assert ref['x_out'][-1] == pytest.approx(resp.states[0, -1], abs=1e-9)
+
+
+def test_stair_fmu_discrete_input_changes_at_a_step_event(stair_fmu):
+    """The discrete input gain (start 1) set to 0 from the start: the FMU
+    takes it at the start of the run (a step event), so x stays 0."""
+    stair = nfmu.fmu_plant(stair_fmu)
+    resp = nfb.simulate(stair, 2.5, inputs=0.0, **TOL)
+    assert [(e.time, e.kind) for e in resp.block_events] == [
+        (0.0, 'step'), (1.0, 'time'), (2.0, 'time')]
+    assert np.all(resp.states[0] == 0.0)
 
 
 def test_event_fmu_copies_and_pickles(ball_fmu):

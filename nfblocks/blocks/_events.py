@@ -20,6 +20,12 @@ declaration       meaning
                   a block that keeps discrete state outside ``x`` (an FMU)
                   resets it here; returns the first time event it
                   schedules, or None
+``step``          optional ``step(t, x, u, p) -> bool`` after every
+                  accepted solver step, at the start of a run and after
+                  the events at a time: True asks for an event of the block
+                  right there (a **step event**: FMI's
+                  ``fmi2CompletedIntegratorStep``, or a discrete input that
+                  changed)
 ================  ============================================================
 
 Discrete states of a Python block are best kept as states with zero
@@ -80,11 +86,14 @@ class EventInfo(NamedTuple):
         time event).
     time_event : bool
         Whether one of the block's time events is due.
+    step_event : bool
+        Whether the block's ``step`` asked for this event.
     """
 
     time: float
     crossed: np.ndarray
     time_event: bool
+    step_event: bool = False
 
 
 class EventResult(NamedTuple):
@@ -127,6 +136,11 @@ class Events:
     start : callable, optional
         ``start(t0, x0, p) -> float or None``: called at the start of each
         run; returns the first time event scheduled (or None).
+    step : callable, optional
+        ``step(t, x, u, p) -> bool``: called after every accepted step (and
+        at the start of a run, and after the events at a time); True asks
+        for an event of the block there.  Its time is that of the step's
+        end, so a step event is located only to the step size.
 
     Raises
     ------
@@ -136,9 +150,9 @@ class Events:
     """
 
     def __init__(self, indicators=None, *, n=None, direction=0, update=None,
-                 times=(), start=None):
+                 times=(), start=None, step=None):
         for what, fn in (('indicators', indicators), ('update', update),
-                         ('start', start)):
+                         ('start', start), ('step', step)):
             if fn is not None and not callable(fn):
                 raise TypeError(f"Events: {what} must be callable or None, "
                                 f"got {fn!r}")
@@ -165,7 +179,7 @@ class Events:
         self.direction = d.astype(np.int64)
         self.direction.setflags(write=False)
         ts.setflags(write=False)
-        self.times, self.start = ts, start
+        self.times, self.start, self.step = ts, start, step
 
     def __repr__(self):
         return (f"Events(n={self.n}, direction={self.direction.tolist()}, "

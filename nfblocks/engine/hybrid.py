@@ -16,6 +16,10 @@ integration between events:
    time event the blocks whose time event is due; their new continuous
    states replace the old ones, a block asking to stop ends the run, and
    the integration restarts from the event with a fresh step-size choice.
+4. After every accepted step (and at the start, and after the events at a
+   time) the blocks' ``step`` functions are asked whether they need an
+   event there (a step event); those that do are updated at the step's
+   end, as at a state event.
 
 **Reading** (how a crossing is located, after FMI practice): the event
 time is the right end of the final bisection bracket, where the indicator
@@ -58,7 +62,7 @@ class BlockEvent(NamedTuple):
     block : str
         The block's dotted name in the loop.
     kind : str
-        ``'state'`` or ``'time'``.
+        ``'state'``, ``'time'`` or ``'step'``.
     crossed : tuple of int
         The block's indicators that crossed (empty at a time event).
     """
@@ -114,6 +118,8 @@ class Hybrid:
         self.names = [it.leaf.name for it in self.items]
         self.direction = np.concatenate(
             [it.ev.direction for it in self.items] or [np.zeros(0, int)])
+        self.stepped = [it for it in self.items if it.ev.step is not None]
+        self.first = False          # the start-of-run step check is due
         self.events = []
         self.terminated = None
         self.outputs = None         # outputs(times, X) -> Y, set by simulate
@@ -180,6 +186,7 @@ class Hybrid:
                                it.ev.next_fixed_time(t0))
             if it.next_time < t0:
                 it.next_time = math.inf
+        self.first = bool(self.stepped)
 
     def next_time(self):
         """The earliest time event scheduled (inf: none)."""
@@ -214,26 +221,48 @@ class Hybrid:
         return hi, self.crossings(z_old, z_hi)
 
     # ------------------------------------------------------------ updates
-    def apply(self, t, x, crossed=None):
+    def step_events(self, t, x):
+        """The blocks whose ``step`` asks for an event at ``(t, x)``."""
+        if not self.stepped:
+            return ()
+        U = self.leaf_inputs(t, x)
+        return tuple(it for it in self.stepped
+                     if it.ev.step(*self._block_args(it, t, x, U)))
+
+    def apply(self, t, x, crossed=None, stepped=()):
         """Apply the events at ``t``: the state events of ``crossed`` (nz
-        mask) and every time event due; returns the new loop state."""
+        mask), the step events of the blocks ``stepped`` and every time
+        event due, then the step events these cause (a discrete input that
+        changed), until none is left; returns the new loop state."""
         x = np.array(x, dtype=float)
+        for _ in range(MAX_EVENTS_AT_ONE_TIME):
+            x, n = self._apply_once(t, x, crossed, stepped)
+            crossed = None
+            stepped = self.step_events(t, x) if (n and self.stepped) else ()
+            if not stepped or self.terminated is not None:
+                return x
+        self._check_chatter(t, force=True)
+        return x
+
+    def _apply_once(self, t, x, crossed, stepped):
         U = None
         tol = 1e-12 * (1.0 + abs(t))
+        n = 0
         for it in self.items:
             mask = (crossed[it.zs:it.zs + it.ev.n] if crossed is not None
                     else np.zeros(it.ev.n, dtype=bool))
             due = it.next_time <= t + tol
-            if not (mask.any() or due):
+            if not (mask.any() or due or it in stepped):
                 continue
+            n += 1
             if U is None:
                 U = self.leaf_inputs(t, x)
             lf = it.leaf
-            kind = 'state' if mask.any() else 'time'
+            kind = ('state' if mask.any() else 'time' if due else 'step')
             self.events.append(BlockEvent(float(t), lf.name, kind, tuple(
                 int(k) for k in np.flatnonzero(mask))))
             self._check_chatter(t)
-            res = EventInfo(float(t), np.array(mask), bool(due))
+            res = EventInfo(float(t), np.array(mask), bool(due), it in stepped)
             out = None
             if it.ev.update is not None:
                 out = it.ev.update(*self._block_args(it, t, x, U), res)
@@ -245,7 +274,7 @@ class Hybrid:
                                it.ev.next_fixed_time(t + tol))
             if out.terminate and self.terminated is None:
                 self.terminated = float(t)
-        return x
+        return x, n
 
     def record(self, times, X, first):
         """Compute the outputs at the points just filled (``first``: the
@@ -266,13 +295,13 @@ class Hybrid:
         Y = np.concatenate(self.Y, axis=1)
         return Y[:, :n] if Y.shape[1] >= n else None
 
-    def _check_chatter(self, t):
+    def _check_chatter(self, t, force=False):
         from .simulation import SimulationError
         n = len(self.events)
-        if n <= MAX_EVENTS_AT_ONE_TIME:
+        if n <= MAX_EVENTS_AT_ONE_TIME and not force:
             return
-        first = self.events[n - 1 - MAX_EVENTS_AT_ONE_TIME].time
-        if t - first <= 1e-12 * (1.0 + abs(t)):
+        first = self.events[max(n - 1 - MAX_EVENTS_AT_ONE_TIME, 0)].time
+        if force or t - first <= 1e-12 * (1.0 + abs(t)):
             names = sorted({e.block for e in self.events[-10:]})
             raise SimulationError(
                 f"the events of {names} chatter: {MAX_EVENTS_AT_ONE_TIME} "
@@ -315,9 +344,15 @@ class _StepEvents:
                 self.terminated = r
                 return r
         if found is not None:
-            self.hit = found
+            self.hit = (found[0], found[1], ())
             self.x_hit = np.asarray(sol(found[0]), dtype=float)
             return found[0]
+        if hyb.stepped:
+            stepped = hyb.step_events(t_new, x_new)
+            if stepped:
+                self.hit = (t_new, None, stepped)
+                self.x_hit = np.array(x_new, dtype=float)
+                return t_new
         return None
 
 
@@ -337,6 +372,13 @@ def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
     Y = np.empty((np.size(x0), teval.size))
     done, nfev, t, message = 0, 0, float(a), ''
     x = np.array(x0, dtype=float)
+    if hyb.first:                  # the step events at the start of a run
+        hyb.first = False
+        stepped = hyb.step_events(t, x)
+        if stepped:
+            x = hyb.apply(t, x, None, stepped)
+            if hyb.terminated is not None:
+                return Y[:, :0], 0, True, 'a block asked to stop', t
     while True:
         tn = hyb.next_time()
         end = min(b, tn)
@@ -362,8 +404,8 @@ def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
             if not ok or step.terminated is not None:
                 return Y[:, :done], nfev, ok, message, reached
             if step.hit is not None:
-                t, crossed = step.hit
-                x = hyb.apply(t, step.x_hit, crossed)
+                t, crossed, stepped = step.hit
+                x = hyb.apply(t, step.x_hit, crossed, stepped)
                 if hyb.terminated is not None:
                     return Y[:, :done], nfev, True, 'a block asked to stop', t
                 continue

@@ -73,13 +73,18 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         System name (default ``'plant'``).
     inputs, outputs : list of str, optional
         FMU variable names (or mapped names) to expose as block inputs and
-        outputs, in this order.  Default: every continuous Real variable of
-        causality input, and every Real variable of causality output, in
-        the FMU's order.  Discrete inputs (FMI 2.0 lets them change only in
-        event mode, which a pure block never enters) and non-Real inputs
-        and outputs are not exposed: they keep their start values (set them
-        with ``start_values``), and naming one here is refused.  The block
-        lists them in :attr:`FMUBlock.unexposed` and in ``doc['notes']``.
+        outputs, in this order.  Default: every Real, Integer, Enumeration
+        and Boolean variable of causality input, and of causality output,
+        in the FMU's order; their values are floats in the loop (types in
+        :attr:`FMUBlock.signal_types`).  Continuous Real inputs are set at
+        every evaluation; the others (:attr:`FMUBlock.discrete_inputs`) only
+        in event mode, as FMI 2.0 allows: a change is a step event, taken
+        at the end of the solver step that sees it (or at the event of
+        another block that made it), and an Integer or Boolean input must
+        be a whole number (0 or 1).  String variables are not exposed (an
+        input keeps its start value); naming one here is refused.  The
+        block lists them in :attr:`FMUBlock.unexposed` and in
+        ``doc['notes']``.
     strict : bool, optional
         If True, refuse every FMU that does not declare
         ``completedIntegratorStepNotNeeded="true"``.  Default False: such an
@@ -199,12 +204,9 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
 
     def why_not(v, causality):
         """Why variable ``v`` cannot be a block signal (None: it can)."""
-        if v.type != 'Real':
-            return (f"{article(v.type)} {v.type} {causality}: only Real variables can be "
-                    "block signals")
-        if causality == 'input' and v.variability != 'continuous':
-            return (f"{article(v.variability)} {v.variability} input: FMI 2.0 lets it "
-                    "change only in event mode, which the block never enters")
+        if v.type not in _NUMERIC:
+            return (f"{article(v.type)} {v.type} {causality}: only numeric (Real, Integer, "
+                    "Enumeration, Boolean) variables can be block signals")
         return None
 
     def pick(given, causality, what):
@@ -243,11 +245,17 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
 
     in_v = pick(inputs, 'input', 'inputs')
     out_v = pick(outputs, 'output', 'outputs')
+    # continuous Real inputs are set at every evaluation; the others (discrete
+    # Real, Integer, Enumeration, Boolean) only in event mode, as FMI 2.0 allows
+    cidx = [i for i, v in enumerate(in_v) if _continuous_input(v)]
+    didx = [i for i, v in enumerate(in_v) if not _continuous_input(v)]
+    cin_v, din_v = [in_v[i] for i in cidx], [in_v[i] for i in didx]
     par_items = settable(lib, parameters, names, 'parameters')
     sv_items = settable(lib, start_values, names, 'start_values')
     items = par_items + sv_items
 
     inst = Instance(lib, ME, name)
+    dlast = np.zeros(len([v for v in in_v if not _continuous_input(v)]))
     first_time_event = [None]     # the time event initialization scheduled
     fresh = [True]                # initialized and not run yet
 
@@ -270,8 +278,10 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                     f"fmu_plant: the FMU {spath!r} asks to terminate right after "
                     "initialization (fmi2CompletedIntegratorStep set terminateSimulation)",
                     path=spath)
-            if enter[0]:
-                _refuse(spath, "asks for an event from fmi2CompletedIntegratorStep")
+        # the discrete inputs hold their start values until an event sets them
+        given = {v.name: val for v, val in items}
+        dlast[:] = [float(given[v.name]) if v.name in given else _start_value(v)
+                    for v in din_v]
         x = np.empty(nx)
         if nx:
             inst.call('fmi2GetContinuousStates', x.ctypes.data, nx)
@@ -294,15 +304,17 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     get_der = f['fmi2GetDerivatives']
     set_real = f['fmi2SetReal']
     get_real = f['fmi2GetReal']
-    nu, ny = len(in_v), len(out_v)
+    nu, ny, ncu = len(in_v), len(out_v), len(cin_v)
+    cidx_a = np.array(cidx, dtype=int)
+    didx_a = np.array(didx, dtype=int)
     xbuf = np.zeros(max(nx, 1))
     ubuf = np.zeros(max(nu, 1))
     dxbuf = np.zeros(max(nx, 1))
     ybuf = np.zeros(max(ny, 1))
     xp, up, dxp, yp = (b.ctypes.data for b in (xbuf, ubuf, dxbuf, ybuf))
-    uvr = (ctypes.c_uint * nu)(*[v.valueReference for v in in_v]) if nu else None
+    uvr = (ctypes.c_uint * ncu)(*[v.valueReference for v in cin_v]) if ncu else None
     yvr = (ctypes.c_uint * ny)(*[v.valueReference for v in out_v]) if ny else None
-    uvr_p = ctypes.addressof(uvr) if nu else None
+    uvr_p = ctypes.addressof(uvr) if ncu else None
     yvr_p = ctypes.addressof(yvr) if ny else None
     state_labels = [loop_name(names, v.name) for v in states_v]
     output_labels = [loop_name(names, v.name) for v in out_v]
@@ -323,7 +335,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             f"{bad} at t = {float(t):.9g} (x = {np.asarray(x).tolist()}, u = "
             f"{np.asarray(u).tolist()}); the run cannot go on", float(t), None, bad)
 
-    xv, uv, dxv, yv = xbuf[:nx], ubuf[:nu], dxbuf[:nx], ybuf[:ny]
+    xv, uv, dxv, yv = xbuf[:nx], ubuf[:ncu], dxbuf[:nx], ybuf[:ny]
     zx, zy = np.zeros(nx), np.zeros(ny)   # v.dot(0) is 0 unless v has a NaN or an inf
 
     def set_inputs(t, x, u):
@@ -339,14 +351,20 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             st = set_states(comp, xp, nx)
             if st > 1 or st < 0:
                 failed('fmi2SetContinuousStates', st, t)
-        if nu:
-            uv[:] = u
-            st = set_real(comp, uvr_p, nu, up)
+        if ncu:
+            uv[:] = u[cidx_a] if ncu < nu else u
+            st = set_real(comp, uvr_p, ncu, up)
             if st > 1 or st < 0:
                 failed('fmi2SetReal', st, t)
 
     keep = (uvr, yvr)   # the value-reference arrays must outlive the block
-    has_events = bool(nz) or first_time_event[0] is not None
+    # events: state events (indicators), time events, and step events (an
+    # event asked by fmi2CompletedIntegratorStep, or a discrete input that
+    # changed: it can be set only in event mode)
+    has_events = bool(nz) or first_time_event[0] is not None or bool(din_v) or cis_needed
+    din_labels = [loop_name(names, v.name) for v in din_v]
+    term_asked = [False]
+    cis_flags = np.zeros(2, dtype=np.intc)
     get_ind = f['fmi2GetEventIndicators'] if nz else None
     zbuf = np.zeros(max(nz, 1))
     zv, zp, zz = zbuf[:nz], zbuf.ctypes.data, np.zeros(nz)
@@ -361,13 +379,52 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             non_finite(t, x, u, 'event indicators', zv, ind_labels)
         z[:] = zv
 
+    def discrete_values(t, u):
+        """The discrete inputs of ``u`` as the FMU takes them (checked)."""
+        vals = np.asarray(u, dtype=float)[didx_a]
+        for v, lab, val in zip(din_v, din_labels, vals):
+            if not np.isfinite(val):
+                raise FMUValueError(f"fmu_plant: the discrete input {lab!r} of block "
+                                    f"{name!r} is {val} at t = {float(t):.9g}", path=spath)
+            if v.type != 'Real' and abs(val - round(val)) > 1e-9:
+                raise FMUValueError(
+                    f"fmu_plant: the {v.type} input {lab!r} of block {name!r} must be a "
+                    f"whole number" + (" (0 or 1)" if v.type == 'Boolean' else "")
+                    + f", got {val!r} at t = {float(t):.9g}", path=spath)
+            if v.type == 'Boolean' and round(val) not in (0, 1):
+                raise FMUValueError(
+                    f"fmu_plant: the Boolean input {lab!r} of block {name!r} must be 0 or "
+                    f"1, got {val!r} at t = {float(t):.9g}", path=spath)
+        return vals
+
+    def step(t, x, u):
+        # a step event: a discrete input that changed (it is set at the
+        # event), or fmi2CompletedIntegratorStep asking for one
+        want = bool(din_v) and bool(np.any(discrete_values(t, u) != dlast))
+        if cis_needed:
+            set_inputs(t, x, u)
+            inst.call('fmi2CompletedIntegratorStep', 1, cis_flags.ctypes.data,
+                      cis_flags[1:].ctypes.data, time=t)
+            want = want or bool(cis_flags[0])
+            if cis_flags[1]:
+                term_asked[0] = True
+                want = True
+        return want
+
     def event(t, x, u):
         # FMI 2.0 event mode: the values at the event (left limits) set, the
-        # discrete states iterated until settled, the states read again
+        # discrete inputs set, the discrete states iterated until settled,
+        # the states read again
         set_inputs(t, x, u)
         inst.call('fmi2EnterEventMode', time=t)
+        if din_v:
+            vals = discrete_values(t, u)
+            inst.set_values(zip(din_v, [bool(round(v)) if w.type == 'Boolean' else
+                                        int(round(v)) if w.type != 'Real' else float(v)
+                                        for v, w in zip(vals, din_v)]))
+            dlast[:] = vals
         info = inst.event_iteration()
-        if info.terminateSimulation:
+        if info.terminateSimulation or term_asked[0]:
             return EventResult(terminate=True)
         inst.call('fmi2EnterContinuousTimeMode', time=t)
         xnew = None
@@ -395,6 +452,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                     f"for each run", path=spath) from None
             initialize()
         fresh[0] = False
+        term_asked[0] = False
         return first_time_event[0]
 
     def derivatives(t, x, u, dx):
@@ -409,13 +467,13 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     # outputs that are states are read from x directly (exact and pure)
     state_vr = {v.valueReference: i for i, v in enumerate(states_v)}
     out_idx = [state_vr.get(v.valueReference) for v in out_v]
-    if ny and all(i is not None for i in out_idx):
+    if ny and all(i is not None for i in out_idx) and all(v.type == 'Real' for v in out_v):
         idx = np.array(out_idx)
 
         def outputs(t, x, u, y):
             y[:] = x[idx]
         feedthrough = False
-    else:
+    elif all(v.type == 'Real' for v in out_v):
         def outputs(t, x, u, y):
             set_inputs(t, x, u)
             if ny:
@@ -425,6 +483,32 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                 if yv.dot(zy) != 0.0:
                     non_finite(t, x, u, 'outputs', yv, output_labels)
                 y[:] = yv
+    else:
+        # Integer, Enumeration and Boolean outputs are read with their own
+        # functions and given to the loop as floats
+        groups = []
+        for fname, types, ctype in (('fmi2GetReal', ('Real',), ctypes.c_double),
+                                    ('fmi2GetInteger', ('Integer', 'Enumeration'),
+                                     ctypes.c_int),
+                                    ('fmi2GetBoolean', ('Boolean',), ctypes.c_int)):
+            sel = [i for i, v in enumerate(out_v) if v.type in types]
+            if sel:
+                vr = (ctypes.c_uint * len(sel))(*[out_v[i].valueReference for i in sel])
+                buf = (ctype * len(sel))()
+                groups.append((f[fname], fname, vr, buf, np.array(sel), len(sel)))
+        keep = keep + tuple(groups)
+
+        def outputs(t, x, u, y):
+            set_inputs(t, x, u)
+            for fn, fname, vr, buf, sel, n in groups:
+                st = fn(comp, vr, n, buf)
+                if st > 1 or st < 0:
+                    failed(fname, st, t)
+                y[sel] = np.ctypeslib.as_array(buf)
+            if y.dot(zy) != 0.0:
+                non_finite(t, x, u, 'outputs', y, output_labels)
+    if not (ny and all(i is not None for i in out_idx)
+            and all(v.type == 'Real' for v in out_v)):
         # feedthrough from ModelStructure/Outputs dependencies (absent: all inputs)
         deps = {u.variable.name: u.dependencies for u in md.outputs}
         ft = np.ones((ny, nu), dtype=bool)
@@ -442,6 +526,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     calls = _FMUCalls(derivatives, outputs, nx, nu, ny, keep)
     if has_events:
         calls.indicators, calls.event, calls.start = indicators, event, start
+        calls.step = step
     try:
         sys = FMUBlock(
             _fmu_update if nx else None, _fmu_output,
@@ -451,7 +536,9 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             constants={'fmu': calls}, x0=x0, feedthrough=feedthrough,
             jacobian=_fmu_jacobian, name=name,
             events=Events(_fmu_indicators if nz else None, n=nz, update=_fmu_event,
-                          start=_fmu_start) if has_events else None,
+                          start=_fmu_start,
+                          step=_fmu_step if (din_v or cis_needed) else None)
+            if has_events else None,
             doc={'summary': f'Model Exchange FMU {md.modelName!r}',
                  'equations': 'the FMU\'s fmi2GetDerivatives / fmi2GetReal',
                  **({'notes': notes} if notes else {})})
@@ -463,6 +550,8 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     sys._fmu_mapping = dict(names)
     sys._fmu_init = initialize
     sys._fmu_unexposed = dict(unexposed)
+    sys._fmu_types = {loop_name(names, v.name): v.type for v in list(in_v) + list(out_v)}
+    sys._fmu_discrete = list(din_labels)
     # what it takes to make the block again from the file (copy, pickle)
     sys._fmu_spec = {
         'path': spath, 'guid': md.guid, 'mapping': dict(names),
@@ -505,7 +594,7 @@ class _FMUCalls:
 
     def __init__(self, derivatives, outputs, nx, nu, ny, keep):
         self.derivatives, self.outputs = derivatives, outputs
-        self.indicators = self.event = self.start = None
+        self.indicators = self.event = self.start = self.step = None
         self.nx, self.nu, self.ny = nx, nu, ny
         self._keep = keep
 
@@ -560,6 +649,29 @@ def _fmu_start(t0, x0, p):
     return p.fmu.start(t0)
 
 
+def _fmu_step(t, x, u, p):
+    return p.fmu.step(t, x, u)
+
+
+#: FMI 2.0 types that can be block signals (given to the loop as floats)
+_NUMERIC = ('Real', 'Integer', 'Enumeration', 'Boolean')
+
+
+def _continuous_input(v):
+    """A Real input of continuous variability: set at every evaluation (the
+    others only in event mode)."""
+    return v.type == 'Real' and v.variability == 'continuous'
+
+
+def _start_value(v):
+    """The start value of an input as a float (0 when it declares none)."""
+    if v.start is None:
+        return 0.0
+    if v.type == 'Boolean':
+        return 1.0 if str(v.start).lower() in ('true', '1') else 0.0
+    return float(v.start)
+
+
 class FMUBlock(Block):
     """A Model Exchange FMU as an :class:`nfblocks.Block` (made by
     :func:`fmu_plant`).  Its kernels call the FMU through ctypes, so it runs
@@ -597,9 +709,24 @@ class FMUBlock(Block):
 
     @property
     def unexposed(self):
-        """FMU inputs and outputs that are not block signals -> why (discrete
-        or non-Real variables keep their start values)."""
+        """FMU inputs and outputs that are not block signals -> why (String
+        variables: an input keeps its start value)."""
         return dict(self._fmu_unexposed)
+
+    @property
+    def signal_types(self):
+        """Block input and output label -> the FMU variable's type
+        (``'Real'``, ``'Integer'``, ``'Enumeration'``, ``'Boolean'``); all are
+        floats in the loop (a Boolean is 0.0 or 1.0)."""
+        return dict(self._fmu_types)
+
+    @property
+    def discrete_inputs(self):
+        """The block inputs set only in event mode (discrete Real, Integer,
+        Enumeration and Boolean inputs of the FMU): a change of one is
+        taken at the end of the solver step that sees it (a step event), or
+        at the event that made it."""
+        return list(self._fmu_discrete)
 
     def _jitted(self):
         # the kernels call the FMU through ctypes closures, which numba
