@@ -16,7 +16,7 @@
     canNotUseMemoryManagementFunctions="false"
     canGetAndSetFMUstate="true"
     canSerializeFMUstate="false"
-    providesDirectionalDerivative="false">
+    providesDirectionalDerivative="true">
     <SourceFiles>
       <File name="nfblocks_arm2.c"/>
     </SourceFiles>
@@ -33,7 +33,7 @@
     canNotUseMemoryManagementFunctions="false"
     canGetAndSetFMUstate="true"
     canSerializeFMUstate="false"
-    providesDirectionalDerivative="false">
+    providesDirectionalDerivative="true">
     <SourceFiles>
       <File name="nfblocks_arm2.c"/>
     </SourceFiles>
@@ -80,7 +80,7 @@
     <!-- index 11 --><ScalarVariable name="tau_d1" valueReference="10" causality="input" variability="continuous" description="joint 1 disturbance torque (opposes tau)"><Real unit="N.m" start="0"/></ScalarVariable>
     <!-- index 12 --><ScalarVariable name="tau_d2" valueReference="11" causality="input" variability="continuous" description="joint 2 disturbance torque (opposes tau)"><Real unit="N.m" start="0"/></ScalarVariable>
     <!-- index 13 --><ScalarVariable name="m1" valueReference="12" causality="parameter" variability="fixed" initial="exact" description="point mass at the tip of link 1"><Real unit="kg" start="1"/></ScalarVariable>
-    <!-- index 14 --><ScalarVariable name="m2" valueReference="13" causality="parameter" variability="fixed" initial="exact" description="point mass at the tip of link 2 (payload)"><Real unit="kg" start="1"/></ScalarVariable>
+    <!-- index 14 --><ScalarVariable name="m2" valueReference="13" causality="parameter" variability="tunable" initial="exact" description="point mass at the tip of link 2 (payload); tunable: may also be set in Event Mode (ME) or between fmi2DoStep calls (CS)"><Real unit="kg" start="1"/></ScalarVariable>
     <!-- index 15 --><ScalarVariable name="a1" valueReference="14" causality="parameter" variability="fixed" initial="exact" description="length of link 1"><Real unit="m" start="1"/></ScalarVariable>
     <!-- index 16 --><ScalarVariable name="a2" valueReference="15" causality="parameter" variability="fixed" initial="exact" description="length of link 2"><Real unit="m" start="1"/></ScalarVariable>
     <!-- index 17 --><ScalarVariable name="g" valueReference="16" causality="parameter" variability="fixed" initial="exact" description="gravitational acceleration"><Real unit="m/s2" start="9.8"/></ScalarVariable>
@@ -89,20 +89,20 @@
 
   <ModelStructure>
     <Outputs>
-      <Unknown index="1" dependencies="1"/>
-      <Unknown index="2" dependencies="2"/>
-      <Unknown index="3" dependencies="3"/>
-      <Unknown index="4" dependencies="4"/>
+      <Unknown index="1" dependencies="1" dependenciesKind="constant"/>
+      <Unknown index="2" dependencies="2" dependenciesKind="constant"/>
+      <Unknown index="3" dependencies="3" dependenciesKind="constant"/>
+      <Unknown index="4" dependencies="4" dependenciesKind="constant"/>
     </Outputs>
     <Derivatives>
-      <Unknown index="5" dependencies="3"/>
-      <Unknown index="6" dependencies="4"/>
-      <Unknown index="7" dependencies="1 2 3 4 9 10 11 12"/>
-      <Unknown index="8" dependencies="1 2 3 4 9 10 11 12"/>
+      <Unknown index="5" dependencies="3" dependenciesKind="constant"/>
+      <Unknown index="6" dependencies="4" dependenciesKind="constant"/>
+      <Unknown index="7" dependencies="1 2 3 4 9 10 11 12" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent"/>
+      <Unknown index="8" dependencies="1 2 3 4 9 10 11 12" dependenciesKind="dependent dependent dependent dependent dependent dependent dependent dependent"/>
     </Derivatives>
     <InitialUnknowns>
-      <Unknown index="5" dependencies="3"/>
-      <Unknown index="6" dependencies="4"/>
+      <Unknown index="5" dependencies="3" dependenciesKind="constant"/>
+      <Unknown index="6" dependencies="4" dependenciesKind="constant"/>
       <Unknown index="7" dependencies="1 2 3 4 9 10 11 12 13 14 15 16 17"/>
       <Unknown index="8" dependencies="1 2 3 4 9 10 11 12 13 14 15 16 17"/>
     </InitialUnknowns>

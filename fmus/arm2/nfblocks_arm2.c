@@ -12,7 +12,18 @@
  *   N2  =  m2 a1 a2 dq1^2 sin q2 + m2 g a2 cos(q1+q2)
  *
  * States q1, q2, dq1, dq2 (also the outputs); inputs tau1, tau2, tau_d1, tau_d2;
- * parameters m1, m2, a1, a2, g (fixed: set before initialization) and h_max.
+ * parameters m1, a1, a2, g and h_max (fixed: set before initialization) and
+ * the payload m2 (tunable: also settable after initialization, in Event Mode
+ * (Model Exchange) or between fmi2DoStep calls (Co-Simulation); it must stay
+ * finite and > 0).  Nothing is derived from the parameters ahead of time, so
+ * a new m2 acts on the next derivative or step.
+ *
+ * fmi2GetDirectionalDerivative: analytic partial derivatives of the outputs
+ * and the state derivatives with respect to the states and the inputs,
+ *   d ddq/dq_k = -M^-1 (dM/dq_k ddq + dN/dq_k),   d ddq/d dq = -M^-1 dN/d dq,
+ *   d ddq/d tau = M^-1,   d ddq/d tau_d = -M^-1
+ * (the formulas of nfblocks.models.kernels.forward_jacobians, written out for
+ * two links in arm_jacobian below).
  *
  * Co-Simulation: fmi2DoStep(t, H) integrates with the classical fixed-step
  * fourth-order Runge-Kutta method, the inputs held constant over the step
@@ -32,6 +43,7 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
@@ -113,6 +125,81 @@ static void rhs(const fmi2Real *p, const fmi2Real *x, fmi2Real *dx)
     dx[1] = dq2;
     dx[2] = (M22 * b1 - M12 * b2) / det;
     dx[3] = (M11 * b2 - M12 * b1) / det;
+}
+
+/* Columns of the Jacobian: the knowns of fmi2GetDirectionalDerivative. */
+#define N_KNOWNS 8      /* q1, q2, dq1, dq2, tau1, tau2, tau_d1, tau_d2 */
+
+/* The known's column for value reference k, or -1 if k is not a known
+ * (the knowns are the states and the inputs). */
+static int known_column(fmi2ValueReference k)
+{
+    if (k <= VR_DQ2) return (int)k;
+    if (k >= VR_TAU1 && k <= VR_TAUD2) return (int)(k - VR_TAU1) + N_STATES;
+    return -1;
+}
+
+/* Analytic Jacobian of the right-hand side:
+ *   J[i][j] = d dx_i / d w_j,  dx = (der q1, der q2, der dq1, der dq2),
+ *   w = (q1, q2, dq1, dq2, tau1, tau2, tau_d1, tau_d2).
+ * With ddq = M^-1 b, b = tau - N - tau_d, N = Vm dq + G (no friction):
+ *   d ddq/dq_k  = -M^-1 (dM/dq_k ddq + dN/dq_k)    (dM/dq1 = 0)
+ *   d ddq/d dq  = -M^-1 dN/d dq
+ *   d ddq/d tau =  M^-1,   d ddq/d tau_d = -M^-1
+ * where, with h = m2 a1 a2, s1 = sin q1, s12 = sin(q1 + q2),
+ *   dM11/dq2 = -2 h s2,  dM12/dq2 = -h s2,  dM22/dq2 = 0
+ *   dN1/dq1 = -(m1+m2) g a1 s1 - m2 g a2 s12
+ *   dN1/dq2 = -h (2 dq1 dq2 + dq2^2) c2 - m2 g a2 s12
+ *   dN2/dq1 = -m2 g a2 s12,   dN2/dq2 = h dq1^2 c2 - m2 g a2 s12
+ *   dN1/d dq1 = -2 h dq2 s2,  dN1/d dq2 = -2 h (dq1 + dq2) s2
+ *   dN2/d dq1 =  2 h dq1 s2,  dN2/d dq2 = 0
+ * (nfblocks.models.kernels.forward_jacobians for n = 2). */
+static void arm_jacobian(const fmi2Real *p, const fmi2Real *x, fmi2Real J[N_STATES][N_KNOWNS])
+{
+    const fmi2Real m1 = p[VR_M1], m2 = p[VR_M2], a1 = p[VR_A1], a2 = p[VR_A2], g = p[VR_G];
+    const fmi2Real q1 = x[0], q2 = x[1], dq1 = x[2], dq2 = x[3];
+    const fmi2Real c2 = cos(q2), s2 = sin(q2), c1 = cos(q1), s1 = sin(q1);
+    const fmi2Real c12 = cos(q1 + q2), s12 = sin(q1 + q2);
+    const fmi2Real h = m2 * a1 * a2;
+    const fmi2Real M11 = (m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2.0 * h * c2;
+    const fmi2Real M12 = m2 * a2 * a2 + h * c2;
+    const fmi2Real M22 = m2 * a2 * a2;
+    const fmi2Real N1 = -h * (2.0 * dq1 * dq2 + dq2 * dq2) * s2
+                        + (m1 + m2) * g * a1 * c1 + m2 * g * a2 * c12;
+    const fmi2Real N2 = h * dq1 * dq1 * s2 + m2 * g * a2 * c12;
+    const fmi2Real b1 = p[VR_TAU1] - N1 - p[VR_TAUD1];
+    const fmi2Real b2 = p[VR_TAU2] - N2 - p[VR_TAUD2];
+    const fmi2Real det = M11 * M22 - M12 * M12;
+    /* M^-1 = [[i11, i12], [i12, i22]] */
+    const fmi2Real i11 = M22 / det, i12 = -M12 / det, i22 = M11 / det;
+    const fmi2Real ddq1 = (M22 * b1 - M12 * b2) / det;
+    const fmi2Real ddq2 = (M11 * b2 - M12 * b1) / det;
+    const fmi2Real G2s = m2 * g * a2 * s12;                 /* -dG2/dq1 = -dG2/dq2 */
+    const fmi2Real G1s = (m1 + m2) * g * a1 * s1 + G2s;     /* -dG1/dq1 */
+    /* v[k] = dM/dq_k ddq + dN/dq_k (columns k = q1, q2), w[k] = dN/d dq_k */
+    fmi2Real v[2][2], w[2][2];
+    int k, j;
+    v[0][0] = -G1s;
+    v[0][1] = -G2s;
+    v[1][0] = -2.0 * h * s2 * ddq1 - h * s2 * ddq2
+              - h * (2.0 * dq1 * dq2 + dq2 * dq2) * c2 - G2s;
+    v[1][1] = -h * s2 * ddq1 + h * dq1 * dq1 * c2 - G2s;
+    w[0][0] = -2.0 * h * dq2 * s2;
+    w[0][1] = 2.0 * h * dq1 * s2;
+    w[1][0] = -2.0 * h * (dq1 + dq2) * s2;
+    w[1][1] = 0.0;
+    for (j = 0; j < N_STATES; j++)
+        for (k = 0; k < N_KNOWNS; k++) J[j][k] = 0.0;
+    J[0][2] = 1.0;                                  /* der(q1) = dq1 */
+    J[1][3] = 1.0;                                  /* der(q2) = dq2 */
+    for (k = 0; k < 2; k++) {
+        J[2][k]     = -(i11 * v[k][0] + i12 * v[k][1]);
+        J[3][k]     = -(i12 * v[k][0] + i22 * v[k][1]);
+        J[2][2 + k] = -(i11 * w[k][0] + i12 * w[k][1]);
+        J[3][2 + k] = -(i12 * w[k][0] + i22 * w[k][1]);
+    }
+    J[2][4] = i11;  J[2][5] = i12;  J[2][6] = -i11;  J[2][7] = -i12;
+    J[3][4] = i12;  J[3][5] = i22;  J[3][6] = -i12;  J[3][7] = -i22;
 }
 
 static fmi2Status check_parameters(Instance *c)
@@ -254,24 +341,51 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     return fmi2OK;
 }
 
+static const char *const PARAM_NAME[] = { "m1", "m2", "a1", "a2", "g", "h_max" };
+
+/* Why the value reference k cannot be set to v now (NULL if it can). */
+static const char *set_real_refusal(const Instance *c, fmi2ValueReference k, fmi2Real v)
+{
+    const int before_init = (c->mode == MODE_INSTANTIATED || c->mode == MODE_INIT);
+    if (k >= N_VR) return "unknown value reference";
+    if (k >= VR_DER_Q1 && k <= VR_DER_DQ2) return "state derivatives cannot be set";
+    if (k <= VR_DQ2 && !before_init)
+        return "states can only be set before initialization "
+               "(Model Exchange: use fmi2SetContinuousStates)";
+    if (k >= VR_M1 && !before_init) {
+        if (k != VR_M2) return "fixed";
+        if (c->mode == MODE_TERMINATED || c->mode == MODE_ERROR)
+            return "parameters cannot be set after fmi2Terminate or an error";
+        if (c->type == fmi2ModelExchange && c->mode != MODE_EVENT)
+            return "the tunable parameter m2 can only be set in Event Mode after "
+                   "initialization (Model Exchange: call fmi2EnterEventMode first)";
+        if (c->type == fmi2CoSimulation && c->mode != MODE_STEP_COMPLETE)
+            return "the tunable parameter m2 can only be set between fmi2DoStep calls";
+        if (!(v > 0.0) || !isfinite(v)) return "parameter m2 must be finite and > 0";
+    }
+    return NULL;
+}
+
 fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
     Instance *c = (Instance *)comp;
+    char msg[200];
     size_t i;
     if (c == NULL) return fmi2Error;
     if (nvr > 0 && (vr == NULL || value == NULL)) return fail(c, "fmi2SetReal: NULL argument");
+    /* all or nothing: check every value reference before setting any */
     for (i = 0; i < nvr; i++) {
-        fmi2ValueReference k = vr[i];
-        if (k >= N_VR) return fail(c, "fmi2SetReal: unknown value reference");
-        if (k >= VR_DER_Q1 && k <= VR_DER_DQ2)
-            return fail(c, "fmi2SetReal: state derivatives cannot be set");
-        if (k >= VR_M1 && c->mode != MODE_INSTANTIATED && c->mode != MODE_INIT)
-            return fail(c, "fmi2SetReal: parameters are fixed after initialization");
-        if (k <= VR_DQ2 && c->mode != MODE_INSTANTIATED && c->mode != MODE_INIT)
-            return fail(c, "fmi2SetReal: states can only be set before initialization "
-                           "(Model Exchange: use fmi2SetContinuousStates)");
-        c->r[k] = value[i];
+        const char *why = set_real_refusal(c, vr[i], value[i]);
+        if (why == NULL) continue;
+        if (strcmp(why, "fixed") == 0)
+            snprintf(msg, sizeof msg, "fmi2SetReal: parameter %s (value reference %u) is fixed: "
+                     "it can only be set before fmi2ExitInitializationMode",
+                     PARAM_NAME[vr[i] - VR_M1], (unsigned)vr[i]);
+        else
+            snprintf(msg, sizeof msg, "fmi2SetReal: value reference %u: %s", (unsigned)vr[i], why);
+        return fail(c, msg);
     }
+    for (i = 0; i < nvr; i++) c->r[vr[i]] = value[i];
     return fmi2OK;
 }
 
@@ -343,12 +457,62 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s)
 { (void)s; (void)b; (void)n; return fail((Instance *)c, "fmi2DeSerializeFMUstate: not supported"); }
 
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vu[], size_t nu,
+/* dv_unknown = sum_j (d unknown / d known_j) dv_known_j.  Unknowns: the
+ * outputs q1, q2, dq1, dq2 (= the states) and the state derivatives; knowns:
+ * the states and the inputs (a value reference repeated among the knowns
+ * adds its seeds).  Any other value reference is an error. */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vu[], size_t nu,
                                         const fmi2ValueReference vk[], size_t nk,
                                         const fmi2Real dvk[], fmi2Real dvu[])
 {
-    (void)vu; (void)nu; (void)vk; (void)nk; (void)dvk; (void)dvu;
-    return fail((Instance *)c, "fmi2GetDirectionalDerivative: not provided");
+    Instance *c = (Instance *)comp;
+    fmi2Real J[N_STATES][N_KNOWNS], seed[N_KNOWNS];
+    char msg[200];
+    size_t i;
+    int j;
+    if (c == NULL) return fmi2Error;
+    if ((nu > 0 && (vu == NULL || dvu == NULL)) || (nk > 0 && (vk == NULL || dvk == NULL)))
+        return fail(c, "fmi2GetDirectionalDerivative: NULL argument");
+    if (c->mode == MODE_INSTANTIATED)
+        return fail(c, "fmi2GetDirectionalDerivative: not allowed before fmi2EnterInitializationMode");
+    for (j = 0; j < N_KNOWNS; j++) seed[j] = 0.0;
+    for (i = 0; i < nk; i++) {
+        const int col = known_column(vk[i]);
+        if (col < 0) {
+            snprintf(msg, sizeof msg, "fmi2GetDirectionalDerivative: value reference %u is not a "
+                     "known (the knowns are the states, value references 0-3, and the inputs, 8-11)",
+                     (unsigned)vk[i]);
+            return fail(c, msg);
+        }
+        seed[col] += dvk[i];
+    }
+    for (i = 0; i < nu; i++) {
+        if (vu[i] > VR_DER_DQ2) {
+            snprintf(msg, sizeof msg, "fmi2GetDirectionalDerivative: value reference %u is not an "
+                     "unknown (the unknowns are the outputs, value references 0-3, and the state "
+                     "derivatives, 4-7)", (unsigned)vu[i]);
+            return fail(c, msg);
+        }
+    }
+    arm_jacobian(c->r, &c->r[VR_Q1], J);
+    for (i = 0; i < nu; i++) {
+        const fmi2ValueReference k = vu[i];
+        fmi2Real acc = 0.0;
+        if (k <= VR_DQ2) {
+            acc = seed[k];                          /* output = state */
+        } else {
+            for (j = 0; j < N_KNOWNS; j++) acc += J[k - VR_DER_Q1][j] * seed[j];
+        }
+        dvu[i] = acc;
+    }
+    for (i = 0; i < nu; i++) {
+        if (!isfinite(dvu[i])) {
+            logmsg(c, fmi2Discard, "logStatusDiscard",
+                   "fmi2GetDirectionalDerivative: a result is not finite (non-finite state, input or seed)");
+            return fmi2Discard;
+        }
+    }
+    return fmi2OK;
 }
 
 /* --------------------------------------------------------- Model Exchange */
@@ -367,7 +531,11 @@ fmi2Status fmi2EnterEventMode(fmi2Component comp)
 fmi2Status fmi2NewDiscreteStates(fmi2Component comp, fmi2EventInfo *info)
 {
     Instance *c = (Instance *)comp;
-    if (c == NULL || info == NULL) return fmi2Error;
+    if (c == NULL) return fmi2Error;
+    if (info == NULL) return fail(c, "fmi2NewDiscreteStates: NULL argument");
+    if (c->type != fmi2ModelExchange) return fail(c, "fmi2NewDiscreteStates: not a Model Exchange instance");
+    if (c->mode != MODE_EVENT) return fail(c, "fmi2NewDiscreteStates: not in Event Mode");
+    /* no discrete states and no events: nothing changes, even after a new m2 */
     info->newDiscreteStatesNeeded = fmi2False;
     info->terminateSimulation = fmi2False;
     info->nominalsOfContinuousStatesChanged = fmi2False;
