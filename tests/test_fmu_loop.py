@@ -116,7 +116,12 @@ def _pd(prefix, q0, name):
 
 
 def _mapping(prefix):
-    return {k: prefix + v for k, v in nfmu.BUNDLED_MAPPING.items()}
+    # the parameters too: they are the blocks' run-time params, which
+    # python-control gives one name space per loop, so two instances with
+    # different masses need different names
+    names = {k: prefix + v for k, v in nfmu.BUNDLED_MAPPING.items()}
+    names.update({p: prefix + p for p in ('m1', 'm2', 'a1', 'a2', 'g', 'h_max')})
+    return names
 
 
 def test_two_me_instances_in_one_loop_stay_independent(arm_fmu):

@@ -32,6 +32,10 @@ declaration        meaning
                    functions are cached on disk by numba
 ``jacobian``       optional ``jacobian(t, x, u, p) -> (A, B, C, D)``, the
                    analytic linearization with the same ``p``
+``jacobian_kind``  how ``jacobian`` gets its numbers: ``'analytic'``
+                   (default), ``'directional-derivative'`` (an FMU's own)
+                   or ``'central-difference'`` (inside the block); reported
+                   by :func:`nfblocks.linearize_along` as ``block_methods``
 ``breakpoints``,   solver hints: times where the block's functions jump, and
 ``max_step``       a step bound that resolves its fastest oscillation
 ``events``         optional :class:`~nfblocks.Events`: state events (zero
@@ -76,6 +80,8 @@ import control as ct
 from ._events import Events
 
 __all__ = ['Block', 'ParamSpec', 'param']
+
+_JACOBIAN_KINDS = ('analytic', 'directional-derivative', 'central-difference')
 
 try:                                        # numba is a default dependency
     import numba as _numba
@@ -252,6 +258,8 @@ class Block(ct.NonlinearIOSystem):
         blocks to break every cycle).
     jacobian : callable, optional
         ``jacobian(t, x, u, p) -> (A, B, C, D)``.
+    jacobian_kind : {'analytic', 'directional-derivative', 'central-difference'}
+        How ``jacobian`` computes (default ``'analytic'``).
     breakpoints : sequence of float, optional
         Times where the block's functions jump.
     max_step : float, optional
@@ -274,8 +282,8 @@ class Block(ct.NonlinearIOSystem):
 
     def __init__(self, update, output, *, inputs, outputs, states=None,
                  params=None, constants=None, x0=None, feedthrough=True,
-                 jacobian=None, breakpoints=(), max_step=math.inf,
-                 events=None, name=None, doc=None):
+                 jacobian=None, jacobian_kind='analytic', breakpoints=(),
+                 max_step=math.inf, events=None, name=None, doc=None):
         for what, fn in (('update', update), ('output', output),
                          ('jacobian', jacobian)):
             if fn is not None and not callable(fn):
@@ -345,6 +353,10 @@ class Block(ct.NonlinearIOSystem):
             raise TypeError(f"events of block {self.name!r} must be an "
                             f"nfblocks.Events or None, got {events!r}")
         self.events = events
+        if jacobian_kind not in _JACOBIAN_KINDS:
+            raise ValueError(f"jacobian_kind of block {self.name!r} must be one "
+                             f"of {_JACOBIAN_KINDS}, got {jacobian_kind!r}")
+        self.jacobian_kind = jacobian_kind
         self.doc = dict(doc or {})
         self._p_key = None
         self.p = self.param_tuple(None)

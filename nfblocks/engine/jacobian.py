@@ -79,7 +79,7 @@ def _numerical_jacobian(sys, t, x, u, step):
 
 class _Leaf:
     __slots__ = ('sys', 'name', 'nx', 'ni', 'no', 'xs', 'us', 'ys', 'kind',
-                 'checked', 'const', 'K', 'L')
+                 'checked', 'const', 'K', 'L', 'label')
 
 
 class LoopJacobian:
@@ -123,10 +123,13 @@ class LoopJacobian:
             lf.us = slice(us, us + lf.ni)
             lf.ys = slice(ys, ys + lf.no)
             lf.checked, lf.const = False, None
+            lf.label = None
             if method == 'numerical':
                 lf.kind = 'central-difference'
             elif isinstance(blk, Block) and blk.has_jacobian:
                 lf.kind = 'jacobian'
+                if blk.jacobian_kind != 'analytic':
+                    lf.label = blk.jacobian_kind
             elif isinstance(blk, StateSpace):
                 lf.kind = 'state-space'
                 lf.const = tuple(np.asarray(m, dtype=float) for m in (
@@ -177,14 +180,17 @@ class LoopJacobian:
 
     @property
     def block_methods(self):
-        """``{leaf name: kind}``, kind one of ``'jacobian'``,
-        ``'state-space'``, ``'central-difference'``."""
-        return {lf.name: lf.kind for lf in self.leaves}
+        """``{leaf name: kind}``, kind one of ``'jacobian'`` (the block's
+        analytic one), ``'directional-derivative'`` (an FMU's own
+        derivatives, through the block's Jacobian), ``'state-space'``,
+        ``'central-difference'`` (here, or inside the block's Jacobian, as
+        its ``jacobian_kind`` declares)."""
+        return {lf.name: lf.label or lf.kind for lf in self.leaves}
 
     @property
     def label(self):
-        kinds = {lf.kind for lf in self.leaves}
-        if kinds <= {'jacobian', 'state-space'}:
+        kinds = set(self.block_methods.values())
+        if kinds <= {'jacobian', 'state-space', 'directional-derivative'}:
             return 'analytic'
         if kinds == {'central-difference'}:
             return 'numerical'

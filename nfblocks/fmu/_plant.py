@@ -1,4 +1,4 @@
-"""A Model Exchange FMU as a continuous python-control block."""
+"""A Model Exchange FMU as a python-control block: its dynamics, events and parameters."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def _refuse(path, why):
 
 
 def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='plant',
-              inputs=None, outputs=None, strict=False, start_time=0.0):
+              inputs=None, outputs=None, strict=False, start_time=0.0, schedule=None):
     """Wrap a Model Exchange FMU (FMI 2.0) as a block, with its events.
 
     The block's dynamics are the FMU's state derivatives: every evaluation
@@ -63,8 +63,14 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         outputs); other FMUs keep their own names unless mapped.
     parameters, start_values : dict, optional
         Values set before initialization, keyed by FMU variable name (or the
-        mapped name), e.g. ``parameters={'m2': 0.8}``.  Parameters are fixed
-        for the life of the block.  Each value is checked against its
+        mapped name), e.g. ``parameters={'m2': 0.8}``.  The FMU's Real
+        parameters are also the block's run-time params (python-control's
+        ``params``, under their mapped names; ``parameters`` sets their
+        defaults): at the start of a run a changed **tunable** one is set
+        in event mode (no re-initialization), a changed **fixed** one makes
+        the FMU reset (``fmi2Reset``) and initialize again, so
+        ``nfblocks.simulate(loop, T, params={'m2': 0.5})`` and
+        :func:`nfblocks.sweep` work on an FMU parameter.  Each value is checked against its
         variable's type before it reaches the FMU: a finite real number for
         a Real variable (NaN, infinities, bools and strings are refused), an
         integer for an Integer one, a bool for a Boolean one, a str for a
@@ -94,6 +100,12 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         call; a pure block cannot make that call during integration).
     start_time : float, optional
         Time passed to ``fmi2SetupExperiment`` (default 0).
+    schedule : list of (float, dict), optional
+        Tunable parameters that change during a run: ``[(t, {name:
+        value}), ...]`` (increasing times) become time events of the block
+        where the values are set in event mode, e.g. scenario 3's payload
+        drop ``schedule=[(5.0, {'m2': 0.8})]``; every run starts from the
+        params again.  A fixed or unknown parameter is refused.
 
     Returns
     -------
@@ -103,11 +115,12 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         Jacobian; also ``fmu`` (the instance; ``sys.fmu.free()`` releases it
         early, otherwise it is freed with the block), ``reset()``
         (re-initialize the FMU with the same parameters),
-        ``model_description`` and ``mapping``.  **Reading:** the Jacobian is taken by central
-        differences of the FMU's derivatives and outputs (the FMU's own
-        directional derivatives, optional in FMI 2.0, are not used), so it is
-        accurate to about 1e-8 relative, not to round-off like the analytic
-        Jacobians of the Python blocks.  The block copies and pickles by
+        ``model_description`` and ``mapping``.  The Jacobian is the FMU's own
+        (``fmi2GetDirectionalDerivative``, one call per state and continuous
+        input) when it declares ``providesDirectionalDerivative`` (the
+        bundled arm FMU does), else central differences of its derivatives
+        and outputs, accurate to about 1e-8 relative; ``jacobian_kind`` says
+        which, and so does ``linearize_along(...).block_methods``.  The block copies and pickles by
         loading the FMU file again (see :class:`FMUBlock`).
 
     Raises
@@ -167,7 +180,7 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     lib = load(path)
     try:
         return _make_block(lib, mapping, parameters, start_values, name, inputs, outputs,
-                           strict, start_time)
+                           strict, start_time, schedule)
     finally:
         lib.release()        # the block's instance holds its own use of the file
 
@@ -182,7 +195,7 @@ def _number(what, value):
 
 
 def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, strict,
-                start_time):
+                start_time, schedule=None):
     md = lib.md
     spath = lib.path
     if name is not None and (not isinstance(name, str) or not name):
@@ -252,7 +265,17 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     cin_v, din_v = [in_v[i] for i in cidx], [in_v[i] for i in didx]
     par_items = settable(lib, parameters, names, 'parameters')
     sv_items = settable(lib, start_values, names, 'start_values')
-    items = par_items + sv_items
+    # the FMU's Real parameters are the block's params: `current` holds the
+    # values the FMU has now, `pmap` their variables
+    pmap, current = _run_time_params(md, names, par_items)
+    sched = _schedule(schedule, pmap, spath)
+    others = [(v, val) for v, val in par_items
+              if v.name not in {w.name for w in pmap.values()}]
+
+    def run_items():
+        return others + [(pmap[k], current[k]) for k in pmap
+                         if current[k] != _start_value(pmap[k])
+                         or pmap[k].name in {v.name for v, _ in par_items}] + sv_items
 
     inst = Instance(lib, ME, name)
     dlast = np.zeros(len([v for v in in_v if not _continuous_input(v)]))
@@ -260,6 +283,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     fresh = [True]                # initialized and not run yet
 
     def initialize():
+        items = run_items()
         inst.setup_and_initialize(start_time, items)
         info = inst.event_iteration()
         if info.terminateSimulation:
@@ -361,7 +385,8 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     # events: state events (indicators), time events, and step events (an
     # event asked by fmi2CompletedIntegratorStep, or a discrete input that
     # changed: it can be set only in event mode)
-    has_events = bool(nz) or first_time_event[0] is not None or bool(din_v) or cis_needed
+    has_events = (bool(nz) or first_time_event[0] is not None or bool(din_v) or cis_needed
+                  or bool(pmap) or bool(sched))
     din_labels = [loop_name(names, v.name) for v in din_v]
     term_asked = [False]
     cis_flags = np.zeros(2, dtype=np.intc)
@@ -411,12 +436,17 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                 want = True
         return want
 
-    def event(t, x, u):
+    def event(t, x, u, time_event=False):
         # FMI 2.0 event mode: the values at the event (left limits) set, the
-        # discrete inputs set, the discrete states iterated until settled,
-        # the states read again
+        # discrete inputs and the scheduled tunable parameters set, the
+        # discrete states iterated until settled, the states read again
         set_inputs(t, x, u)
         inst.call('fmi2EnterEventMode', time=t)
+        if time_event:
+            for ts, vals in sched:
+                if abs(ts - t) <= 1e-12 * (1.0 + abs(t)):
+                    inst.set_values([(pmap[k], val) for k, val in vals.items()])
+                    current.update(vals)
         if din_v:
             vals = discrete_values(t, u)
             inst.set_values(zip(din_v, [bool(round(v)) if w.type == 'Boolean' else
@@ -436,21 +466,44 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         return EventResult(x=xnew, next_time=(float(info.nextEventTime)
                                               if info.nextEventTimeDefined else None))
 
-    def start(t0):
-        # a run starts from the FMU's initial discrete states: the first one
-        # finds the FMU just initialized, later ones reset it
+    def start(t0, p):
+        # a run starts from the FMU's initial discrete states with the run's
+        # params: the first one finds the FMU just initialized; a changed
+        # fixed parameter, or discrete states that may have moved (events),
+        # need fmi2Reset and initialization again; changed tunable ones are
+        # set in event mode
         if not live[0]:
             freed()
-        if not fresh[0]:
+        target = {k: float(getattr(p, k)) for k in pmap}
+        changed = {k: v for k, v in target.items() if v != current[k]}
+        fixed = [k for k in changed if pmap[k].variability != 'tunable']
+        if fixed or (not fresh[0] and (nz or din_v or cis_needed or sched
+                                       or first_time_event[0] is not None)):
             try:
                 inst.call('fmi2Reset')
             except FMUCallError as exc:
+                why = (f"its fixed parameters {fixed} changed" if fixed else
+                       "it has events, so it must start each run from its initial "
+                       "discrete states")
                 raise FMUError(
-                    f"fmu_plant: the FMU {spath!r} of block {name!r} has events, so it "
-                    f"must start each run from its initial discrete states, but its "
-                    f"fmi2Reset failed ({exc}); make the block again with fmu_plant() "
-                    f"for each run", path=spath) from None
+                    f"fmu_plant: the FMU {spath!r} of block {name!r} needs fmi2Reset for "
+                    f"this run ({why}), but its fmi2Reset failed ({exc}); make the block "
+                    f"again with fmu_plant() for each run", path=spath) from None
+            current.update(target)
             initialize()
+        elif changed:
+            st = set_time(comp, float(t0))
+            if st > 1 or st < 0:
+                failed('fmi2SetTime', st, t0)
+            inst.call('fmi2EnterEventMode', time=t0)
+            inst.set_values([(pmap[k], v) for k, v in changed.items()])
+            current.update(changed)
+            info = inst.event_iteration()
+            if info.terminateSimulation:
+                raise FMUError(f"fmu_plant: the FMU {spath!r} of block {name!r} asks to "
+                               f"terminate after its parameters {sorted(changed)} were set",
+                               path=spath)
+            inst.call('fmi2EnterContinuousTimeMode', time=t0)
         fresh[0] = False
         term_asked[0] = False
         return first_time_event[0]
@@ -524,6 +577,44 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         notes = 'not exposed as block signals: ' + '; '.join(
             f'{k} ({v})' for k, v in unexposed.items())
     calls = _FMUCalls(derivatives, outputs, nx, nu, ny, keep)
+    get_dd = f.get('fmi2GetDirectionalDerivative')
+    use_dd = bool(md.modelExchange.providesDirectionalDerivative) and get_dd is not None
+    if use_dd:
+        # rows: the state derivatives, then the Real outputs; columns: the
+        # states, then the continuous inputs (discrete inputs and non-Real
+        # outputs have zero derivatives between events)
+        der_vr = [d.variable.valueReference for d in md.derivatives]
+        yreal = [i for i, v in enumerate(out_v) if v.type == 'Real']
+        unk = (ctypes.c_uint * max(nx + len(yreal), 1))(
+            *(der_vr + [out_v[i].valueReference for i in yreal]))
+        kn = (ctypes.c_uint * max(nx + ncu, 1))(
+            *([v.valueReference for v in states_v] + [v.valueReference for v in cin_v]))
+        nunk, nkn = nx + len(yreal), nx + ncu
+        seed = np.zeros(max(nkn, 1))
+        col = np.zeros(max(nunk, 1))
+        seed_p, col_p = seed.ctypes.data, col.ctypes.data
+        ucols = np.concatenate([np.arange(nx), nx + cidx_a]).astype(int)
+        yrows = np.array(yreal, dtype=int)
+
+        def dd_jacobian(t, x, u):
+            set_inputs(t, x, u)
+            J = np.zeros((nx + ny, nx + nu))
+            for j in range(nkn):
+                seed[:] = 0.0
+                seed[j] = 1.0
+                st = get_dd(comp, unk, nunk, kn, nkn, seed_p, col_p)
+                if st > 1 or st < 0:
+                    failed('fmi2GetDirectionalDerivative', st, t)
+                J[:nx, ucols[j]] = col[:nx]
+                J[nx + yrows, ucols[j]] = col[nx:nunk]
+            if not np.all(np.isfinite(J)):
+                non_finite(t, x, u, 'directional derivatives', J.ravel(),
+                           [f'J[{i}, {k}]' for i in range(J.shape[0])
+                            for k in range(J.shape[1])])
+            return J[:nx, :nx], J[:nx, nx:], J[nx:, :nx], J[nx:, nx:]
+        calls.jacobian = dd_jacobian
+        keep = keep + (unk, kn)
+        calls._keep = keep
     if has_events:
         calls.indicators, calls.event, calls.start = indicators, event, start
         calls.step = step
@@ -535,8 +626,10 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             states=state_labels if nx else None,
             constants={'fmu': calls}, x0=x0, feedthrough=feedthrough,
             jacobian=_fmu_jacobian, name=name,
+            jacobian_kind='directional-derivative' if use_dd else 'central-difference',
+            params=dict(current),
             events=Events(_fmu_indicators if nz else None, n=nz, update=_fmu_event,
-                          start=_fmu_start,
+                          start=_fmu_start, times=[t for t, _ in sched],
                           step=_fmu_step if (din_v or cis_needed) else None)
             if has_events else None,
             doc={'summary': f'Model Exchange FMU {md.modelName!r}',
@@ -558,7 +651,8 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         'parameters': {v.name: val for v, val in par_items},
         'start_values': {v.name: val for v, val in sv_items},
         'name': name, 'inputs': [v.name for v in in_v], 'outputs': [v.name for v in out_v],
-        'strict': bool(strict), 'start_time': start_time}
+        'strict': bool(strict), 'start_time': start_time,
+        'schedule': [(t, dict(vals)) for t, vals in sched]}
     return sys
 
 
@@ -575,7 +669,7 @@ def _rebuild_fmu_block(spec, extras=None):
                 who='fmu_plant')
         block = _make_block(lib, spec['mapping'], spec['parameters'], spec['start_values'],
                             spec['name'], spec['inputs'], spec['outputs'], spec['strict'],
-                            spec['start_time'])
+                            spec['start_time'], spec.get('schedule'))
     finally:
         lib.release()
     for key, value in (extras or {}).items():
@@ -642,11 +736,72 @@ def _fmu_indicators(t, x, u, p, z):
 
 
 def _fmu_event(t, x, u, p, info):
-    return p.fmu.event(t, x, u)
+    return p.fmu.event(t, x, u, info.time_event)
 
 
 def _fmu_start(t0, x0, p):
-    return p.fmu.start(t0)
+    return p.fmu.start(t0, p)
+
+
+def _run_time_params(md, names, par_items):
+    """``({param name: variable}, {param name: value})``: the FMU's Real
+    parameters under their loop names (those that are identifiers), at the
+    values given in ``parameters`` or their start values."""
+    given = {v.name: val for v, val in par_items}
+    pmap, values = {}, {}
+    for v in md.modelVariables:
+        if v.causality != 'parameter' or v.type != 'Real':
+            continue
+        key = loop_name(names, v.name) or v.name
+        if not key.isidentifier() or key == 'fmu':
+            continue
+        if v.name in given:
+            val = float(given[v.name])
+        elif v.start is not None:
+            val = float(v.start)
+        else:
+            continue
+        pmap[key], values[key] = v, val
+    return pmap, values
+
+
+def _schedule(schedule, pmap, spath):
+    """``[(time, {param: value})]`` checked: sorted finite times, tunable
+    Real parameters with finite values."""
+    if schedule is None:
+        return []
+    try:
+        entries = [(t, vals) for t, vals in schedule]
+    except (TypeError, ValueError):
+        raise FMUValueError(f"fmu_plant: schedule must be a list of (time, {{parameter: "
+                            f"value}}) pairs, got {schedule!r}", path=spath) from None
+    out = []
+    for t, vals in entries:
+        t = _number('a schedule time', t)
+        if not isinstance(vals, dict) or not vals:
+            raise FMUValueError(f"fmu_plant: schedule entry at t = {t:g} must give a "
+                                f"non-empty dict of parameter values, got {vals!r}",
+                                path=spath)
+        checked = {}
+        for key, val in vals.items():
+            v = pmap.get(key)
+            if v is None:
+                raise FMUValueError(f"fmu_plant: schedule at t = {t:g}: {key!r} is not a "
+                                    f"Real parameter of the FMU {spath!r} (they are "
+                                    f"{sorted(pmap)})", path=spath)
+            if v.variability != 'tunable':
+                raise FMUValueError(
+                    f"fmu_plant: schedule at t = {t:g}: parameter {key!r} of the FMU "
+                    f"{spath!r} is {v.variability}, so it cannot change during a run (only "
+                    f"tunable parameters can; give it in params= of simulate for a whole "
+                    f"run)", path=spath)
+            checked[key] = _number(f'schedule[{t:g}][{key!r}]', val)
+        out.append((t, checked))
+    times = [t for t, _ in out]
+    if times != sorted(times) or len(set(times)) != len(times):
+        raise FMUValueError(f"fmu_plant: schedule times must increase, got {times}",
+                            path=spath)
+    return out
 
 
 def _fmu_step(t, x, u, p):

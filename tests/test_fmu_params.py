@@ -1,0 +1,116 @@
+"""FMU parameters as the Model Exchange block's run-time params: tunable
+ones set in event mode without re-initializing, fixed ones by
+re-initialization, a schedule of tunable values as time events (scenario
+3's payload drop on the bundled arm FMU), and a params sweep."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip('fmpy')
+
+import nfblocks as nfb                                    # noqa: E402
+from nfblocks import fmu as nfmu                          # noqa: E402
+from nfblocks.paper.scenarios import build                # noqa: E402
+
+TOL = dict(rtol=1e-10, atol=1e-12)
+
+
+@pytest.fixture(scope='module')
+def arm_fmu():
+    try:
+        return nfmu.bundled_arm_fmu()
+    except nfmu.BuildError as exc:                       # pragma: no cover
+        pytest.skip(str(exc))
+
+
+def _recording(plant):
+    """Record the FMI calls made through the block's instance."""
+    inst, seen = plant.fmu, []
+    call = inst.call
+
+    def recorded(fname, *args, **kw):
+        seen.append(fname)
+        return call(fname, *args, **kw)
+    inst.call = recorded
+    return seen
+
+
+def _pair(plant, arm):
+    ctrl = nfb.ctpd_controller(nfb.TwoLinkArm())
+    q0 = dict(q0=[0.3, -0.2])
+    return (nfb.closed_loop(plant, ctrl),
+            nfb.closed_loop(nfb.arm_plant(arm, **q0), ctrl))
+
+
+def test_fmu_parameters_are_block_params(arm_fmu):
+    plant = nfmu.fmu_plant(arm_fmu, parameters={'m2': 0.9})
+    assert set(plant.params) == {'m1', 'm2', 'a1', 'a2', 'g', 'h_max'}
+    assert plant.params['m2'] == 0.9 and plant.params['m1'] == 1.0
+
+
+def test_tunable_parameter_set_in_event_mode_without_reset(arm_fmu):
+    plant = nfmu.fmu_plant(arm_fmu, start_values={'q1': 0.3, 'q2': -0.2})
+    seen = _recording(plant)
+    loop_f, loop_p = _pair(plant, nfb.TwoLinkArm(m2=0.6))
+    rf = nfb.simulate(loop_f, 2.0, params={'m2': 0.6}, backend='scheduled', **TOL)
+    rp = nfb.simulate(loop_p, 2.0, backend='scheduled', **TOL)
+    np.testing.assert_allclose(rf.states, rp.states, rtol=0, atol=1e-8)
+    assert 'fmi2Reset' not in seen and 'fmi2EnterEventMode' in seen
+    # back to the default: set back in event mode, the same as a fresh block
+    seen.clear()
+    r1 = nfb.simulate(loop_f, 2.0, backend='scheduled', **TOL)
+    assert 'fmi2Reset' not in seen
+    fresh, _ = _pair(nfmu.fmu_plant(arm_fmu, start_values={'q1': 0.3, 'q2': -0.2}),
+                     nfb.TwoLinkArm())
+    np.testing.assert_array_equal(
+        r1.states, nfb.simulate(fresh, 2.0, backend='scheduled', **TOL).states)
+
+
+def test_fixed_parameter_reinitializes(arm_fmu):
+    plant = nfmu.fmu_plant(arm_fmu, start_values={'q1': 0.3, 'q2': -0.2})
+    seen = _recording(plant)
+    loop_f, loop_p = _pair(plant, nfb.TwoLinkArm(m1=1.4, a2=0.8))
+    rf = nfb.simulate(loop_f, 1.0, params={'m1': 1.4, 'a2': 0.8}, backend='scheduled',
+                      **TOL)
+    rp = nfb.simulate(loop_p, 1.0, backend='scheduled', **TOL)
+    assert 'fmi2Reset' in seen
+    np.testing.assert_allclose(rf.states, rp.states, rtol=0, atol=1e-8)
+
+
+def test_scenario_3_payload_drop_on_the_fmu(arm_fmu):
+    """Scenario 3 (m2: 1 -> 0.8 kg at t = 5 s) with the FMU plant, the drop
+    a scheduled tunable m2, matches the Python plant's model schedule."""
+    sc = build(3, 'ctpd', T=6.0)
+    plant = nfmu.fmu_plant(arm_fmu, schedule=[(5.0, {'m2': 0.8})])
+    assert plant.events.times.tolist() == [5.0]
+    loop = nfmu.replace_subsystem(sc.system, plant)
+    rf = nfb.simulate(loop, sc.timepts, X0=sc.X0, **TOL)
+    rp = nfb.simulate(sc.system, sc.timepts, X0=sc.X0, backend='scheduled', **TOL)
+    assert [(e.time, e.kind) for e in rf.block_events] == [(5.0, 'time')]
+    scale = np.abs(rp.states).max()
+    np.testing.assert_allclose(rf.states, rp.states, rtol=0, atol=1e-7 * scale)
+    # the drop matters: without it the runs part
+    rn = nfb.simulate(nfmu.replace_subsystem(sc.system, nfmu.fmu_plant(arm_fmu)),
+                      sc.timepts, X0=sc.X0, **TOL)
+    assert np.abs(rn.states - rp.states).max() > 1e-4 * scale
+
+
+def test_schedule_is_checked(arm_fmu):
+    with pytest.raises(nfmu.FMUValueError, match=r"'m1'.*fixed.*tunable"):
+        nfmu.fmu_plant(arm_fmu, schedule=[(1.0, {'m1': 2.0})])
+    with pytest.raises(nfmu.FMUValueError, match="not a Real parameter"):
+        nfmu.fmu_plant(arm_fmu, schedule=[(1.0, {'mass': 2.0})])
+    with pytest.raises(nfmu.FMUValueError, match="must increase"):
+        nfmu.fmu_plant(arm_fmu, schedule=[(2.0, {'m2': 0.5}), (1.0, {'m2': 0.7})])
+
+
+def test_sweep_over_an_fmu_parameter(arm_fmu):
+    plant = nfmu.fmu_plant(arm_fmu, start_values={'q1': 0.3, 'q2': -0.2})
+    loop_f, _ = _pair(plant, nfb.TwoLinkArm())
+    res = nfb.sweep(loop_f, nfb.grid(m2=[0.6, 1.2]), 1.0, backend='scheduled',
+                    metrics={'final': lambda r: r.states[:, -1].tolist()}, **TOL)
+    assert [r['status'] for r in res.records] == ['ok', 'ok']
+    for rec, m2 in zip(res.records, (0.6, 1.2)):
+        _, loop_p = _pair(nfmu.fmu_plant(arm_fmu), nfb.TwoLinkArm(m2=m2))
+        rp = nfb.simulate(loop_p, 1.0, backend='scheduled', **TOL)
+        np.testing.assert_allclose(rec['metrics']['final'], rp.states[:, -1], atol=1e-8)
