@@ -319,12 +319,11 @@ def _case_invalid_md(arm, tmp):
             "invalid modelDescription.xml")
 
 
-def _case_fmi3(arm, tmp):
-    md = ('<?xml version="1.0"?><fmiModelDescription fmiVersion="3.0" modelName="m" '
-          'instantiationToken="{0}"><ModelExchange modelIdentifier="m"/>'
-          '<ModelVariables><Float64 name="time" valueReference="0" causality="independent"/>'
-          '</ModelVariables><ModelStructure/></fmiModelDescription>')
-    return _zip(tmp / 'fmi3.fmu', {'modelDescription.xml': md}), 'FMI 3.0'
+def _case_fmi1(arm, tmp):
+    md = ('<?xml version="1.0"?><fmiModelDescription fmiVersion="1.0" modelName="m" '
+          'modelIdentifier="m" guid="{0}" numberOfContinuousStates="0" '
+          'numberOfEventIndicators="0"><ModelVariables/></fmiModelDescription>')
+    return _zip(tmp / 'fmi1.fmu', {'modelDescription.xml': md}), 'FMI 1.0'
 
 
 def _case_zip_slip_parent(arm, tmp):
@@ -382,7 +381,7 @@ def _case_folder_without_md(arm, tmp):
 
 
 LOAD_CASES = [_case_missing, _case_not_zip, _case_empty, _case_no_md, _case_md_in_folder,
-              _case_broken_xml, _case_invalid_md, _case_fmi3, _case_zip_slip_parent,
+              _case_broken_xml, _case_invalid_md, _case_fmi1, _case_zip_slip_parent,
               _case_zip_slip_deep, _case_zip_slip_absolute, _case_zip_slip_backslash,
               _case_no_binary, _case_other_platform, _case_garbage_binary,
               _case_bad_identifier, _case_folder_without_md]

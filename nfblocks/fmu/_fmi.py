@@ -1,5 +1,5 @@
-"""Low-level FMI 2.0 access shared by the Model Exchange block and the
-Co-Simulation master (not public API).
+"""Low-level FMI 2.0 and 3.0 access shared by the Model Exchange block and
+the Co-Simulation master (not public API).
 
 An FMU file is extracted once into a private temporary folder (after checking
 that no archive member points outside it) and its shared library is loaded
@@ -10,6 +10,12 @@ removed.  Each :class:`Instance` is one ``fmi2Component`` with its own
 memory.  The FMI functions are called through ctypes with fixed argument
 types, bypassing fmpy's per-call logging wrappers, because the Model Exchange
 block calls them several times per right-hand-side evaluation.
+
+An FMI 3.0 FMU goes through the same surface: its model description is
+rewritten in the FMI 2.0 vocabulary at load time and its ``fmi3*``
+functions are handed out under their FMI 2.0 names, with the FMI 2.0
+signatures and status codes (see :mod:`._fmi3`), so the users of this
+module see an FMI 2.0 FMU either way.
 """
 
 from __future__ import annotations
@@ -219,6 +225,7 @@ _SIGS = {
     'fmi2GetFMUstate': (c_int, [_P, _P]),
     'fmi2SetFMUstate': (c_int, [_P, _P]),
     'fmi2FreeFMUstate': (c_int, [_P, _P]),
+    'fmi2GetDirectionalDerivative': (c_int, [_P, _P, c_size_t, _P, c_size_t, _P, _P]),
     # Model Exchange
     'fmi2EnterEventMode': (c_int, [_P]),
     'fmi2NewDiscreteStates': (c_int, [_P, _P]),
@@ -239,7 +246,9 @@ _ME_ONLY = {'fmi2EnterEventMode', 'fmi2NewDiscreteStates', 'fmi2EnterContinuousT
             'fmi2GetDerivatives', 'fmi2GetContinuousStates', 'fmi2GetEventIndicators'}
 _CS_ONLY = {'fmi2DoStep', 'fmi2GetBooleanStatus', 'fmi2GetRealStatus'}
 _OPTIONAL = {'fmi2GetFMUstate', 'fmi2SetFMUstate', 'fmi2FreeFMUstate', 'fmi2Reset',
-             'fmi2GetBooleanStatus', 'fmi2GetRealStatus'}
+             'fmi2GetBooleanStatus', 'fmi2GetRealStatus', 'fmi2GetDirectionalDerivative'}
+#: the FMI versions read (an FMI 3.0 FMU is adapted, see _fmi3)
+VERSIONS = ('2.0', '3.0')
 #: fmi2StatusKind values
 FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3
 
@@ -356,6 +365,7 @@ class Library:
         self.closed = False
         self.dlls = {}
         self.funcs = {}
+        self.fmi3 = False
         self._tmp = None
         self._cleanup = None
         src = pathlib.Path(path)
@@ -374,14 +384,25 @@ class Library:
                 _extract(path, self._tmp)
                 self.unzipdir = pathlib.Path(self._tmp)
             md = _read_model_description(path, self.unzipdir)
-            if md.fmiVersion != '2.0':
+            if md.fmiVersion not in VERSIONS:
                 raise FMULoadError(
-                    path, f"is an FMI {md.fmiVersion} FMU; nfblocks.fmu supports FMI 2.0")
+                    path, f"is an FMI {md.fmiVersion} FMU; nfblocks.fmu supports FMI 2.0 and "
+                    "FMI 3.0")
+            self.fmi3 = md.fmiVersion == '3.0'
             if not md.guid:
-                raise FMULoadError(path, "has no guid in its modelDescription.xml")
+                token = "instantiationToken" if self.fmi3 else "guid"
+                raise FMULoadError(path, f"has no {token} in its modelDescription.xml")
             if md.modelExchange is None and md.coSimulation is None:
                 raise FMULoadError(
                     path, "declares neither a ModelExchange nor a CoSimulation interface")
+            if self.fmi3:
+                from ._fmi3 import normalize
+                normalize(md, path, self.unzipdir)
+                # the FMI 3.0 binaries folder is named differently: say so
+                # now, whatever the interface asked for later
+                descs = [d for d in (md.modelExchange, md.coSimulation) if d is not None]
+                if not any(self._binary(d.modelIdentifier)[1].is_file() for d in descs):
+                    raise self._no_binary(self._binary(descs[0].modelIdentifier)[0])
             self.md = md
             self.variables = {v.name: v for v in md.modelVariables}
         except BaseException:
@@ -425,20 +446,9 @@ class Library:
         dll = self.dlls.get(ident)
         if dll is not None:
             return dll
-        import fmpy
-        if not ident or '/' in ident or '\\' in ident or ident in ('.', '..'):
-            raise FMULoadError(self.path, f"has an invalid modelIdentifier {ident!r}")
-        rel = pathlib.Path('binaries') / fmpy.platform / (ident + fmpy.sharedLibraryExtension)
-        lib = self.unzipdir / rel
+        rel, lib = self._binary(ident)
         if not lib.is_file():
-            bins = self.unzipdir / 'binaries'
-            have = sorted(p.name for p in bins.iterdir() if p.is_dir()) if bins.is_dir() else []
-            srcs = (self.unzipdir / 'sources').is_dir()
-            raise FMULoadError(
-                self.path, f"has no binary for this platform ({rel.as_posix()}; it has "
-                + (f"binaries for {have}" if have else "no binaries") + ")"
-                + ("; it ships sources: compile them with fmpy.build.build_platform_binary"
-                   if srcs else ""))
+            raise self._no_binary(rel)
         try:
             dll = ctypes.CDLL(str(lib))
         except OSError as exc:
@@ -447,6 +457,27 @@ class Library:
                 from None
         self.dlls[ident] = dll
         return dll
+
+    def _binary(self, ident):
+        """(relative path, path) of the shared library of ``ident``."""
+        import fmpy
+        if not ident or '/' in ident or '\\' in ident or ident in ('.', '..'):
+            raise FMULoadError(self.path, f"has an invalid modelIdentifier {ident!r}")
+        # FMI 2.0: binaries/linux64, FMI 3.0: binaries/x86_64-linux
+        folder = fmpy.platform_tuple if self.fmi3 else fmpy.platform
+        rel = pathlib.Path('binaries') / folder / (ident + fmpy.sharedLibraryExtension)
+        return rel, self.unzipdir / rel
+
+    def _no_binary(self, rel):
+        bins = self.unzipdir / 'binaries'
+        have = sorted(p.name for p in bins.iterdir() if p.is_dir()) if bins.is_dir() else []
+        srcs = (self.unzipdir / 'sources').is_dir()
+        where = rel.as_posix() + (", the FMI 3.0 folder of this platform" if self.fmi3 else "")
+        return FMULoadError(
+            self.path, f"has no binary for this platform ({where}; it has "
+            + (f"binaries for {have}" if have else "no binaries") + ")"
+            + ("; it ships sources: compile them with fmpy.build.build_platform_binary"
+               if srcs else ""))
 
     def functions(self, kind):
         """The bound FMI functions of interface ``kind`` (ME or CS)."""
@@ -457,6 +488,11 @@ class Library:
             raise FMULoadError(self.path, "has no " + (
                 "Model Exchange" if kind == ME else "Co-Simulation") + " interface")
         dll = self._dll(desc.modelIdentifier)
+        if self.fmi3:
+            from ._fmi3 import functions3
+            out = functions3(dll, kind, md=self.md, path=self.path)
+            self.funcs[kind] = out
+            return out
         out = {}
         for fname, (res, args) in _SIGS.items():
             if kind == CS and fname in _ME_ONLY or kind == ME and fname in _CS_ONLY:
@@ -527,8 +563,8 @@ def _free_component(free_instance, comp, name, live, lib):
 
 
 class Instance:
-    """One FMI 2.0 component (Model Exchange or Co-Simulation); holds one
-    use of its :class:`Library` until freed."""
+    """One FMI 2.0 component, or FMI 3.0 instance (Model Exchange or
+    Co-Simulation); holds one use of its :class:`Library` until freed."""
 
     def __init__(self, lib, kind, name):
         self.kind = kind
@@ -545,9 +581,10 @@ class Instance:
                 (lib.unzipdir / 'resources').as_uri().encode(),
                 ctypes.addressof(callbacks()), 0, 0)
             if not comp:
-                raise FMUCallError('fmi2Instantiate', 3, messages=self.log, instance=self.name,
+                fname = self._name3('fmi2Instantiate', None)
+                raise FMUCallError(fname, 3, messages=self.log, instance=self.name,
                                    path=lib.path,
-                                   detail='fmi2Instantiate returned NULL (the FMU refused '
+                                   detail=f'{fname} returned NULL (the FMU refused '
                                           'to create an instance)')
         except BaseException:
             _logs.pop(getattr(self, 'name', None), None)
@@ -559,9 +596,18 @@ class Instance:
                                            comp, self.name, self.live, lib)
 
     # status handling
+    def _name3(self, fname, comp):
+        """The fmi3 function behind ``fname`` for an FMI 3.0 FMU, else ``fname``."""
+        name3 = getattr(self.f, 'fmi3_name', None)
+        return fname if name3 is None else name3(comp, fname)
+
     def error(self, fname, status, time=None, detail=None):
-        """The :class:`FMUCallError` of ``fname`` returning ``status``."""
-        return FMUCallError(fname, status, time, self.log, self.name, self.lib.path, detail)
+        """The :class:`FMUCallError` of ``fname`` returning ``status`` (for
+        an FMI 3.0 FMU, naming the fmi3 function that failed)."""
+        name = self._name3(fname, getattr(self, 'c', None))
+        if name != fname and detail is None and isinstance(status, int) and 0 <= status < 6:
+            detail = f"{name} returned fmi3{STATUS[status]}"
+        return FMUCallError(name, status, time, self.log, self.name, self.lib.path, detail)
 
     def check(self, fname, status, time=None):
         if status not in _OK:
