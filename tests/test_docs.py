@@ -176,7 +176,7 @@ def test_guides_show_the_readme_sections(site):
     readme = (ROOT / 'README.md').read_text(encoding='utf-8')
     for page, heading in (('hand_built_loop', '## Build a loop by hand'),
                           ('paper', '## The paper, reproduced'),
-                          ('fmu', '## The plant as an FMU (FMI 2.0)'),
+                          ('fmu', '## The plant as an FMU (FMI 2.0 and 3.0)'),
                           ('linearization',
                            '## Linearized analysis around trajectories')):
         section = readme.split(heading, 1)[1].split('\n## ', 1)[0]

@@ -26,7 +26,7 @@ def _refuse(path, why):
 
 def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='plant',
               inputs=None, outputs=None, strict=False, start_time=0.0, schedule=None):
-    """Wrap a Model Exchange FMU (FMI 2.0) as a block, with its events.
+    """Wrap a Model Exchange FMU (FMI 2.0 or 3.0) as a block, with its events.
 
     The block's dynamics are the FMU's state derivatives: every evaluation
     sets time, continuous states and inputs, then calls
