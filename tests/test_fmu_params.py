@@ -114,3 +114,24 @@ def test_sweep_over_an_fmu_parameter(arm_fmu):
         _, loop_p = _pair(nfmu.fmu_plant(arm_fmu), nfb.TwoLinkArm(m2=m2))
         rp = nfb.simulate(loop_p, 1.0, backend='scheduled', **TOL)
         np.testing.assert_allclose(rec['metrics']['final'], rp.states[:, -1], atol=1e-8)
+
+
+def test_tunable_parameter_run_matches_fmpy(arm_fmu):
+    """The arm swinging freely (zero torques) with m2 = 0.6 given at run
+    time (set in event mode after initialization) is fmpy's Model
+    Exchange run of the same file with m2 = 0.6 set before
+    initialization."""
+    import fmpy
+    start = {'q1': 0.4, 'q2': -0.3}
+    plant = nfmu.fmu_plant(arm_fmu, start_values=start)
+    t = np.linspace(0, 2, 201)
+    ours = nfb.simulate(plant, t, inputs=np.zeros(4), params={'m2': 0.6}, **TOL)
+    ref = fmpy.simulate_fmu(str(arm_fmu), fmi_type='ModelExchange', solver='CVode',
+                            relative_tolerance=1e-10, output_interval=0.01, stop_time=2.0,
+                            start_values={**start, 'm2': 0.6}, output=['q1', 'q2'])
+    keep = np.isin(np.round(ref['time'], 9), np.round(t, 9))
+    np.testing.assert_allclose(ours.states[0], ref['q1'][keep], atol=1e-7)
+    np.testing.assert_allclose(ours.states[1], ref['q2'][keep], atol=1e-7)
+    # and differs from the default m2 by much more than that
+    default = nfb.simulate(plant, t, inputs=np.zeros(4), **TOL)
+    assert np.abs(default.states[1] - ours.states[1]).max() > 1e-2
