@@ -11,14 +11,6 @@ import nfblocks as nfb                                    # noqa: E402
 from nfblocks import fmu as nfmu                          # noqa: E402
 
 
-@pytest.fixture(scope='module')
-def arm_fmu():
-    try:
-        return nfmu.bundled_arm_fmu()
-    except nfmu.BuildError as exc:                       # pragma: no cover
-        pytest.skip(str(exc))
-
-
 def test_fmu_jacobian_is_the_analytic_one(arm_fmu):
     plant = nfmu.fmu_plant(arm_fmu, parameters={'m2': 0.8})
     assert plant.jacobian_kind == 'directional-derivative'

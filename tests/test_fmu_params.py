@@ -15,14 +15,6 @@ from nfblocks.paper.scenarios import build                # noqa: E402
 TOL = dict(rtol=1e-10, atol=1e-12)
 
 
-@pytest.fixture(scope='module')
-def arm_fmu():
-    try:
-        return nfmu.bundled_arm_fmu()
-    except nfmu.BuildError as exc:                       # pragma: no cover
-        pytest.skip(str(exc))
-
-
 def _recording(plant):
     """Record the FMI calls made through the block's instance."""
     inst, seen = plant.fmu, []

@@ -105,26 +105,44 @@ static void reset_values(Instance *c)
     c->time = 0.0;
 }
 
-/* right-hand side: x = (q1, q2, dq1, dq2), p = value array (params, inputs) */
-static void rhs(const fmi2Real *p, const fmi2Real *x, fmi2Real *dx)
+/* The terms of eq. 11 at x = (q1, q2, dq1, dq2), p = value array (params,
+ * inputs): M = [[M11, M12], [M12, M22]], b = tau - N - tau_d, det M, and
+ * ddq = M^-1 b; written once, for the right-hand side and its Jacobian. */
+typedef struct {
+    fmi2Real h, c2, s2, M11, M12, M22, b1, b2, det, ddq1, ddq2;
+} Terms;
+
+static void arm_terms(const fmi2Real *p, const fmi2Real *x, Terms *T)
 {
     const fmi2Real m1 = p[VR_M1], m2 = p[VR_M2], a1 = p[VR_A1], a2 = p[VR_A2], g = p[VR_G];
     const fmi2Real q1 = x[0], q2 = x[1], dq1 = x[2], dq2 = x[3];
-    const fmi2Real c2 = cos(q2), s2 = sin(q2), c1 = cos(q1), c12 = cos(q1 + q2);
-    const fmi2Real h = m2 * a1 * a2;
-    const fmi2Real M11 = (m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2.0 * h * c2;
-    const fmi2Real M12 = m2 * a2 * a2 + h * c2;
-    const fmi2Real M22 = m2 * a2 * a2;
-    const fmi2Real N1 = -h * (2.0 * dq1 * dq2 + dq2 * dq2) * s2
-                        + (m1 + m2) * g * a1 * c1 + m2 * g * a2 * c12;
-    const fmi2Real N2 = h * dq1 * dq1 * s2 + m2 * g * a2 * c12;
-    const fmi2Real b1 = p[VR_TAU1] - N1 - p[VR_TAUD1];
-    const fmi2Real b2 = p[VR_TAU2] - N2 - p[VR_TAUD2];
-    const fmi2Real det = M11 * M22 - M12 * M12;
-    dx[0] = dq1;
-    dx[1] = dq2;
-    dx[2] = (M22 * b1 - M12 * b2) / det;
-    dx[3] = (M11 * b2 - M12 * b1) / det;
+    const fmi2Real c1 = cos(q1), c12 = cos(q1 + q2);
+    fmi2Real N1, N2;
+    T->c2 = cos(q2);
+    T->s2 = sin(q2);
+    T->h = m2 * a1 * a2;
+    T->M11 = (m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2.0 * T->h * T->c2;
+    T->M12 = m2 * a2 * a2 + T->h * T->c2;
+    T->M22 = m2 * a2 * a2;
+    N1 = -T->h * (2.0 * dq1 * dq2 + dq2 * dq2) * T->s2
+         + (m1 + m2) * g * a1 * c1 + m2 * g * a2 * c12;
+    N2 = T->h * dq1 * dq1 * T->s2 + m2 * g * a2 * c12;
+    T->b1 = p[VR_TAU1] - N1 - p[VR_TAUD1];
+    T->b2 = p[VR_TAU2] - N2 - p[VR_TAUD2];
+    T->det = T->M11 * T->M22 - T->M12 * T->M12;
+    T->ddq1 = (T->M22 * T->b1 - T->M12 * T->b2) / T->det;
+    T->ddq2 = (T->M11 * T->b2 - T->M12 * T->b1) / T->det;
+}
+
+/* right-hand side: x = (q1, q2, dq1, dq2), p = value array (params, inputs) */
+static void rhs(const fmi2Real *p, const fmi2Real *x, fmi2Real *dx)
+{
+    Terms T;
+    arm_terms(p, x, &T);
+    dx[0] = x[2];
+    dx[1] = x[3];
+    dx[2] = T.ddq1;
+    dx[3] = T.ddq2;
 }
 
 /* Columns of the Jacobian: the knowns of fmi2GetDirectionalDerivative. */
@@ -158,27 +176,24 @@ static void arm_jacobian(const fmi2Real *p, const fmi2Real *x, fmi2Real J[N_STAT
 {
     const fmi2Real m1 = p[VR_M1], m2 = p[VR_M2], a1 = p[VR_A1], a2 = p[VR_A2], g = p[VR_G];
     const fmi2Real q1 = x[0], q2 = x[1], dq1 = x[2], dq2 = x[3];
-    const fmi2Real c2 = cos(q2), s2 = sin(q2), c1 = cos(q1), s1 = sin(q1);
-    const fmi2Real c12 = cos(q1 + q2), s12 = sin(q1 + q2);
-    const fmi2Real h = m2 * a1 * a2;
-    const fmi2Real M11 = (m1 + m2) * a1 * a1 + m2 * a2 * a2 + 2.0 * h * c2;
-    const fmi2Real M12 = m2 * a2 * a2 + h * c2;
-    const fmi2Real M22 = m2 * a2 * a2;
-    const fmi2Real N1 = -h * (2.0 * dq1 * dq2 + dq2 * dq2) * s2
-                        + (m1 + m2) * g * a1 * c1 + m2 * g * a2 * c12;
-    const fmi2Real N2 = h * dq1 * dq1 * s2 + m2 * g * a2 * c12;
-    const fmi2Real b1 = p[VR_TAU1] - N1 - p[VR_TAUD1];
-    const fmi2Real b2 = p[VR_TAU2] - N2 - p[VR_TAUD2];
-    const fmi2Real det = M11 * M22 - M12 * M12;
-    /* M^-1 = [[i11, i12], [i12, i22]] */
-    const fmi2Real i11 = M22 / det, i12 = -M12 / det, i22 = M11 / det;
-    const fmi2Real ddq1 = (M22 * b1 - M12 * b2) / det;
-    const fmi2Real ddq2 = (M11 * b2 - M12 * b1) / det;
+    const fmi2Real s1 = sin(q1), s12 = sin(q1 + q2);
     const fmi2Real G2s = m2 * g * a2 * s12;                 /* -dG2/dq1 = -dG2/dq2 */
     const fmi2Real G1s = (m1 + m2) * g * a1 * s1 + G2s;     /* -dG1/dq1 */
+    fmi2Real h, c2, s2, i11, i12, i22, ddq1, ddq2;
     /* v[k] = dM/dq_k ddq + dN/dq_k (columns k = q1, q2), w[k] = dN/d dq_k */
     fmi2Real v[2][2], w[2][2];
+    Terms T;
     int k, j;
+    arm_terms(p, x, &T);
+    h = T.h;
+    c2 = T.c2;
+    s2 = T.s2;
+    ddq1 = T.ddq1;
+    ddq2 = T.ddq2;
+    /* M^-1 = [[i11, i12], [i12, i22]] */
+    i11 = T.M22 / T.det;
+    i12 = -T.M12 / T.det;
+    i22 = T.M11 / T.det;
     v[0][0] = -G1s;
     v[0][1] = -G2s;
     v[1][0] = -2.0 * h * s2 * ddq1 - h * s2 * ddq2

@@ -327,19 +327,15 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     set_states = f['fmi2SetContinuousStates']
     get_der = f['fmi2GetDerivatives']
     set_real = f['fmi2SetReal']
-    get_real = f['fmi2GetReal']
     nu, ny, ncu = len(in_v), len(out_v), len(cin_v)
     cidx_a = np.array(cidx, dtype=int)
     didx_a = np.array(didx, dtype=int)
     xbuf = np.zeros(max(nx, 1))
     ubuf = np.zeros(max(nu, 1))
     dxbuf = np.zeros(max(nx, 1))
-    ybuf = np.zeros(max(ny, 1))
-    xp, up, dxp, yp = (b.ctypes.data for b in (xbuf, ubuf, dxbuf, ybuf))
+    xp, up, dxp = (b.ctypes.data for b in (xbuf, ubuf, dxbuf))
     uvr = (ctypes.c_uint * ncu)(*[v.valueReference for v in cin_v]) if ncu else None
-    yvr = (ctypes.c_uint * ny)(*[v.valueReference for v in out_v]) if ny else None
     uvr_p = ctypes.addressof(uvr) if ncu else None
-    yvr_p = ctypes.addressof(yvr) if ny else None
     state_labels = [loop_name(names, v.name) for v in states_v]
     output_labels = [loop_name(names, v.name) for v in out_v]
 
@@ -359,7 +355,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             f"{bad} at t = {float(t):.9g} (x = {np.asarray(x).tolist()}, u = "
             f"{np.asarray(u).tolist()}); the run cannot go on", float(t), None, bad)
 
-    xv, uv, dxv, yv = xbuf[:nx], ubuf[:ncu], dxbuf[:nx], ybuf[:ny]
+    xv, uv, dxv = xbuf[:nx], ubuf[:ncu], dxbuf[:nx]
     zx, zy = np.zeros(nx), np.zeros(ny)   # v.dot(0) is 0 unless v has a NaN or an inf
 
     def set_inputs(t, x, u):
@@ -381,7 +377,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             if st > 1 or st < 0:
                 failed('fmi2SetReal', st, t)
 
-    keep = (uvr, yvr)   # the value-reference arrays must outlive the block
+    keep = (uvr,)       # the value-reference arrays must outlive the block
     # events: state events (indicators), time events, and step events (an
     # event asked by fmi2CompletedIntegratorStep, or a discrete input that
     # changed: it can be set only in event mode)
@@ -395,13 +391,19 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     zv, zp, zz = zbuf[:nz], zbuf.ctypes.data, np.zeros(nz)
     ind_labels = [f'event indicator {k}' for k in range(nz)]
 
+    def fetch(fn, fname, ptr, n, view, zeros, what, labels, t, x, u):
+        # one FMI getter at (t, x, u) set before: its status and its values
+        # checked (v.dot(0) is 0 unless v has a NaN or an inf)
+        st = fn(comp, ptr, n)
+        if st > 1 or st < 0:
+            failed(fname, st, t)
+        if view.dot(zeros) != 0.0:
+            non_finite(t, x, u, what, view, labels)
+
     def indicators(t, x, u, z):
         set_inputs(t, x, u)
-        st = get_ind(comp, zp, nz)
-        if st > 1 or st < 0:
-            failed('fmi2GetEventIndicators', st, t)
-        if zv.dot(zz) != 0.0:
-            non_finite(t, x, u, 'event indicators', zv, ind_labels)
+        fetch(get_ind, 'fmi2GetEventIndicators', zp, nz, zv, zz, 'event indicators',
+              ind_labels, t, x, u)
         z[:] = zv
 
     def discrete_values(t, u):
@@ -510,11 +512,8 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
 
     def derivatives(t, x, u, dx):
         set_inputs(t, x, u)
-        st = get_der(comp, dxp, nx)
-        if st > 1 or st < 0:
-            failed('fmi2GetDerivatives', st, t)
-        if dxv.dot(zx) != 0.0:
-            non_finite(t, x, u, 'derivatives of the states', dxv, state_labels)
+        fetch(get_der, 'fmi2GetDerivatives', dxp, nx, dxv, zx, 'derivatives of the states',
+              state_labels, t, x, u)
         dx[:] = dxv
 
     # outputs that are states are read from x directly (exact and pure)
@@ -526,19 +525,10 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         def outputs(t, x, u, y):
             y[:] = x[idx]
         feedthrough = False
-    elif all(v.type == 'Real' for v in out_v):
-        def outputs(t, x, u, y):
-            set_inputs(t, x, u)
-            if ny:
-                st = get_real(comp, yvr_p, ny, yp)
-                if st > 1 or st < 0:
-                    failed('fmi2GetReal', st, t)
-                if yv.dot(zy) != 0.0:
-                    non_finite(t, x, u, 'outputs', yv, output_labels)
-                y[:] = yv
     else:
-        # Integer, Enumeration and Boolean outputs are read with their own
-        # functions and given to the loop as floats
+        # Real outputs are read with fmi2GetReal, Integer, Enumeration and
+        # Boolean ones with their own functions, and all given to the loop
+        # as floats
         groups = []
         for fname, types, ctype in (('fmi2GetReal', ('Real',), ctypes.c_double),
                                     ('fmi2GetInteger', ('Integer', 'Enumeration'),
