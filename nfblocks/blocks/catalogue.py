@@ -56,6 +56,29 @@ def _value(v):
     return '`[' + ', '.join(row(r) for r in arr) + ']`'
 
 
+def _jacobian(block):
+    if not block.has_jacobian:
+        return 'no'
+    return {'analytic': 'yes', 'directional-derivative': "yes (the FMU's directional "
+            "derivatives)", 'central-difference': 'no (central differences inside '
+            'the block)'}[block.jacobian_kind]
+
+
+def _events(ev):
+    if ev is None:
+        return '–'
+    parts = []
+    if ev.n:
+        parts.append(f'{ev.n} indicator' + ('s' if ev.n > 1 else ''))
+    if ev.times.size:
+        parts.append(f'time events at {ev.times.tolist()}')
+    if ev.start is not None:
+        parts.append('a start of run')
+    if ev.step is not None:
+        parts.append('step events')
+    return ', '.join(parts) or 'declared, none active'
+
+
 def describe(block, title=None):
     """Markdown of one block's declaration.
 
@@ -83,7 +106,8 @@ def describe(block, title=None):
         f'| paper | {doc.get("equations", "–").replace("|", chr(92) + "|")} |',
         f'| feedthrough | {int(block.feedthrough.sum())} of '
         f'{block.feedthrough.size} output/input pairs |',
-        f'| analytic Jacobian | {"yes" if block.has_jacobian else "no"} |',
+        f'| analytic Jacobian | {_jacobian(block)} |',
+        f'| events | {_events(block.events)} |',
         f'| breakpoints, max_step | {list(block.breakpoints) or "–"}, '
         f'{block.max_step:g} |', '']
     specs = block.param_specs

@@ -9,7 +9,7 @@ import numpy as np
 
 from ._fmi import ME, FMUCallError, FMUError, FMULoadError, FMUValueError, Instance, load
 from ._names import article, loop_name, resolve_mapping, settable
-from ..blocks._block import Block, Jitted
+from ..blocks._block import Block, Jitted, ParamSpec
 from ..blocks._events import EventResult, Events
 
 __all__ = ['fmu_plant']
@@ -617,7 +617,9 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             constants={'fmu': calls}, x0=x0, feedthrough=feedthrough,
             jacobian=_fmu_jacobian, name=name,
             jacobian_kind='directional-derivative' if use_dd else 'central-difference',
-            params=dict(current),
+            params={k: ParamSpec(v, doc=(f"{pmap[k].description}; " if pmap[k].description
+                                         else '') + f"{pmap[k].variability} FMU parameter")
+                    for k, v in current.items()},
             events=Events(_fmu_indicators if nz else None, n=nz, update=_fmu_event,
                           start=_fmu_start, times=[t for t, _ in sched],
                           step=_fmu_step if (din_v or cis_needed) else None)
