@@ -1,13 +1,15 @@
-"""FMU co-simulation: the plant as an FMI 2.0 FMU.
+"""FMU co-simulation: the plant as an FMI 2.0 or 3.0 FMU.
 
 * :func:`bundled_arm_fmu` / :func:`build_arm_fmu` -- the two-link arm of
   the paper's section 6 (eq. 11) as an FMU (Model Exchange and Co-Simulation), compiled from the C
   source in ``nfblocks/fmu/sources/`` (a link to the repository's
   ``fmus/arm2/``) with the system C compiler.
-* :func:`fmu_plant` -- a Model Exchange FMU as a continuous python-control
-  block, to drop into :func:`nfblocks.closed_loop`.
-* :func:`cosimulate` -- a fixed-step co-simulation master for Co-Simulation
-  FMUs in a loop of python-control blocks.
+* :func:`fmu_plant` -- a Model Exchange FMU as a python-control block (with
+  its state, time and step events and its parameters), to drop into
+  :func:`nfblocks.closed_loop`.
+* :func:`cosimulate` -- a co-simulation master for Co-Simulation FMUs in a
+  loop of python-control blocks: a fixed step or ``step='auto'`` with an
+  error estimate, feedthrough loops solved at each communication point.
 
 Errors: every problem with an FMU is an :class:`FMUError` (a RuntimeError):
 :class:`FMULoadError` for a file that cannot be used and
@@ -21,10 +23,12 @@ from ._build import BuildError, build_arm_fmu, bundled_arm_fmu, cache_dir
 from ._fmi import FMUError, FMULoadError, FMUValueError, FMUCallError, FMUTerminated
 from ._names import BUNDLED_MAPPING
 from ._plant import fmu_plant
-from ._cosim import cosimulate, Cosimulation, replace_subsystem
+from ._cosim import (cosimulate, Cosimulation, replace_subsystem, CouplingErrorWarning,
+                     CouplingLoopWarning, CouplingLoopError)
 from ._cli import main
 
 __all__ = ['bundled_arm_fmu', 'build_arm_fmu', 'fmu_plant', 'cosimulate', 'Cosimulation',
            'replace_subsystem',
            'FMUError', 'FMULoadError', 'FMUValueError', 'FMUCallError', 'FMUTerminated',
+           'CouplingErrorWarning', 'CouplingLoopWarning', 'CouplingLoopError',
            'BuildError', 'BUNDLED_MAPPING', 'cache_dir', 'main']
