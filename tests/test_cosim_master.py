@@ -6,9 +6,7 @@ against it, Integer and Boolean inputs and outputs.
 The numbers asserted here are measured, not wall-clock times; the tests
 print them (``pytest -s``)."""
 
-import importlib.util
 import os
-import pathlib
 import shutil
 import warnings
 
@@ -34,18 +32,9 @@ CouplingLoopWarning = nfmu.CouplingLoopWarning
 CouplingLoopError = nfmu.CouplingLoopError
 
 
-def _module(name):
-    """A sibling test module (its FMU sources), loaded by path."""
-    spec = importlib.util.spec_from_file_location(
-        f'_cosim_master_{name}', pathlib.Path(__file__).with_name(f'{name}.py'))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-foreign = _module('test_fmu_foreign')     # the msd FMU: acc has direct feedthrough
-broken = _module('test_fmu_broken')       # the knobs FMU: Integer and Boolean inputs
-hybrid = _module('hybrid_fmus')           # the stair FMU: Integer and Boolean outputs
+import test_fmu_foreign as foreign        # noqa: E402  the msd FMU: acc has direct feedthrough
+import test_fmu_broken as broken          # noqa: E402  the knobs FMU: Integer and Boolean inputs
+import hybrid_fmus as hybrid              # noqa: E402  the stair FMU: Integer and Boolean outputs
 
 
 @pytest.fixture(scope='module')

@@ -8,8 +8,6 @@ and with their FMI 2.0 twins (tests/hybrid_fmus.py, test_fmu_foreign.py)."""
 
 import copy
 import ctypes
-import importlib.util
-import pathlib
 import pickle
 import warnings
 
@@ -19,18 +17,10 @@ import pytest
 fmpy = pytest.importorskip('fmpy')
 
 
-def _module(name):
-    spec = importlib.util.spec_from_file_location(
-        name, pathlib.Path(__file__).with_name(f'{name}.py'))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-f3 = _module('fmi3_fmus')
+import fmi3_fmus as f3                                    # noqa: E402
 if f3.compiler() is None:
     pytest.skip('no C compiler', allow_module_level=True)
-hf = _module('hybrid_fmus')
+import hybrid_fmus as hf                                  # noqa: E402
 
 import control as ct                                      # noqa: E402
 from scipy.integrate import solve_ivp                     # noqa: E402
@@ -70,12 +60,9 @@ def ball2(tmp_path_factory, build_c_fmu):
 @pytest.fixture(scope='module')
 def msd2(tmp_path_factory, build_c_fmu):
     """The FMI 2.0 twin of the mass-spring-damper (test_fmu_foreign.py's FMU)."""
-    try:
-        foreign = _module('test_fmu_foreign')
-        src, md = foreign.C_SOURCE, foreign.MODEL_DESCRIPTION
-    except Exception as exc:      # pragma: no cover - that module changed
-        pytest.skip(f'the FMI 2.0 twin of test_fmu_foreign.py is not available ({exc})')
-    return build_c_fmu(tmp_path_factory.mktemp('msd2'), 'msd', src, md)
+    import test_fmu_foreign as foreign
+    return build_c_fmu(tmp_path_factory.mktemp('msd2'), 'msd', foreign.C_SOURCE,
+                       foreign.MODEL_DESCRIPTION)
 
 
 def _controller():

@@ -4,8 +4,6 @@ nfblocks.simulate and compared with fmpy's own Model Exchange simulation
 of the same files and with the closed-form solutions."""
 
 import copy
-import importlib.util
-import pathlib
 import pickle
 
 import numpy as np
@@ -17,10 +15,7 @@ fmpy = pytest.importorskip('fmpy')
 import nfblocks as nfb                                    # noqa: E402
 from nfblocks import fmu as nfmu                          # noqa: E402
 
-_spec = importlib.util.spec_from_file_location(
-    'hybrid_fmus', pathlib.Path(__file__).with_name('hybrid_fmus.py'))
-hf = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(hf)
+import hybrid_fmus as hf                                  # noqa: E402
 
 TOL = dict(rtol=1e-10, atol=1e-12)
 
