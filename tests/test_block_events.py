@@ -267,3 +267,87 @@ def test_step_events_resample_a_drifting_input():
     assert np.all(gaps > 0.1) and np.all(gaps <= 0.1 + 0.01 + 1e-12)
     k = np.searchsorted(times, t, side='right') - 1
     np.testing.assert_allclose(resp.outputs[0], times[k], atol=1e-12)
+
+
+def _const(t, x, u, p, dx):
+    dx.fill(0.0)
+
+
+def _jump(t, x, u, p, info):
+    return nfb.EventResult(x=[1.0])
+
+
+def _half_way(t, x, u, p, z):
+    z[0] = u[0] - 0.5
+
+
+def _count(t, x, u, p, info):
+    return nfb.EventResult(x=[x[0] + 1.0])
+
+
+def test_a_jump_of_one_block_is_a_state_event_of_another():
+    """Block a jumps from 0 to 1 at its time event t = 0.5; block b's
+    indicator a - 0.5 changes sign across the jump: b's event comes at the
+    same instant."""
+    a = nfb.Block(_const, None, inputs=[], outputs=['a'], states=['a'], name='jumper',
+                  events=nfb.Events(times=[0.5], update=_jump))
+    b = nfb.Block(_const, None, inputs=['a'], outputs=['n'], states=['n'], name='counter',
+                  events=nfb.Events(_half_way, direction=1, update=_count))
+    loop = ct.interconnect([a, b], inputs=[], outputs=['a', 'n'])
+    resp = nfb.simulate(loop, np.linspace(0, 1, 11))
+    assert [(e.time, e.block, e.kind) for e in resp.block_events] == [
+        (0.5, 'jumper', 'time'), (0.5, 'counter', 'state')]
+    np.testing.assert_array_equal(resp.outputs[1], np.where(resp.time < 0.5, 0, 1))
+
+
+def test_time_events_at_the_start_and_a_start_time_before_it():
+    """A fixed time event at t0 is applied there; a start() time before t0
+    is dropped without losing the fixed times."""
+    tick = nfb.Block(_const, None, inputs=[], outputs=['n'], states=['n'], name='tick',
+                     events=nfb.Events(times=[0.0, 0.5], update=_count))
+    resp = nfb.simulate(tick, np.linspace(0, 1, 11))
+    assert [e.time for e in resp.block_events] == [0.0, 0.5]
+    assert resp.states[0, 0] == 1.0 and resp.states[0, -1] == 2.0
+    late = nfb.Block(_const, None, inputs=[], outputs=['n'], states=['n'], name='late',
+                     events=nfb.Events(times=[1.5], update=_count,
+                                       start=lambda t0, x0, p: 0.2))
+    resp = nfb.simulate(late, np.linspace(1, 2, 11))
+    assert [e.time for e in resp.block_events] == [1.5]
+
+
+def test_run_limits_hold_across_events():
+    """max_nfev counts every evaluation of a run that restarts at events
+    (a step event on every step here)."""
+    ramp = ct.nlsys(None, lambda t, x, u, params: np.array([t]), inputs=0,
+                    outputs=['u'], name='ramp')
+    hold = nfb.Block(held, None, inputs=['u'], outputs=['z'], states=['z'],
+                     x0=[-1.0], name='hold', events=nfb.Events(
+                         step=lambda t, x, u, p: abs(u[0] - x[0]) > 1e-4,
+                         update=resample))
+    loop = ct.interconnect([ramp, hold], inputs=[], outputs=['z'])
+    with pytest.raises(nfb.SimulationTimeout, match='max_nfev'):
+        nfb.simulate(loop, 1.0, max_step=1e-3, max_nfev=100)
+
+
+def test_chatter_error_carries_the_run_so_far():
+    blk = nfb.Block(creep, None, inputs=[], outputs=['x'], states=['x'],
+                    name='sticky', events=nfb.Events(at_one, direction=1,
+                                                     update=push_back))
+    with pytest.raises(SimulationError) as info:
+        nfb.simulate(blk, np.linspace(0, 2, 21))
+    resp = info.value.response
+    assert resp is not None and resp.time[-1] <= 1.0 and resp.states.shape[1] == resp.time.size
+
+
+def test_a_copy_of_a_simulated_block_has_its_own_engine():
+    """A block run on its own keeps its backends; a copy (or a pickle) of
+    it does not share them, and its own events are the ones that run."""
+    import copy
+    ball = ball_block()
+    nfb.simulate(ball, 1.0)
+    other = copy.copy(ball)
+    other.events = None
+    assert nfb.simulate(other, 1.0).block_events == []
+    assert len(nfb.simulate(ball, 1.0).block_events) == 1
+    again = pickle.loads(pickle.dumps(ball))
+    assert len(nfb.simulate(again, 1.0).block_events) == 1

@@ -352,3 +352,15 @@ def test_integer_and_boolean_inputs_are_set_and_checked(knobs_fmu):
                      outputs=['u', 'ni', 'bi'], name='ctrl')
     with pytest.raises(nfmu.FMUValueError, match=r"Boolean input 'bi'.*0 or 1.*got 0.5"):
         nfmu.cosimulate(knobs_fmu, worse, 1.0, 0.1)
+
+
+def test_blocks_with_events_in_the_rest_are_refused(stair_fmu):
+    """The master integrates the rest without locating events: a block of
+    the rest with Events is refused, naming it, not run wrongly."""
+    def tick(t, x, u, p, info):
+        return nfb.EventResult(x=[2.0])
+    gain = nfb.Block(lambda t, x, u, p, dx: dx.fill(0.0), None, inputs=[],
+                     outputs=['gain'], states=['g'], x0=[1.0], name='gainer',
+                     events=nfb.Events(times=[0.5], update=tick))
+    with pytest.raises(ValueError, match=r"\['gainer'\].*declare events.*nfblocks.simulate"):
+        nfmu.cosimulate(stair_fmu, [gain], 1.0, 0.01)

@@ -127,3 +127,19 @@ def test_tunable_parameter_run_matches_fmpy(arm_fmu):
     # and differs from the default m2 by much more than that
     default = nfb.simulate(plant, t, inputs=np.zeros(4), **TOL)
     assert np.abs(default.states[1] - ours.states[1]).max() > 1e-2
+
+
+def test_params_reach_the_fmu_outside_simulate(arm_fmu):
+    """A linearization (or any kernel call) with params gives the FMU those
+    values first: the Jacobian with m2 = 2 is the m2 = 2 arm's, and with
+    the defaults again the m2 = 1 arm's."""
+    plant = nfmu.fmu_plant(arm_fmu)
+    x, u = np.array([0.3, -0.5, 0.2, 0.1]), np.array([1.0, -2.0, 0.0, 0.0])
+    for m2 in (2.0, 1.0):
+        got = plant.jacobian(0.0, x, u, params={'m2': m2})
+        want = nfb.arm_plant(nfb.TwoLinkArm(m2=m2)).jacobian(0.0, x, u)
+        np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
+    nfb.simulate(plant, 0.1, inputs=np.zeros(4), params={'m2': 2.0})
+    lin = nfb.linearize_at(plant, x, u, params={'m1': 1.0, 'm2': 1.0})
+    np.testing.assert_allclose(lin.A, nfb.arm_plant(nfb.TwoLinkArm()).jacobian(0.0, x, u)[0],
+                               rtol=0, atol=1e-12)

@@ -461,6 +461,9 @@ class Block(ct.NonlinearIOSystem):
     # --------------------------------------------------------------- pickle
     def __getstate__(self):
         state = self.__dict__.copy()
+        # what nfblocks.simulate keeps on a block run on its own (its
+        # backends, its events' engine) belongs to this object, not a copy
+        state.pop('_nfblocks_backends', None)
         state['_jit'] = None
         state['_p_key'] = None
         state['p'] = None

@@ -185,9 +185,10 @@ class Events:
         return (f"Events(n={self.n}, direction={self.direction.tolist()}, "
                 f"times={self.times.tolist()})")
 
-    def next_fixed_time(self, t):
-        """The first of :attr:`times` strictly after ``t`` (inf: none)."""
-        k = int(np.searchsorted(self.times, t, side='right'))
+    def next_fixed_time(self, t, inclusive=False):
+        """The first of :attr:`times` after ``t`` (at or after it with
+        ``inclusive``, as at the start of a run; inf: none)."""
+        k = int(np.searchsorted(self.times, t, side='left' if inclusive else 'right'))
         return float(self.times[k]) if k < self.times.size else math.inf
 
 

@@ -182,11 +182,12 @@ class Hybrid:
             if it.ev.start is not None:
                 nt = it.ev.start(float(t0), np.array(
                     x0[lf.xs:lf.xs + lf.nx], dtype=float), lf.sys.p)
-            it.next_time = min(math.inf if nt is None else float(nt),
-                               it.ev.next_fixed_time(t0))
-            if it.next_time < t0:
-                it.next_time = math.inf
-        self.first = bool(self.stepped)
+            # a time event at t0 itself is due at the start (one before t0
+            # is dropped)
+            nt = math.inf if nt is None or float(nt) < t0 else float(nt)
+            it.next_time = min(nt, it.ev.next_fixed_time(t0, inclusive=True))
+        self.first = bool(self.stepped) or any(
+            it.next_time <= t0 for it in self.items)
 
     def next_time(self):
         """The earliest time event scheduled (inf: none)."""
@@ -232,14 +233,24 @@ class Hybrid:
     def apply(self, t, x, crossed=None, stepped=()):
         """Apply the events at ``t``: the state events of ``crossed`` (nz
         mask), the step events of the blocks ``stepped`` and every time
-        event due, then the step events these cause (a discrete input that
-        changed), until none is left; returns the new loop state."""
+        event due, then the events these cause -- an indicator of a block
+        not updated in the pass that the jump made change sign (in its
+        direction), a step event (a discrete input that changed) -- until
+        none is left; returns the new loop state."""
         x = np.array(x, dtype=float)
         for _ in range(MAX_EVENTS_AT_ONE_TIME):
-            x, n = self._apply_once(t, x, crossed, stepped)
+            z0 = self.values(t, x) if self.nz else None
+            x, updated = self._apply_once(t, x, crossed, stepped)
+            if not updated or self.terminated is not None:
+                return x
             crossed = None
-            stepped = self.step_events(t, x) if (n and self.stepped) else ()
-            if not stepped or self.terminated is not None:
+            if self.nz:
+                hit = self.crossings(z0, self.values(t, x))
+                for it in updated:
+                    hit[it.zs:it.zs + it.ev.n] = False
+                crossed = hit if hit.any() else None
+            stepped = self.step_events(t, x) if self.stepped else ()
+            if crossed is None and not stepped:
                 return x
         self._check_chatter(t, force=True)
         return x
@@ -247,14 +258,14 @@ class Hybrid:
     def _apply_once(self, t, x, crossed, stepped):
         U = None
         tol = 1e-12 * (1.0 + abs(t))
-        n = 0
+        updated = []
         for it in self.items:
             mask = (crossed[it.zs:it.zs + it.ev.n] if crossed is not None
                     else np.zeros(it.ev.n, dtype=bool))
             due = it.next_time <= t + tol
             if not (mask.any() or due or it in stepped):
                 continue
-            n += 1
+            updated.append(it)
             if U is None:
                 U = self.leaf_inputs(t, x)
             lf = it.leaf
@@ -274,7 +285,7 @@ class Hybrid:
                                it.ev.next_fixed_time(t + tol))
             if out.terminate and self.terminated is None:
                 self.terminated = float(t)
-        return x, n
+        return x, updated
 
     def record(self, times, X, first):
         """Compute the outputs at the points just filled (``first``: the
@@ -296,18 +307,26 @@ class Hybrid:
         return Y[:, :n] if Y.shape[1] >= n else None
 
     def _check_chatter(self, t, force=False):
-        from .simulation import SimulationError
         n = len(self.events)
         if n <= MAX_EVENTS_AT_ONE_TIME and not force:
             return
         first = self.events[max(n - 1 - MAX_EVENTS_AT_ONE_TIME, 0)].time
         if force or t - first <= 1e-12 * (1.0 + abs(t)):
             names = sorted({e.block for e in self.events[-10:]})
-            raise SimulationError(
+            raise _Chatter(
                 f"the events of {names} chatter: {MAX_EVENTS_AT_ONE_TIME} "
                 f"events within {t - first:.3g} s of t = {t:.9g} (a Zeno "
                 f"solution, or an update that does not move the indicator "
-                f"off zero)", t, None)
+                f"off zero)", t)
+
+
+class _Chatter(Exception):
+    """Events pile up at one time (turned into a failed run with the
+    response so far by :func:`integrate`)."""
+
+    def __init__(self, message, time):
+        super().__init__(message)
+        self.time = time
 
 
 class _StepEvents:
@@ -357,26 +376,39 @@ class _StepEvents:
 
 
 def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
-              *, events=None, **extra):
+              *, events=None, limits=None, **extra):
     """``be.integrate`` from ``a`` to ``b`` with the events of ``hyb``: the
     same arguments and return value ``(Y, nfev, ok, message, reached)``.
 
     ``Y`` has a column for each point of ``teval`` reached; a point at a
     time event holds the state after the event.  A block asking to stop
     ends the integration there (``hyb.terminated`` is its time), as a
-    terminal user event does (``events.terminated``).
+    terminal user event does (``events.terminated``).  The ``limits``
+    (max_state, deadline, max_nfev) hold across the restarts at events, and
+    events that chatter end the run as a failure with the states so far.
     """
-    from .simulation import _Stopped
+    from .simulation import _Stopped, _check_budget
     step = _StepEvents(hyb, events)
     teval = np.asarray(teval, dtype=float)
     Y = np.empty((np.size(x0), teval.size))
     done, nfev, t, message = 0, 0, float(a), ''
+    max_state, deadline, max_nfev = limits or (math.inf, math.inf, math.inf)
     x = np.array(x0, dtype=float)
+
+    def applied(t, x, crossed=None, stepped=()):
+        try:
+            x = hyb.apply(t, x, crossed, stepped)
+        except _Chatter as exc:
+            raise _Stopped('failed', exc.time, str(exc), Y[:, :done],
+                           nfev) from None
+        _check_budget(t, nfev, max_nfev, deadline, Y[:, :done])
+        return x
+
     if hyb.first:                  # the step events at the start of a run
         hyb.first = False
         stepped = hyb.step_events(t, x)
         if stepped:
-            x = hyb.apply(t, x, None, stepped)
+            x = applied(t, x, None, stepped)
             if hyb.terminated is not None:
                 return Y[:, :0], 0, True, 'a block asked to stop', t
     while True:
@@ -390,7 +422,8 @@ def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
             try:
                 ys, nf, ok, message, reached = be.integrate(
                     t, end, x, te, tcap, method, rtol, atol, max_step,
-                    events=step, **extra)
+                    events=step, limits=(max_state, deadline, max_nfev - nfev),
+                    **extra)
             except _Stopped as exc:
                 exc.Y = np.concatenate([Y[:, :done], exc.Y[:, :k - done]],
                                        axis=1)
@@ -405,14 +438,14 @@ def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
                 return Y[:, :done], nfev, ok, message, reached
             if step.hit is not None:
                 t, crossed, stepped = step.hit
-                x = hyb.apply(t, step.x_hit, crossed, stepped)
+                x = applied(t, step.x_hit, crossed, stepped)
                 if hyb.terminated is not None:
                     return Y[:, :done], nfev, True, 'a block asked to stop', t
                 continue
             x = np.ascontiguousarray(ys[:, -1])
             t = end
         if tn <= t:                           # a time event at t
-            x = hyb.apply(t, x)
+            x = applied(t, x)
             if hyb.terminated is not None:
                 return Y[:, :done], nfev, True, 'a block asked to stop', t
             if t < b:

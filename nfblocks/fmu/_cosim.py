@@ -466,6 +466,15 @@ class Cosimulation:
 
     def _connect(self, system, specs):
         blocks, self.loop = _blocks_of(system, set(specs))
+        from ..engine.graph import flatten
+        evented = [name for b in blocks for blk, name in flatten(b).leaves
+                   if getattr(blk, 'events', None) is not None]
+        if evented:
+            raise ValueError(
+                f"cosimulate: the blocks {evented} of the rest of the loop declare events "
+                f"(nfblocks.Events), which the co-simulation master does not locate; run "
+                f"the loop with nfblocks.simulate instead, the FMU as a Model Exchange "
+                f"block (nfblocks.fmu_plant)")
         fmu_out = [s for sl in self.slaves for s in sl.outputs]
         produced = [s for b in blocks for s in b.output_labels]
         ext = []
@@ -974,11 +983,12 @@ class _Run:
         znew[c] = z[c] + dz
         return znew
 
-    def solve_loop(self, t, k_good=-1):
+    def solve_loop(self, t, k_good=-1, trial=False):
         """Make the signals consistent at ``t``: the rest's outputs, and the
         algebraic loop through FMU outputs with direct feedthrough (see
         :func:`cosimulate`); ``k_good`` is the last point kept if it fails
-        with ``strict``."""
+        with ``strict``; in a ``trial`` step a loop that does not converge
+        rejects the step (_StepFailed) instead."""
         self.eval_rest(t)
         if not self.ft:
             return
@@ -1000,6 +1010,8 @@ class _Run:
                 break
             it += 1
             if it >= m.loop_maxiter:
+                if trial:
+                    raise _StepFailed()
                 self.loop_failed(t, k_good, best[0])
                 gz = self._loop_map(t, best[1])      # back to the best iterate
                 break
@@ -1016,6 +1028,8 @@ class _Run:
             gz = self._loop_map(t, z)
             if not (np.isfinite(gz).all() and self.yr_ok):
                 # the iteration ran away
+                if trial:
+                    raise _StepFailed()
                 self.loop_failed(t, k_good, best[0])
                 gz = self._loop_map(t, best[1])
                 break
@@ -1137,8 +1151,11 @@ class _Run:
                         hold = val + np.where(s.driven_cont, slope * half, 0.0)
             s.last = (val, hold)
             s.set_inputs(hold, float(t))
+        # noSetFMUStatePriorToCurrentPoint: a trial step may be rolled
+        # back to before its communication point, so the FMU must keep
+        # what it needs for that
         for s in self.slaves:
-            status = s.inst.f['fmi2DoStep'](s.inst.c, t, h, 1)
+            status = s.inst.f['fmi2DoStep'](s.inst.c, t, h, 0 if trial else 1)
             if status not in (0, 1):
                 self.step_failed(s, status, k, t, h, trial)
         self.ndosteps += 1
@@ -1155,7 +1172,7 @@ class _Run:
         x_start = self.xr
         self.advance(t, h, ur0, ur1)
         self.check_xr(k, t1, trial)
-        self.solve_loop(t1, k)
+        self.solve_loop(t1, k, trial)
         if self.ft_into_rest and self.rest.nstates:
             # the rest saw the feedthrough outputs as the FMUs gave them at
             # t + h, computed with the held inputs; once more with the
@@ -1165,7 +1182,7 @@ class _Run:
                 self.xr = x_start
                 self.advance(t, h, ur0, ur1c)
                 self.check_xr(k, t1, trial)
-                self.solve_loop(t1, k)
+                self.solve_loop(t1, k, trial)
         # the FMU outputs change at t + h only through the feedthrough loop
         self.ur = self.rest_in() if self.ft else ur1
         if trial and not self.yr_ok:

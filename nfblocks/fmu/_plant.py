@@ -17,10 +17,9 @@ __all__ = ['fmu_plant']
 
 def _refuse(path, why):
     raise FMULoadError(
-        path, f"{why}. fmu_plant() wraps Model Exchange FMUs with state and time "
-        "events, not step events (fmi2CompletedIntegratorStep asking for an event); "
-        "simulate this FMU as a Co-Simulation FMU with nfblocks.cosimulate() instead, "
-        "where the FMU handles its own events",
+        path, f"{why}. Simulate this FMU as a Co-Simulation FMU with "
+        "nfblocks.cosimulate() instead, where the FMU handles its own integration "
+        "and events",
         who='fmu_plant')
 
 
@@ -47,8 +46,11 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     after ``fmi2Reset`` and initialization again (an FMU without a working
     ``fmi2Reset`` runs once: a second run raises :class:`FMUError`).  The
     outputs at each output time are read in the mode they belong to (a
-    time at an event: after it).  Step events (``fmi2CompletedIntegratorStep``
-    asking for an event) are not supported (see ``strict``).
+    time at an event: after it).  Step events are supported: an FMU that
+    does not declare ``completedIntegratorStepNotNeeded`` gets
+    ``fmi2CompletedIntegratorStep`` after every accepted solver step, and
+    an event there when it asks for one (``strict=True`` refuses such FMUs
+    instead).
 
     Parameters
     ----------
@@ -94,10 +96,8 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     strict : bool, optional
         If True, refuse every FMU that does not declare
         ``completedIntegratorStepNotNeeded="true"``.  Default False: such an
-        FMU is accepted when a probe call of ``fmi2CompletedIntegratorStep``
-        after initialization asks for no event (**Reading**: many tools
-        leave the flag at its default although their models do not need the
-        call; a pure block cannot make that call during integration).
+        FMU gets ``fmi2CompletedIntegratorStep`` after every accepted solver
+        step (the block's step events), and an event where it asks for one.
     start_time : float, optional
         Time passed to ``fmi2SetupExperiment`` (default 0).
     schedule : list of (float, dict), optional
@@ -105,7 +105,9 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         value}), ...]`` (increasing times) become time events of the block
         where the values are set in event mode, e.g. scenario 3's payload
         drop ``schedule=[(5.0, {'m2': 0.8})]``; every run starts from the
-        params again.  A fixed or unknown parameter is refused.
+        params again (after a run the FMU keeps the last scheduled values
+        until the next run, or a call with other params).  A fixed or
+        unknown parameter is refused.
 
     Returns
     -------
@@ -126,13 +128,13 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
     Raises
     ------
     FMULoadError
-        The file is missing or is not a usable FMI 2.0 FMU (not a zip
+        The file is missing or is not a usable FMI 2.0 or 3.0 FMU (not a zip
         archive, no or broken ``modelDescription.xml``, an archive member
         outside the extraction folder, no binary for this platform), it has
-        no Model Exchange interface, or it needs step events
-        (``fmi2CompletedIntegratorStep`` asking for an event after
-        initialization): the message names the file and says which,
-        pointing to :func:`nfblocks.cosimulate`.  Also a ValueError.
+        no Model Exchange interface, or (with ``strict``) it may need
+        ``fmi2CompletedIntegratorStep``: the message names the file and
+        says which, pointing to :func:`nfblocks.cosimulate`.  Also a
+        ValueError.
     FMUValueError
         A parameter, start value, input or output is refused (unknown
         variable, wrong type, non-finite value, a discrete or non-Real
@@ -443,6 +445,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         # discrete inputs and the scheduled tunable parameters set, the
         # discrete states iterated until settled, the states read again
         set_inputs(t, x, u)
+        dirty[0] = True
         inst.call('fmi2EnterEventMode', time=t)
         if time_event:
             for ts, vals in sched:
@@ -459,6 +462,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         if info.terminateSimulation or term_asked[0]:
             return EventResult(terminate=True)
         inst.call('fmi2EnterContinuousTimeMode', time=t)
+        dirty[0] = False
         xnew = None
         if nx:
             st = f['fmi2GetContinuousStates'](comp, xp, nx)
@@ -468,19 +472,21 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         return EventResult(x=xnew, next_time=(float(info.nextEventTime)
                                               if info.nextEventTimeDefined else None))
 
-    def start(t0, p):
-        # a run starts from the FMU's initial discrete states with the run's
-        # params: the first one finds the FMU just initialized; a changed
-        # fixed parameter, or discrete states that may have moved (events),
-        # need fmi2Reset and initialization again; changed tunable ones are
-        # set in event mode
+    stateful = bool(nz or din_v or cis_needed or sched or first_time_event[0] is not None)
+    dirty = [False]               # an FMI call failed in event mode: reset next time
+    synced = [None]               # the params tuple the FMU was last given
+
+    def apply_params(t0, p, run_start):
+        # give the FMU the values of p: a changed fixed parameter -- and, at
+        # the start of a run, an FMU whose discrete states may have moved
+        # (events), or one left in event mode by a failure -- need fmi2Reset
+        # and initialization again; changed tunable ones are set in event mode
         if not live[0]:
             freed()
         target = {k: float(getattr(p, k)) for k in pmap}
         changed = {k: v for k, v in target.items() if v != current[k]}
         fixed = [k for k in changed if pmap[k].variability != 'tunable']
-        if fixed or (not fresh[0] and (nz or din_v or cis_needed or sched
-                                       or first_time_event[0] is not None)):
+        if fixed or dirty[0] or (run_start and stateful and (changed or not fresh[0])):
             try:
                 inst.call('fmi2Reset')
             except FMUCallError as exc:
@@ -492,8 +498,10 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                     f"this run ({why}), but its fmi2Reset failed ({exc}); make the block "
                     f"again with fmu_plant() for each run", path=spath) from None
             current.update(target)
+            dirty[0] = False
             initialize()
         elif changed:
+            dirty[0] = True
             st = set_time(comp, float(t0))
             if st > 1 or st < 0:
                 failed('fmi2SetTime', st, t0)
@@ -506,6 +514,20 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                                f"terminate after its parameters {sorted(changed)} were set",
                                path=spath)
             inst.call('fmi2EnterContinuousTimeMode', time=t0)
+            dirty[0] = False
+        synced[0] = p
+
+    def sync(p):
+        # the kernels' params reach the FMU outside simulate too (a
+        # linearization, python-control's own runs); a tuple seen last is
+        # not compared again
+        if p is not synced[0] and pmap:
+            apply_params(0.0 if not np.isfinite(start_time) else start_time, p, False)
+
+    def start(t0, p):
+        # a run starts from the FMU's initial discrete states with the run's
+        # params: the first one finds the FMU just initialized
+        apply_params(t0, p, True)
         fresh[0] = False
         term_asked[0] = False
         return first_time_event[0]
@@ -567,6 +589,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         notes = 'not exposed as block signals: ' + '; '.join(
             f'{k} ({v})' for k, v in unexposed.items())
     calls = _FMUCalls(derivatives, outputs, nx, nu, ny, keep)
+    calls.sync = sync
     get_dd = f.get('fmi2GetDirectionalDerivative')
     use_dd = bool(md.modelExchange.providesDirectionalDerivative) and get_dd is not None
     if use_dd:
@@ -674,6 +697,10 @@ def _rebuild_fmu_block(spec, extras=None):
     return block
 
 
+def _no_sync(p):
+    pass
+
+
 class _FMUCalls:
     """The FMU's right-hand side and outputs on plain arrays (Python only:
     the calls go through ctypes)."""
@@ -681,6 +708,7 @@ class _FMUCalls:
     def __init__(self, derivatives, outputs, nx, nu, ny, keep):
         self.derivatives, self.outputs = derivatives, outputs
         self.indicators = self.event = self.start = self.step = None
+        self.sync = _no_sync
         self.nx, self.nu, self.ny = nx, nu, ny
         self._keep = keep
 
@@ -712,14 +740,17 @@ class _FMUCalls:
 
 
 def _fmu_update(t, x, u, p, dx):
+    p.fmu.sync(p)
     p.fmu.derivatives(t, x, u, dx)
 
 
 def _fmu_output(t, x, u, p, y):
+    p.fmu.sync(p)
     p.fmu.outputs(t, x, u, y)
 
 
 def _fmu_jacobian(t, x, u, p):
+    p.fmu.sync(p)
     return p.fmu.jacobian(t, x, u)
 
 
