@@ -202,13 +202,14 @@ class Hybrid:
         down = (z_old > 0) & (z_new < 0) | (z_old > 0) & (z_new == 0)
         return (up & (d >= 0)) | (down & (d <= 0))
 
-    def locate(self, t_old, t_new, z_old, sol):
+    def locate(self, t_old, t_new, z_old, sol, x_new=None):
         """The earliest crossing in ``(t_old, t_new]`` on the dense output
-        ``sol``: ``(time, crossed mask)``, or None."""
-        z_new = self.values(t_new, sol(t_new))
+        ``sol``: ``(time, crossed mask)``, or ``(None, indicators at
+        t_new)`` when there is none (``x_new``: the state at ``t_new``)."""
+        z_new = self.values(t_new, sol(t_new) if x_new is None else x_new)
         hit = self.crossings(z_old, z_new)
         if not hit.any():
-            return None
+            return None, z_new
         lo, hi, z_hi = t_old, t_new, z_new
         for _ in range(200):
             if hi - lo <= 4 * np.finfo(float).eps * max(1.0, abs(hi)):
@@ -352,9 +353,9 @@ class _StepEvents:
         hyb = self.hybrid
         found = None
         if hyb.nz:
-            found = hyb.locate(t_old, t_new, self.z, sol)
-            if found is None:
-                self.z = hyb.values(t_new, x_new)
+            found = hyb.locate(t_old, t_new, self.z, sol, x_new)
+            if found[0] is None:
+                self.z, found = found[1], None
         t_stop = found[0] if found is not None else t_new
         if self.user is not None:
             x_stop = x_new if found is None else sol(t_stop)
