@@ -351,3 +351,19 @@ def test_a_copy_of_a_simulated_block_has_its_own_engine():
     assert len(nfb.simulate(ball, 1.0).block_events) == 1
     again = pickle.loads(pickle.dumps(ball))
     assert len(nfb.simulate(again, 1.0).block_events) == 1
+
+
+def _interrupting(t, x, u, p, info):
+    raise KeyboardInterrupt
+
+
+def test_ctrl_c_in_an_update_keeps_the_run_so_far():
+    ball = nfb.Block(fall, None, inputs=[], outputs=['h', 'v'], states=['h', 'v'],
+                     params={'g': G, 'e': E}, x0=[H0, 0.0], name='ball',
+                     events=nfb.Events(above_table, direction=-1, update=_interrupting))
+    with pytest.raises(nfb.SimulationInterrupted) as info:
+        nfb.simulate(ball, np.linspace(0, 1, 101), **TOL)
+    resp = info.value.response
+    t1 = impacts(1)[0]
+    assert resp.time[-1] <= t1 < resp.time[-1] + 0.01 + 1e-12
+    np.testing.assert_allclose(resp.outputs[0], ball_height(resp.time), atol=1e-8)

@@ -300,12 +300,19 @@ class Hybrid:
             self.Y.append(np.asarray(self.outputs(np.asarray(times[:n]),
                                                   X[:, :n])))
 
-    def recorded(self, n):
-        """The outputs of the first ``n`` points of the run."""
+    def recorded(self, times, X):
+        """The outputs at the first ``len(times)`` points of the run (states
+        ``X``): those recorded in their modes, then, for points filled but
+        not recorded (a run that stopped), read now; None when nothing was
+        recorded."""
         if not self.Y:
             return None
         Y = np.concatenate(self.Y, axis=1)
-        return Y[:, :n] if Y.shape[1] >= n else None
+        n = len(times)
+        if Y.shape[1] >= n:
+            return Y[:, :n]
+        return np.concatenate([Y, np.asarray(self.outputs(
+            np.asarray(times[Y.shape[1]:]), X[:, Y.shape[1]:n]))], axis=1)
 
     def _check_chatter(self, t, force=False):
         n = len(self.events)
@@ -401,6 +408,9 @@ def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
             x = hyb.apply(t, x, crossed, stepped)
         except _Chatter as exc:
             raise _Stopped('failed', exc.time, str(exc), Y[:, :done],
+                           nfev) from None
+        except KeyboardInterrupt:
+            raise _Stopped('interrupted', t, 'interrupted', Y[:, :done],
                            nfev) from None
         _check_budget(t, nfev, max_nfev, deadline, Y[:, :done])
         return x

@@ -928,7 +928,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         Uo = np.empty((sys.ninputs, done))
         for i in range(done):
             Uo[:, i] = ufun(timepts[i])
-        Yo = hyb.recorded(done) if hyb is not None else None
+        Yo = hyb.recorded(timepts[:done], X[:, :done]) if hyb is not None \
+            else None
         if Yo is None:
             Yo = be.outputs(timepts[:done], X[:, :done], Uo) if done \
                 else np.empty((sys.noutputs, 0))
@@ -1009,7 +1010,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     Uout = np.empty((sys.ninputs, timepts.size))
     for i, t in enumerate(timepts):
         Uout[:, i] = ufun(t)
-    Y = hyb.recorded(timepts.size) if hyb is not None else None
+    Y = hyb.recorded(timepts, X) if hyb is not None else None
     if Y is None:
         Y = be.outputs(timepts, X, Uout)
     resp = ct.TimeResponseData(
