@@ -8,13 +8,12 @@ hand tuning.
 
 from __future__ import annotations
 
-import math
 import numbers
 
-import control as ct
 import numpy as np
 
 from ..models.arm import _real, check_model
+from .reference import _reference_function, _reference_source, _reference_times
 
 __all__ = ['nfn_centres']
 
@@ -129,29 +128,13 @@ def nfn_centres(model, reference, T, m=5, *, margin=0.1, min_margin=1.0,
     dt = _real('dt', dt)
     margin = _nonnegative('margin', margin, n)
     min_margin = _nonnegative('min_margin', min_margin, n)
-    if not isinstance(reference, ct.InputOutputSystem):
-        raise TypeError(f"reference must be a control.InputOutputSystem (a "
-                        f"reference block), got {reference!r}")
-    if reference.ninputs or reference.nstates:
-        raise ValueError(
-            f"reference must be a source without inputs or states (outputs "
-            f"qd, dqd, ddqd), got {reference.ninputs} inputs and "
-            f"{reference.nstates} states")
-    if reference.noutputs != 3 * n:
-        raise ValueError(
-            f"reference must have 3 n = {3 * n} outputs (qd, dqd, ddqd for "
-            f"the model's {n} joints), got {reference.noutputs}")
+    _reference_source(reference, n)
 
-    k = int(math.ceil(T / dt - 1e-9))
-    times = [np.linspace(0.0, k * dt, k + 1)]
-    times[0] = times[0][times[0] < T]
-    breaks = [float(b) for b in getattr(reference, 'breakpoints', ())
-              if 0.0 <= b <= T]
-    times = np.unique(np.concatenate(times + [breaks, [T]]))
-    x, u = np.zeros(0), np.zeros(0)
+    times = _reference_times(reference, 0.0, T, dt)
+    ref = _reference_function(reference)
     tau = np.empty((times.size, n))
     for j, t in enumerate(times):
-        y = np.asarray(reference.output(t, x, u), dtype=float).reshape(-1)
+        y = ref(t)
         tau[j] = model.inverse_dynamics(y[:n], y[n:2 * n], y[2 * n:])
     if not np.all(np.isfinite(tau)):
         bad = times[np.argmax(~np.all(np.isfinite(tau), axis=1))]

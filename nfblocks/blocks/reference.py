@@ -292,19 +292,7 @@ def check_reference_limits(reference, lower, upper=None, *, T, t0=0.0,
       joint 0: qd[0] is above its upper limit 0.8 from t = 0.927295 s, reaching 1 at t = 1.5708 s
       joint 0: qd[0] is below its lower limit -0.8 from t = 4.06889 s, reaching -1 at t = 4.71239 s
     """
-    if not isinstance(reference, ct.InputOutputSystem):
-        raise TypeError(f"reference must be a control.InputOutputSystem, "
-                        f"got {reference!r}")
-    if reference.nstates or reference.ninputs:
-        raise ValueError(
-            f"reference {reference.name!r} must be a source (no states, no "
-            f"inputs), got {reference.nstates} states and "
-            f"{reference.ninputs} inputs")
-    if reference.noutputs == 0 or reference.noutputs % 3:
-        raise ValueError(
-            f"reference {reference.name!r} must have 3 n outputs (qd, dqd, "
-            f"ddqd), got {reference.noutputs}")
-    n = reference.noutputs // 3
+    n = _reference_source(reference)
     t0 = float(t0)
     T = float(T)
     if not (math.isfinite(t0) and math.isfinite(T) and T > t0):
@@ -451,31 +439,64 @@ def _sinusoid_check(amp, omega, phase, offset, lo, hi, t0, T):
     return extremes, found
 
 
-def _qd_function(reference, n, params):
-    """``qd(t)`` from the block's output kernel (or python-control's output
-    for a system that is not a Block)."""
+def _reference_source(reference, n=None):
+    """Check that ``reference`` is a reference source -- no inputs or
+    states, outputs ``qd, dqd, ddqd`` (3 n of them; ``n`` joints if given)
+    -- and return ``n``."""
+    if not isinstance(reference, ct.InputOutputSystem):
+        raise TypeError(f"reference must be a control.InputOutputSystem (a "
+                        f"reference block), got {reference!r}")
+    name = getattr(reference, 'name', None)
+    if reference.nstates or reference.ninputs:
+        raise ValueError(
+            f"reference {name!r} must be a source without inputs or states "
+            f"(outputs qd, dqd, ddqd), got {reference.ninputs} inputs and "
+            f"{reference.nstates} states")
+    if n is not None and reference.noutputs != 3 * n:
+        raise ValueError(
+            f"reference {name!r} must have 3 n = {3 * n} outputs (qd, dqd, "
+            f"ddqd for the model's {n} joints), got {reference.noutputs}")
+    if reference.noutputs == 0 or reference.noutputs % 3:
+        raise ValueError(
+            f"reference {name!r} must have 3 n outputs (qd, dqd, ddqd), got "
+            f"{reference.noutputs}")
+    return reference.noutputs // 3
+
+
+def _reference_function(reference, params=None):
+    """``y(t)``: all outputs ``[qd, dqd, ddqd]`` of a reference source (a
+    new array each call), from the block's output kernel with ``params``
+    (or python-control's output for a system that is not a Block)."""
     if isinstance(reference, Block):
         out = reference.kernels[1]
         p = reference.param_tuple(params)
         x, u = np.zeros(0), np.zeros(0)
         y = np.empty(reference.noutputs)
 
-        def qd(t):
+        def ref(t):
             out(float(t), x, u, p, y)
-            return y[:n].copy()
+            return y.copy()
     else:
-        def qd(t):
+        def ref(t):
             return np.asarray(reference.output(float(t), [], [], params),
-                              dtype=float).reshape(-1)[:n]
-    return qd
+                              dtype=float).reshape(-1)
+    return ref
+
+
+def _reference_times(reference, t0, T, dt):
+    """Sampling times over ``[t0, T]``: ``t0 + k dt`` before ``T``, ``T``
+    and the breakpoints the block declares inside."""
+    m = int(math.ceil((T - t0) / dt))
+    return np.unique(np.concatenate([t0 + dt * np.arange(m), [T], [
+        b for b in getattr(reference, 'breakpoints', ()) if t0 < b < T]]))
 
 
 def _sampled_check(reference, n, lo, hi, t0, T, dt, params):
-    qd = _qd_function(reference, n, params)
-    m = int(math.ceil((T - t0) / dt))
-    times = np.concatenate([t0 + dt * np.arange(m), [T], [
-        b for b in getattr(reference, 'breakpoints', ()) if t0 < b < T]])
-    times = np.unique(times)
+    ref = _reference_function(reference, params)
+
+    def qd(t):
+        return ref(t)[:n]
+    times = _reference_times(reference, t0, T, dt)
     Q = np.array([qd(t) for t in times])           # (len(times), n)
     extremes = np.column_stack([Q.min(axis=0), Q.max(axis=0)])
     found = []
