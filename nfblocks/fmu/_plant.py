@@ -68,11 +68,13 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
         mapped name), e.g. ``parameters={'m2': 0.8}``.  The FMU's Real
         parameters are also the block's run-time params (python-control's
         ``params``, under their mapped names; ``parameters`` sets their
-        defaults): at the start of a run a changed **tunable** one is set
-        in event mode (no re-initialization), a changed **fixed** one makes
-        the FMU reset (``fmi2Reset``) and initialize again, so
-        ``nfblocks.simulate(loop, T, params={'m2': 0.5})`` and
-        :func:`nfblocks.sweep` work on an FMU parameter.  Each value is checked against its
+        defaults): when the block is evaluated with other values (the start
+        of a run, a linearization) a changed **tunable** one is set in event
+        mode (no re-initialization), a changed **fixed** one makes the FMU
+        reset (``fmi2Reset``) and initialize again, so
+        ``nfblocks.simulate(loop, T, params={'m2': 0.5})``,
+        :func:`nfblocks.sweep` and :func:`nfblocks.linearize_along` work on
+        an FMU parameter.  Each value is checked against its
         variable's type before it reaches the FMU: a finite real number for
         a Real variable (NaN, infinities, bools and strings are refused), an
         integer for an Integer one, a bool for a Boolean one, a str for a
@@ -383,8 +385,9 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
     # events: state events (indicators), time events, and step events (an
     # event asked by fmi2CompletedIntegratorStep, or a discrete input that
     # changed: it can be set only in event mode)
+    # (the params alone need no events: the kernels give them to the FMU)
     has_events = (bool(nz) or first_time_event[0] is not None or bool(din_v) or cis_needed
-                  or bool(pmap) or bool(sched))
+                  or bool(sched))
     din_labels = [loop_name(names, v.name) for v in din_v]
     term_asked = [False]
     cis_flags = np.zeros(2, dtype=np.intc)
@@ -472,7 +475,6 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         return EventResult(x=xnew, next_time=(float(info.nextEventTime)
                                               if info.nextEventTimeDefined else None))
 
-    stateful = bool(nz or din_v or cis_needed or sched or first_time_event[0] is not None)
     dirty = [False]               # an FMI call failed in event mode: reset next time
     synced = [None]               # the params tuple the FMU was last given
 
@@ -486,7 +488,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         target = {k: float(getattr(p, k)) for k in pmap}
         changed = {k: v for k, v in target.items() if v != current[k]}
         fixed = [k for k in changed if pmap[k].variability != 'tunable']
-        if fixed or dirty[0] or (run_start and stateful and (changed or not fresh[0])):
+        if fixed or dirty[0] or (run_start and has_events and (changed or not fresh[0])):
             try:
                 inst.call('fmi2Reset')
             except FMUCallError as exc:
@@ -518,9 +520,9 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
         synced[0] = p
 
     def sync(p):
-        # the kernels' params reach the FMU outside simulate too (a
-        # linearization, python-control's own runs); a tuple seen last is
-        # not compared again
+        # the kernels give the FMU their params -- in a run (where an FMU
+        # with events already had them from start), a linearization,
+        # python-control's own runs; a tuple seen last is not compared again
         if p is not synced[0] and pmap:
             apply_params(0.0 if not np.isfinite(start_time) else start_time, p, False)
 
