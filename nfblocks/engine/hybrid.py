@@ -86,6 +86,8 @@ class Hybrid:
         The loop (or one block).
     ufun : callable
         ``ufun(t)``: the loop's inputs.
+    graph : nfblocks.engine.graph.Graph, optional
+        The loop's graph, if already built.
 
     Attributes
     ----------
@@ -97,9 +99,9 @@ class Hybrid:
         The time a block asked to stop.
     """
 
-    def __init__(self, sys, ufun=None):
+    def __init__(self, sys, ufun=None, graph=None):
         from . import graph as _graph
-        self.graph = _graph.build(sys)
+        self.graph = _graph.build(sys) if graph is None else graph
         self.ufun = ufun
         g = self.graph
         self.order = g.schedule(np.ones(g.NY, dtype=bool))
@@ -128,10 +130,16 @@ class Hybrid:
 
     @staticmethod
     def of(sys):
-        """Whether any block of ``sys`` declares events."""
+        """The :class:`Hybrid` of ``sys``, or None when no block declares
+        events (or ``sys`` is not a loop the engine reads)."""
         from . import graph as _graph
-        return any(getattr(lf.sys, 'events', None) is not None
-                   for lf in _graph.build(sys).leaves)
+        try:
+            g = _graph.build(sys)
+        except Exception:
+            return None
+        if all(getattr(lf.sys, 'events', None) is None for lf in g.leaves):
+            return None
+        return Hybrid(sys, graph=g)
 
     # ------------------------------------------------------------ signals
     def leaf_inputs(self, t, x):
@@ -186,8 +194,7 @@ class Hybrid:
             # is dropped)
             nt = math.inf if nt is None or float(nt) < t0 else float(nt)
             it.next_time = min(nt, it.ev.next_fixed_time(t0, inclusive=True))
-        self.first = bool(self.stepped) or any(
-            it.next_time <= t0 for it in self.items)
+        self.first = bool(self.stepped)
 
     def next_time(self):
         """The earliest time event scheduled (inf: none)."""

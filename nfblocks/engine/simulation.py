@@ -1044,9 +1044,5 @@ def _hybrid_of(sys):
     None when no block declares events."""
     cache = sys.__dict__.setdefault(_BACKEND_CACHE_ATTR, {})
     if 'hybrid' not in cache:
-        try:
-            found = _hybrid.Hybrid.of(sys)
-        except Exception:        # not a graph the engine reads: no events
-            found = False
-        cache['hybrid'] = _hybrid.Hybrid(sys) if found else None
+        cache['hybrid'] = _hybrid.Hybrid.of(sys)
     return cache['hybrid']

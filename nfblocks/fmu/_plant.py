@@ -282,7 +282,7 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
                          or pmap[k].name in {v.name for v, _ in par_items}] + sv_items
 
     inst = Instance(lib, ME, name)
-    dlast = np.zeros(len([v for v in in_v if not _continuous_input(v)]))
+    dlast = np.zeros(len(din_v))
     first_time_event = [None]     # the time event initialization scheduled
     fresh = [True]                # initialized and not run yet
 
