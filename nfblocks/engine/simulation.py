@@ -909,25 +909,25 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     nfev_limit = math.inf if max_nfev is None else float(max_nfev)
     ufun = input_function(ugrid, uvals)
     done = 0                          # grid points filled so far
+    def inputs_at(times):
+        """The system inputs (ninputs, len(times)) at ``times``."""
+        Us = np.empty((sys.ninputs, len(times)))
+        for i, tt in enumerate(times):
+            Us[:, i] = ufun(tt)
+        return Us
+
     if hyb is None:
         run = be.integrate
     else:
         hyb.ufun = ufun
-
-        def _outputs_at(times, Xs):
-            Us = np.empty((sys.ninputs, len(times)))
-            for i, tt in enumerate(times):
-                Us[:, i] = ufun(tt)
-            return be.outputs(np.asarray(times, dtype=float), Xs, Us)
-        hyb.outputs = _outputs_at
+        hyb.outputs = lambda times, Xs: be.outputs(
+            np.asarray(times, dtype=float), Xs, inputs_at(times))
         hyb.start(t0, X0)
         run = functools.partial(_hybrid.integrate, be, hyb)
 
     def partial():
         """The response up to the last grid point reached."""
-        Uo = np.empty((sys.ninputs, done))
-        for i in range(done):
-            Uo[:, i] = ufun(timepts[i])
+        Uo = inputs_at(timepts[:done])
         Yo = hyb.recorded(timepts[:done], X[:, :done]) if hyb is not None \
             else None
         if Yo is None:
@@ -1007,9 +1007,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                  'max_wall_time', np.empty((sys.nstates, 0)))
     if prog is not None:
         prog.done()
-    Uout = np.empty((sys.ninputs, timepts.size))
-    for i, t in enumerate(timepts):
-        Uout[:, i] = ufun(t)
+    Uout = inputs_at(timepts)
     Y = hyb.recorded(timepts, X) if hyb is not None else None
     if Y is None:
         Y = be.outputs(timepts, X, Uout)
