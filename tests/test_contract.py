@@ -430,3 +430,34 @@ def test_kernels_from_code_without_a_file_compile():
     jit = jit_kernels(blk)
     assert jit.compiled, jit.reason
     assert blk.output(0.0, [], [2.0]).tolist() == [6.0]
+
+
+def _lin_update(t, x, u, p, dx):
+    dx[0] = -p.a * x[0] + u[0]
+
+
+def _lin_jac_fd(t, x, u, p):
+    # a user's Jacobian by central differences of its own update
+    h = 1e-6
+    dp, dm = np.empty(1), np.empty(1)
+    _lin_update(t, x + h, u, p, dp)
+    _lin_update(t, x - h, u, p, dm)
+    return (((dp - dm) / (2 * h)).reshape(1, 1), np.ones((1, 1)),
+            np.ones((1, 1)), np.zeros((1, 1)))
+
+
+def test_a_user_block_declares_where_its_jacobian_comes_from():
+    """jacobian_kind of a user's Block is what linearize_at reports: the
+    same kernels declared 'central-difference' give a 'numerical'
+    linearization, declared analytic an 'analytic' one."""
+    for kind, label, method in (('central-difference', 'central-difference', 'numerical'),
+                                ('analytic', 'jacobian', 'analytic')):
+        blk = nfb.Block(_lin_update, None, inputs=['u'], outputs=['x'], states=['x'],
+                        params={'a': 2.0}, jacobian=_lin_jac_fd, jacobian_kind=kind,
+                        name='lag')
+        lin = nfb.linearize_at(blk, [0.5], [0.0])
+        assert lin.block_methods == {'lag': label} and lin.method == method
+        np.testing.assert_allclose(lin.A, [[-2.0]], rtol=1e-8)
+    with pytest.raises(ValueError, match='jacobian_kind'):
+        nfb.Block(_lin_update, None, inputs=['u'], outputs=['x'], states=['x'],
+                  jacobian=_lin_jac_fd, jacobian_kind='guessed')
