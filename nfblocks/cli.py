@@ -10,6 +10,8 @@
     must be creatable and writable, and empty unless ``--force``.
 ``nfblocks fmu build [--out PATH]``
     Build the bundled two-link-arm FMU (needs fmpy and a C compiler).
+``nfblocks cache info|clear``
+    Show or empty the compiled-code cache.
 ``nfblocks sweep FILE.toml --out PATH [--workers N] [--scheduler ADDRESS]``
     Run the parameter sweep or Monte Carlo study described by FILE.toml
     (docs/sweeps.md), appending one JSON record per run to the results
@@ -181,7 +183,8 @@ def main(argv=None):
                         "them back")
     p.add_argument('--quiet', action='store_true',
                    help='no progress output')
-    p.add_argument('--backend', choices=('auto', 'compiled', 'scheduled',
+    p.add_argument('--backend', choices=('auto', 'compiled',
+                                         'compiled-inline', 'scheduled',
                                          'python-control'),
                    default='auto',
                    help="how loops are evaluated: 'auto' (default: compiled "
@@ -239,6 +242,15 @@ def main(argv=None):
                         "(default: mse)")
     w.add_argument('--quiet', action='store_true',
                    help='no progress output')
+    c = sub.add_parser(
+        'cache', help='show (info) or empty (clear) the compiled-code cache',
+        description="The compiled code of the block kernels (compiled once "
+                    "per block kind and shared by every environment with "
+                    "the same nfblocks, numba and Python versions) and of "
+                    "the per-loop modules of backend='compiled-inline'. "
+                    "'info' prints where it is and what it holds; 'clear' "
+                    "empties it (the next run compiles again).")
+    c.add_argument('action', choices=('info', 'clear'))
     sub.add_parser('fmu', help='build the bundled FMU: writes one .fmu file '
                                '(nfblocks fmu build --help)',
                    add_help=False)
@@ -262,6 +274,8 @@ def main(argv=None):
         except ValueError as exc:
             p.error(f'argument --T: {exc}')
         return _paper(args)
+    if args.command == 'cache':
+        return _cache(args)
     if args.command == 'sweep':
         if args.workers is not None and args.scheduler is not None:
             parser.error('give --workers or --scheduler, not both')
@@ -270,6 +284,27 @@ def main(argv=None):
         return _sweep(args)
     parser.print_help()
     return 2
+
+
+def _cache(args):
+    from .engine.kernelcode import cache_clear, cache_info
+    if args.action == 'clear':
+        n = cache_clear()
+        print(f"removed {n} files from {cache_info()['root']}")
+        return 0
+    info = cache_info()
+    print(f"nfblocks compiled-code cache: {info['root']}")
+    for key, what in (('kernels', 'block kernel entries and the driver'),
+                      ('compiled', "per-loop modules (compiled-inline)")):
+        d = info[key]
+        print(f"  {key + '/':10s} {d['modules']:4d} modules, {d['files']:5d} "
+              f"files, {d['bytes'] / 1e6:7.1f} MB  ({what})")
+    ents = info['kernels']['entries']
+    if ents:
+        print(f"  kernels compiled here (last compile time):")
+        for name, sec in sorted(ents.items()):
+            print(f"    {name}  {sec:.1f} s")
+    return 0
 
 
 def _paper(args):

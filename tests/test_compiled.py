@@ -216,7 +216,7 @@ def test_rhs_and_outputs_equal_python_control(nested, external, params,
                                               rng):
     loop = make_loop(nested=nested, external=external)
     be = compiled.CompiledBackend(loop)
-    assert be.name == 'compiled'
+    assert be.name == 'compiled-inline'
     be.prepare(params, None, None)
     loop._update_params(params)
     for t in (0.0, 0.2, 0.5, 0.9):

@@ -31,7 +31,8 @@ GENERATED = {'_build', 'generated', 'auto_examples', '_gallery_src',
 API_MODULES = ['nfblocks', 'nfblocks.plotting', 'nfblocks.analysis',
                'nfblocks.models', 'nfblocks.fmu', 'nfblocks.sweeps',
                'nfblocks.paper.scenarios', 'nfblocks.paper.report',
-               'nfblocks.engine.compiled', 'nfblocks.engine.hybrid']
+               'nfblocks.engine.plan', 'nfblocks.engine.compiled',
+               'nfblocks.engine.hybrid']
 
 
 def _public(module):

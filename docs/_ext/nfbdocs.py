@@ -34,7 +34,8 @@ from docutils.parsers.rst import Directive
 API_MODULES = ('nfblocks', 'nfblocks.plotting', 'nfblocks.analysis',
                'nfblocks.models', 'nfblocks.fmu', 'nfblocks.sweeps',
                'nfblocks.paper.scenarios', 'nfblocks.paper.report',
-               'nfblocks.engine.compiled', 'nfblocks.engine.hybrid')
+               'nfblocks.engine.plan', 'nfblocks.engine.compiled',
+               'nfblocks.engine.hybrid')
 
 #: The sections of a module page: (key, title).
 SECTIONS = (('functions', 'Functions'), ('classes', 'Classes'),

@@ -243,6 +243,29 @@ else:                                      # pragma: no cover - no numba
     _view = None
 
 
+def input_grid(tgrid, U, ninputs):
+    """``(tgrid (nt,), U (ninputs, nt))`` checked, as the compiled backends
+    store them (a constant input held as one point, exactly)."""
+    if tgrid is None:
+        tgrid = np.zeros(1)
+    tgrid = np.asarray(tgrid, dtype=float).reshape(-1)
+    nt = tgrid.size
+    if not ninputs:
+        return tgrid, None
+    if U is None:
+        U = np.zeros((ninputs, nt))
+    U = np.asarray(U, dtype=float)
+    if U.ndim == 1 and ninputs == 1:
+        U = U.reshape(1, -1)
+    if U.shape != (ninputs, nt) or nt < 1:
+        raise ValueError(
+            f"U must have shape (ninputs, len(tgrid)) = "
+            f"({ninputs}, {nt}), got {np.shape(U)}")
+    if not np.any(np.diff(U, axis=1)):   # constant: held exactly
+        tgrid, U = tgrid[:1], U[:, :1]
+    return tgrid, U
+
+
 def _resolve(module, qualname):
     """``module.qualname`` (used by the generated modules)."""
     obj = importlib.import_module(module)
@@ -482,10 +505,7 @@ class _Codegen:
         self.g, self.specs, self.lay = graph, specs, layout
         self.rhs_steps, self.updates = rhs_steps, updates
         self.out_steps = out_steps
-        G = np.zeros((graph.NUL, graph.NY + graph.NU))
-        G[:, :graph.NY] = graph.flat.A
-        G[:, graph.NY:] = graph.flat.B
-        self.G = G
+        self.G = graph.gather_map
         self.tuple_names = {}            # fields -> class name
         self.kernels = {}                # global name -> python function
 
@@ -533,25 +553,14 @@ class _Codegen:
         into the input workspace)."""
         if leaf.ni == 0:
             return _v('Z', 0, 0)
+        run = self.g.direct_input(leaf)
+        if run is not None:
+            return _v('W' if run[0] == 'Y' else 'u', run[1], leaf.ni)
         NY = self.g.NY
         rows = self.G[leaf.ui:leaf.ui + leaf.ni]
-        nnz = (rows != 0).sum(axis=1)
-        if (nnz == 1).all():
-            idx = np.array([np.flatnonzero(r)[0] for r in rows])
-            gain = rows[np.arange(leaf.ni), idx]
-            if (gain == 1.0).all() and (np.diff(idx) == 1).all():
-                lo, hi = int(idx[0]), int(idx[-1]) + 1
-                if hi <= NY and (hi <= leaf.yo or lo >= leaf.yo + leaf.no):
-                    return _v('W', lo, hi - lo)
-                if lo >= NY:
-                    return _v('u', lo - NY, hi - lo)
         for i in range(leaf.ni):
             lines.append(f"L[{leaf.ui + i}] = {_sum_expr(rows[i], NY)}")
         return _v('L', leaf.ui, leaf.ni)
-
-    def srcs_valid(self, leaf, valid):
-        rows = self.G[leaf.ui:leaf.ui + leaf.ni, :self.g.NY]
-        return bool(valid[(rows != 0).any(axis=0)].all())
 
     def body(self, steps, updates, lines, dy='dy'):
         """Output steps then updates (the scheduled backend's semantics:
@@ -564,10 +573,8 @@ class _Codegen:
             if specs[b].ss is not None:
                 continue
             lines.append(f"p{b} = {self.ptuple(specs[b])}")
-        valid = np.zeros(g.NY, dtype=bool)
-        dep_i = g.dep.astype(np.int64)
         uexpr_final = {}
-        for b, gather in steps:
+        for b, gather, final in g.walk(steps):
             leaf, sp = g.leaves[b], specs[b]
             xs = _v('x', leaf.xs, leaf.nx)
             ys = _v('W', leaf.yo, leaf.no)
@@ -580,7 +587,6 @@ class _Codegen:
                 lines.append(f"    W[{leaf.yo} + i] = x[{leaf.xs} + i]")
             elif sp.output is not None:
                 if gather:
-                    final = self.srcs_valid(leaf, valid)
                     uexpr = self.gather(leaf, lines)
                     if final:
                         uexpr_final[b] = uexpr
@@ -590,9 +596,6 @@ class _Codegen:
                     uexpr = _v('Z', 0, leaf.ni)
                 k = self.kernel(b, 'out', sp.output)
                 lines.append(f"{k}(t, {xs}, {uexpr}, p{b}, {ys})")
-            blocked = (dep_i @ (~valid).astype(np.int64)) > 0
-            sl = slice(leaf.yo, leaf.yo + leaf.no)
-            valid[sl] |= ~blocked[sl]
         for b in updates or ():
             leaf, sp = g.leaves[b], specs[b]
             if sp.ss is not None:
@@ -803,22 +806,8 @@ class CompiledLoop:
         blocks' defaults as python-control merges them) and the input grid
         ``tgrid`` (nt,), ``U`` (ninputs, nt)."""
         lay = self._layout
-        if tgrid is None:
-            tgrid = np.zeros(1)
-        tgrid = np.asarray(tgrid, dtype=float).reshape(-1)
+        tgrid, U = input_grid(tgrid, U, self.ninputs)
         nt = tgrid.size
-        if self.ninputs:
-            if U is None:
-                U = np.zeros((self.ninputs, nt))
-            U = np.asarray(U, dtype=float)
-            if U.ndim == 1 and self.ninputs == 1:
-                U = U.reshape(1, -1)
-            if U.shape != (self.ninputs, nt) or nt < 1:
-                raise ValueError(
-                    f"U must have shape (ninputs, len(tgrid)) = "
-                    f"({self.ninputs}, {nt}), got {np.shape(U)}")
-            if not np.any(np.diff(U, axis=1)):   # constant: held exactly
-                tgrid, U, nt = tgrid[:1], U[:, :1], 1
         a = np.zeros(lay.size(nt))
         a[_TCAP] = math.inf
         a[_NT] = nt
@@ -1141,7 +1130,7 @@ class CompiledBackend:
         Yout = be.outputs(t_eval, Y, U_at_t_eval)
     """
 
-    name = 'compiled'
+    name = 'compiled-inline'
 
     def __init__(self, loop):
         self.loop = compile_loop(loop)
@@ -1235,6 +1224,13 @@ class CompiledBackend:
                 else:
                     if YT is None:
                         YT = np.empty((te.size, nx))
+                    YT[done:done + k] = Ys
+                if status == _RAISED and k:
+                    # a kernel raised: the points past it are NaN, the run
+                    # ends at the last finite one
+                    good = np.isfinite(Ys).all(axis=1)
+                    k = int(np.argmin(good)) if not good.all() else k
+                    Ys = Ys[:k]
                     YT[done:done + k] = Ys
                 if k and not _within(Ys, max_state):
                     row = int(np.flatnonzero(~(np.isfinite(Ys) & (

@@ -387,6 +387,54 @@ class _Graph:
             axis=0)))
         return rhs_steps, [lf.index for lf in stateful], out_steps
 
+    @property
+    def gather_map(self):
+        """``G`` (NUL, NY + NU): the leaf inputs as a map of ``[Y, u]``."""
+        G = getattr(self, '_gather_map', None)
+        if G is None:
+            G = np.zeros((self.NUL, self.NY + self.NU))
+            G[:, :self.NY] = self.flat.A
+            G[:, self.NY:] = self.flat.B
+            self._gather_map = G
+        return G
+
+    def direct_input(self, leaf):
+        """Where ``leaf``'s inputs stand as one run of ``[Y, u]`` with unit
+        gains, so a backend can pass that run instead of gathering:
+        ``('Y', lo)`` (not overlapping the leaf's own outputs) or
+        ``('u', lo)``; None when they must be gathered."""
+        rows = self.gather_map[leaf.ui:leaf.ui + leaf.ni]
+        if not leaf.ni or not ((rows != 0).sum(axis=1) == 1).all():
+            return None
+        idx = np.array([np.flatnonzero(r)[0] for r in rows])
+        if not ((rows[np.arange(leaf.ni), idx] == 1.0).all()
+                and (np.diff(idx) == 1).all()):
+            return None
+        lo, hi = int(idx[0]), int(idx[-1]) + 1
+        if hi <= self.NY and (hi <= leaf.yo or lo >= leaf.yo + leaf.no):
+            return 'Y', lo
+        if lo >= self.NY:
+            return 'u', lo - self.NY
+        return None
+
+    def walk(self, steps):
+        """The output steps of a schedule as ``(leaf index, gather,
+        final)``: ``final`` when the leaf gathers inputs whose sources are
+        all final at this step (a leaf whose inputs were final at its last
+        output step reuses them for its update), tracking which outputs
+        are final as the steps go."""
+        valid = np.zeros(self.NY, dtype=bool)
+        dep_i = self.dep.astype(np.int64)
+        G = self.gather_map
+        for b, gather in steps:
+            leaf = self.leaves[b]
+            rows = G[leaf.ui:leaf.ui + leaf.ni, :self.NY]
+            final = bool(gather and valid[(rows != 0).any(axis=0)].all())
+            yield b, gather, final
+            blocked = (dep_i @ (~valid).astype(np.int64)) > 0
+            sl = slice(leaf.yo, leaf.yo + leaf.no)
+            valid[sl] |= ~blocked[sl]
+
     def schedule(self, needed):
         """Ordered output evaluations (leaf index, gather inputs?) for
         computing all `needed` outputs, each leaf evaluated as few times as

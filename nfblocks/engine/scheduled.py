@@ -109,10 +109,6 @@ class _Codegen:
         self.ns[f'GM{b}'] = np.ascontiguousarray(rows)
         return f'_dot(GM{b}, SIG)'
 
-    def _srcs_valid(self, leaf, valid):
-        rows = self.G[leaf.ui:leaf.ui + leaf.ni, :self.g.NY]
-        return bool(valid[(rows != 0).any(axis=0)].all())
-
     def body(self, steps, updates, safe):
         """Lines computing the outputs in `steps`, then the updates of the
         stateful leaves in `updates` (list of leaf indices)."""
@@ -121,10 +117,8 @@ class _Codegen:
         lines = []
         if self.uses_ext and g.NU:
             lines.append(f'SIG[{g.NY}:{g.NY + g.NU}] = u')
-        valid = np.zeros(g.NY, dtype=bool)
-        dep_i = g.dep.astype(np.int64)
         current = set()                    # leaves whose u<b> is final
-        for k, (b, gather) in enumerate(steps):
+        for b, gather, final in g.walk(steps):
             leaf = g.leaves[b]
             sl = slice(leaf.yo, leaf.yo + leaf.no)
             xexpr = f'x[{leaf.xs}:{leaf.xs + leaf.nx}]' if leaf.nx else 'XE'
@@ -134,7 +128,6 @@ class _Codegen:
                              f'x[{leaf.xs}:{leaf.xs + leaf.no}]')
             else:
                 if gather:
-                    final = self._srcs_valid(leaf, valid)
                     lines.append(f'u{b} = {self.gather[b]}')
                     if final:
                         current.add(b)
@@ -156,8 +149,6 @@ class _Codegen:
                         self.ns[f'OUT{b}'] = leaf.sys._out
                         call = f'OUT{b}(t, {xexpr}, {uexpr})'
                     lines.append(f'SIG[{sl.start}:{sl.stop}] = {wrap(call)}')
-            blocked = (dep_i @ (~valid).astype(np.int64)) > 0
-            valid[sl] |= ~blocked[sl]
         if updates is not None:
             lines.append(f'xd = _empty({g.NX})')
             for b in updates:

@@ -8,8 +8,14 @@ hands the integration to a backend:
 ================  ============================================================
 backend           evaluates the loop's right-hand side with
 ================  ============================================================
-``'compiled'``    generated numba code over the blocks' kernels, integrated by
-                  CyRK's compiled solvers (:mod:`nfblocks.engine.compiled`)
+``'compiled'``    the loop's evaluation plan (:mod:`nfblocks.engine.plan`),
+                  executed by one compiled driver that calls each block's
+                  kernel entry (compiled once per block kind,
+                  :mod:`nfblocks.engine.kernelcode`), integrated by CyRK's
+                  compiled solvers
+``'compiled-``    one generated numba module per loop with every kernel
+inline'``         inlined (:mod:`nfblocks.engine.compiled`): faster per
+                  evaluation, but compiled anew for each loop shape
 ``'scheduled'``   an explicit block order worked out once from the loop's
                   graph, each block's (jitted) kernel called from Python,
                   integrated by :func:`scipy.integrate.solve_ivp`
@@ -56,7 +62,8 @@ DEFAULT_ATOL = 1e-9
 #: Default output grid spacing (s) when ``timepts`` is a horizon.
 DEFAULT_DT = 0.01
 #: Accepted values of ``backend``.
-BACKENDS = ('auto', 'compiled', 'scheduled', 'python-control')
+BACKENDS = ('auto', 'compiled', 'compiled-inline', 'scheduled',
+            'python-control')
 
 
 class SimulationError(RuntimeError):
@@ -591,14 +598,18 @@ def _scheduled_backend(sys):
                             fs.fast_out, fs._update_params)
 
 
-def _compiled_backend(sys):
-    """A compiled backend, or the reason there is none (a str)."""
+def _compiled_backend(sys, inline=False):
+    """A compiled backend (the plan driver, or with ``inline`` one
+    generated module per loop), or the reason there is none (a str)."""
     try:
         from .compiled import CompiledBackend, NotCompilable
+        from .plan import PlanBackend
     except ImportError as exc:                    # pragma: no cover
         return f'the compiled backend is unavailable ({exc})'
     try:
-        return CompiledBackend(_graph.unwrap(sys))
+        if inline:
+            return CompiledBackend(_graph.unwrap(sys))
+        return PlanBackend(_graph.unwrap(sys))
     except NotCompilable as exc:
         return str(exc)
 
@@ -612,6 +623,8 @@ def _cached_backend(sys, name):
     if name not in cache:
         if name == 'compiled':
             cache[name] = _compiled_backend(sys)
+        elif name == 'compiled-inline':
+            cache[name] = _compiled_backend(sys, inline=True)
         elif name == 'scheduled':
             cache[name] = _scheduled_backend(sys)
         else:
@@ -637,12 +650,13 @@ def _select_backend(sys, backend):
             _graph.unwrap(sys), ct.InterconnectedSystem) and \
             not isinstance(sys, ct.NonlinearIOSystem):
         return _cached_backend(sys, 'python-control')
-    if backend in ('auto', 'compiled'):
-        be = _cached_backend(sys, 'compiled')
+    if backend in ('auto', 'compiled', 'compiled-inline'):
+        be = _cached_backend(sys, 'compiled' if backend == 'auto'
+                             else backend)
         if not isinstance(be, str):
             return be
-        if backend == 'compiled':
-            raise ValueError(f"backend='compiled': {be}")
+        if backend != 'auto':
+            raise ValueError(f"backend={backend!r}: {be}")
         warnings.warn(f"nfblocks.simulate: {be}; running on the scheduled "
                       f"backend", BackendNotice, stacklevel=3)
     be = _cached_backend(sys, 'scheduled')
@@ -706,8 +720,11 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         declares).  One built loop serves a whole sweep.  When every
         nonlinear block is a :class:`~nfblocks.Block`, a name that no block
         declares is an error.
-    backend : {'auto', 'compiled', 'scheduled', 'python-control'}
-        See the module docstring.
+    backend : {'auto', 'compiled', 'compiled-inline', 'scheduled', \
+'python-control'}
+        See the module docstring.  ``'auto'`` runs ``'compiled'`` when every
+        block compiles, else ``'scheduled'``; it never picks
+        ``'compiled-inline'``.
     solve_ivp_method : str, optional
         Integration method (default ``'RK45'``: the loops are not stiff at
         the paper's gains).  Implicit methods (``'Radau'``, ``'BDF'``,
@@ -853,10 +870,10 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     evs = None if events is None else _Events(events)
     hyb = _hybrid_of(sys)
     if (evs is not None or hyb is not None) and \
-            backend in ('auto', 'compiled'):
-        if backend == 'compiled':
+            backend in ('auto', 'compiled', 'compiled-inline'):
+        if backend != 'auto':
             raise ValueError(
-                "backend='compiled' does not locate events" + (
+                f"backend={backend!r} does not locate events" + (
                     f" (blocks {hyb.names} declare events)" if hyb is not None
                     else "") + "; pass backend='scheduled' (or 'auto')")
         backend = 'scheduled'
@@ -888,7 +905,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     segments = []
     nfev = 0
     extra = {'prog': prog}
-    if be.name != 'compiled':
+    if not be.name.startswith('compiled'):
         extra['use_jac'] = method in _IMPLICIT
         extra['events'] = evs
         extra.update(kwargs)
