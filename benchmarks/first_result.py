@@ -16,7 +16,7 @@ measured in the same process tree:
    process a new loop shape: scenario 1 NN, a hand-built loop with other
    gains and another robust term, a user's Block loop; the three-link NFN
    loop and the UR5 NFN loop (with the robots extra) in processes of their
-   own; the first ``linearize_along`` of scenario 1's CT-PD loop;
+   own; the first ``linearize_along`` of scenario 3's CT-PD loop;
 2. per-evaluation cost: the right-hand side alone (the plan driver against
    the inlined module, in a compiled loop over 200,000 evaluations) and a
    whole run (wall time / evaluations, CyRK's RK45 included);
@@ -103,7 +103,7 @@ _CHILD = textwrap.dedent(r'''
     elif what == 'ur5':
         two('ur5', ur5, backend, 30.0)
     elif what == 'linearize':
-        loop = sc.build(1, 'ctpd', T=5.0).system
+        loop = sc.build(3, 'ctpd', T=5.0).system
         r = nfb.simulate(loop, 5.0, backend='scheduled')
         t = time.perf_counter()
         nfb.linearize_along(loop, r, times=np.linspace(0, 5, 11))
@@ -244,7 +244,7 @@ def main(argv=None):
     for state in ('empty', 'warm'):
         v = child('linearize', 'scheduled', env, work)['linearize']
         results[('lin', state)] = v
-        lin.append(('linearize_along, CT-PD, 11 points', state,
+        lin.append(('linearize_along, scenario 3 CT-PD, 11 points', state,
                     f'{v[0]:.3f}', f'{v[1]:.4f}'))
     table('   first linearize_along (Jacobian kernels)', lin,
           ('what', 'caches', 'first s', 'second s'))

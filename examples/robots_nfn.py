@@ -6,8 +6,9 @@ The paper compares its controllers on a two-link arm.  Here the same three
 run on two real arms, loaded from their URDF files (example-robot-data)
 as :class:`nfblocks.SerialArm`: the UR5 (6 joints) and the Panda (7 arm
 joints, the two finger joints locked).  The NFN and NN loops run compiled
-(the plant's dynamics are numba kernels); CT-PD calls its nominal
-SerialArm in Python, so it runs on the scheduled backend.
+(the plant's dynamics are numba kernels), and so does CT-PD (its nominal
+model's inverse dynamics is the serial chain's recursive Newton-Euler
+kernel).
 
 Setting, for each robot:
 
@@ -233,10 +234,7 @@ def compare(name, T=10.0, backend='auto', progress=False):
     for cond in CONDITIONS:
         runs = out['runs'][cond] = {}
         for label, loop in build_loops(name, T, cond, nominal, true).items():
-            # CT-PD's nominal SerialArm runs in Python: scheduled backend
             be = backend
-            if label.startswith('CT-PD') and backend == 'compiled':
-                be = 'auto'
             t0 = time.perf_counter()
             with warnings.catch_warnings():
                 warnings.simplefilter('ignore', nfb.BackendNotice)

@@ -232,8 +232,9 @@ def test_ur5_comparison_compiled(example):
     for cond, runs in result['runs'].items():
         assert list(runs) == list(example.RUNS[cond])
         for label, r in runs.items():
-            assert r['backend'] == ('scheduled' if label.startswith('CT-PD')
-                                    else 'compiled'), (cond, label)
+            # CT-PD on the SerialArm compiles too (its inverse dynamics
+            # is a kernel of the serial chain)
+            assert r['backend'] == 'compiled', (cond, label)
             assert r['response'].time[-1] == pytest.approx(T)
             assert r['mse'].shape == (6,) and np.all(np.isfinite(r['mse']))
             for w in r['mse_window'].values():

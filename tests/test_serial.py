@@ -566,3 +566,32 @@ def test_ur5_ctpd_loop_linearizes_analytically(pin, erd):
     num = nfb.linearize_along(loop, resp, times=times, method='numerical')
     for a, b in ((lin.A, num.A), (lin.B, num.B)):
         assert np.abs(a - b).max() <= 1e-6 * max(np.abs(b).max(), 1.0)
+
+
+def test_ctpd_on_a_serial_arm_runs_compiled_and_is_its_inverse_dynamics(
+        pin, erd):
+    """CT-PD on a SerialArm is a compiled kernel (the chain's inverse
+    dynamics at the commanded acceleration): its output equals the model's
+    ``inverse_dynamics`` at ``ddqd + Kv de + Kp e``, and the UR5 CT-PD loop
+    runs on the compiled backend with the scheduled backend's states."""
+    arm = _robot(pin, erd, 'ur5')[0]
+    n = arm.n
+    ctpd = nfb.ctpd_controller(arm, Kp=150.0, Kv=25.0)
+    rng = np.random.default_rng(7)
+    u = rng.uniform(-1, 1, 5 * n)
+    q, dq, qd, dqd, ddqd = u.reshape(5, n)
+    a = ddqd + 25.0 * (dqd - dq) + 150.0 * (qd - q)
+    np.testing.assert_allclose(ctpd.output(0.0, [], u),
+                               arm.inverse_dynamics(q, dq, a),
+                               rtol=1e-10, atol=1e-10)
+    from nfblocks.blocks.ctpd import ctpd_model
+    assert ctpd_model(ctpd) is arm
+    offset = np.array([0.0, -1.2, 1.5, -1.0, 1.4, 0.0])
+    loop = nfb.closed_loop(nfb.arm_plant(arm, q0=offset), ctpd,
+                           nfb.sinusoid_reference(amplitude=0.4,
+                                                  offset=offset))
+    fast = nfb.simulate(loop, 0.5, dt=0.05)
+    slow = nfb.simulate(loop, 0.5, dt=0.05, backend='scheduled')
+    assert fast.backend == 'compiled'
+    scale = max(np.abs(slow.states).max(), 1.0)
+    assert np.abs(fast.states - slow.states).max() <= 1e-9 * scale

@@ -6,7 +6,10 @@ import numpy as np
 
 from ..models.arm import PlanarArm, check_model
 from ..models import kernels as _k
+from ..models import serial_kernels as _sk
 from ..models.kernels import inverse_dynamics
+from ..models._jit import jit
+from ..models.serial import SerialArm, KERNEL_PARAMS as SERIAL_PARAMS
 from ._block import Block, param
 from ._util import GainConvert, central_difference, names, signals
 from .plant import Frozen, _model_from, planar_params
@@ -14,18 +17,60 @@ from .plant import Frozen, _model_from, planar_params
 __all__ = ['ctpd_controller', 'ctpd_model']
 
 
-def _planar_output(t, x, u, p, y):
-    n = y.size
-    a = np.empty(n)
+@jit
+def _command(u, Kp, Kv, a):
+    """The commanded acceleration ``a = ddqd + Kv de + Kp e`` (``e = qd -
+    q``) from the CT-PD inputs ``u = (q, dq, qd, dqd, ddqd)``."""
+    n = a.size
     for i in range(n):
         s = u[4 * n + i]
         for j in range(n):
-            s += p.Kv[i, j] * (u[3 * n + j] - u[n + j]) \
-                + p.Kp[i, j] * (u[2 * n + j] - u[j])
+            s += Kv[i, j] * (u[3 * n + j] - u[n + j]) \
+                + Kp[i, j] * (u[2 * n + j] - u[j])
         a[i] = s
+
+
+def _planar_output(t, x, u, p, y):
+    n = y.size
+    a = np.empty(n)
+    _command(u, p.Kp, p.Kv, a)
     inverse_dynamics(u[:n], u[n:2 * n], a, p.masses_hat, p.lengths_hat,
                      p.g_hat, p.viscous_hat, p.coulomb_hat, p.smoothing_hat,
                      y)
+
+
+def _serial_output(t, x, u, p, y):
+    """CT-PD on a :class:`~nfblocks.SerialArm`: ``tau = M a + C dq + G +
+    F``, the serial chain's inverse dynamics (recursive Newton-Euler) at
+    the commanded acceleration ``a``, its link data the block's
+    constants."""
+    n = y.size
+    a = np.empty(n)
+    _command(u, p.Kp, p.Kv, a)
+    _sk.inverse_dynamics(u[:n], u[n:2 * n], a, p.parents, p.joint_types,
+                         p.axes, p.rotations, p.translations, p.masses,
+                         p.coms, p.inertias, p.armature, p.g, p.viscous,
+                         p.coulomb, p.smoothing, y)
+
+
+class _SerialJacobian:
+    """The analytic Jacobian of CT-PD on a :class:`~nfblocks.SerialArm`,
+    from the model's inertia, its derivative and the bias Jacobians
+    (Python; a class, so the block pickles)."""
+
+    __slots__ = ('model',)
+
+    def __init__(self, model):
+        self.model = model
+
+    def __call__(self, t, x, u, p):
+        return _terms_jacobian(self.model, u, p.Kp, p.Kv)
+
+    def __getstate__(self):
+        return self.model
+
+    def __setstate__(self, state):
+        self.model = state
 
 
 def _jacobian_from(n, u, Kp, Kv, M, dM, dNdq, dNddq):
@@ -54,8 +99,8 @@ def _planar_jacobian(t, x, u, p):
 
 def _model_law(u, p):
     n = p.model.n
-    a = u[4 * n:] + p.Kv @ (u[3 * n:4 * n] - u[n:2 * n]) \
-        + p.Kp @ (u[2 * n:3 * n] - u[:n])
+    a = np.empty(n)
+    _command(u, p.Kp, p.Kv, a)
     return p.model.inverse_dynamics(u[:n], u[n:2 * n], a)
 
 
@@ -64,13 +109,19 @@ def _model_output(t, x, u, p, y):
     y[:] = _model_law(u, p)
 
 
+def _terms_jacobian(m, u, Kp, Kv):
+    """The Jacobian from a model's ``inertia``, ``inertia_derivative`` and
+    ``bias_jacobians``."""
+    n = m.n
+    q, dq = u[:n], u[n:2 * n]
+    return _jacobian_from(n, u, Kp, Kv, m.inertia(q), m.inertia_derivative(q),
+                          *m.bias_jacobians(q, dq))
+
+
 def _model_jacobian(t, x, u, p):
     m, n = p.model, p.model.n
     if hasattr(m, 'inertia_derivative') and hasattr(m, 'bias_jacobians'):
-        q, dq = u[:n], u[n:2 * n]
-        return _jacobian_from(n, u, p.Kp, p.Kv, m.inertia(q),
-                              m.inertia_derivative(q),
-                              *m.bias_jacobians(q, dq))
+        return _terms_jacobian(m, u, p.Kp, p.Kv)
     D = central_difference(lambda z: _model_law(z, p), u)
     return (np.zeros((0, 0)), np.zeros((0, 5 * n)), np.zeros((n, 0)), D)
 
@@ -142,6 +193,10 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
     if isinstance(model, PlanarArm):
         params.update(planar_params(model, '_hat', 'the nominal model'))
         output, jacobian, constants = _planar_output, _planar_jacobian, {}
+    elif isinstance(model, SerialArm):
+        kp = model.kernel_params()
+        output, jacobian = _serial_output, _SerialJacobian(model)
+        constants = {key: kp[key] for key in SERIAL_PARAMS}
     else:
         output, jacobian = _model_output, _model_jacobian
         constants = {'model': model}
@@ -168,6 +223,8 @@ def ctpd_model(sys, params=None):
     >>> ctpd_model(nfb.ctpd_controller(nfb.TwoLinkArm())) == nfb.TwoLinkArm()
     True
     """
+    if isinstance(sys._kernel_jacobian, _SerialJacobian):
+        return sys._kernel_jacobian.model
     p = sys.p if params is None else sys.param_tuple(params)
     if hasattr(p, 'model'):
         return p.model

@@ -83,9 +83,6 @@ TEMPLATE_VERSION = 1
 #: process.
 COMPILED = 0
 
-#: Seconds assumed for compiling one kernel never timed before.
-DEFAULT_ESTIMATE = 3.0
-
 
 class KernelError(Exception):
     """A kernel cannot be compiled into an entry (the message says why)."""
@@ -537,6 +534,43 @@ def _record_time(name, seconds):
         pass
 
 
+def _code_size(fn):
+    """Lines of source of ``fn`` and of the functions of its package it
+    calls (followed through their globals): what numba will type."""
+    import inspect
+    top = (getattr(fn, '__module__', '') or '').split('.')[0]
+    seen, stack, lines = set(), [fn], 0
+    while stack:
+        obj = stack.pop()
+        obj = getattr(obj, 'py_func', obj)
+        if id(obj) in seen or not inspect.isfunction(obj):
+            continue
+        seen.add(id(obj))
+        try:
+            lines += len(inspect.getsourcelines(obj)[0])
+        except (OSError, TypeError):
+            lines += 20
+        glb = obj.__globals__
+        for name in obj.__code__.co_names:
+            ref = glb.get(name)
+            ref = getattr(ref, 'py_func', ref)
+            mod = getattr(ref, '__module__', '') or ''
+            if inspect.isfunction(ref) and mod.split('.')[0] in (top,
+                                                                 'nfblocks'):
+                stack.append(ref)
+    return lines
+
+
+def _estimate(est, fn):
+    """Seconds to compile ``fn``: as last recorded, else from the size of
+    its code (about 0.4 s plus 0.03 s a line, measured on the bundled
+    kernels)."""
+    name = _kernel_name(fn)
+    if name in est:
+        return est[name]
+    return 0.4 + 0.03 * _code_size(fn)
+
+
 def _kernel_name(fn):
     return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', fn)}"
 
@@ -548,16 +582,12 @@ class Pending:
     def __init__(self):
         self.items = []                    # (block name, kernel name)
 
-    def estimate(self):
-        est = _estimates()
-        return sum(est.get(k, DEFAULT_ESTIMATE) for _, k in self.items)
-
 
 def _status(pending, stream=None, seconds=None):
     stream = sys.stderr if stream is None else stream
     names = sorted({k.rsplit('.', 1)[-1] for _, k in pending.items})
     blocks = sorted({b for b, _ in pending.items})
-    est = pending.estimate() if seconds is None else seconds
+    est = seconds
     print(f"nfblocks: compiling {len(pending.items)} block kernel"
           f"{'s' if len(pending.items) != 1 else ''} "
           f"({', '.join(names)}) of blocks {', '.join(blocks)}, about "
@@ -735,16 +765,16 @@ def _partition(todo, driver_pending):
     ours = 2.5 if driver_pending and not _driver_warm() else 0.0
     if not todo:
         return [], 0.0
+    secs = {id(it): _estimate(est, it[2]) for it in todo}
     if len(todo) < 2 or _jobs() < 2:
-        return [], ours + sum(est.get(_kernel_name(it[2]), DEFAULT_ESTIMATE)
-                              for it in todo)
+        return [], ours + sum(secs.values())
     from .compiled import _importable
     theirs = HELPER_START
     share = []
-    items = sorted(todo, key=lambda it: -est.get(_kernel_name(it[2]),
-                                                 DEFAULT_ESTIMATE))
-    for block, role, fn, look in items:
-        e = est.get(_kernel_name(fn), DEFAULT_ESTIMATE)
+    items = sorted(todo, key=lambda it: -secs[id(it)])
+    for it in items:
+        block, role, fn, look = it
+        e = secs[id(it)]
         if look[2] is not None and not _importable(fn) and theirs < ours:
             share.append((block, role))
             theirs += e
