@@ -296,13 +296,13 @@ def main(argv=None):
                        ('user', "user Block loop")):
         c = results[('compiled', 'warm', key)][0]
         s = results[('scheduled', 'warm', key)][1]
-        row(f'1. new shape, warm kernels: {label}', c / max(1.0, 1.25 * s)
-            * 1.25, 1.25, f'{c:.3f} s vs max(1 s, 1.25 x {s:.3f} s)')
+        row(f'1. new shape, warm kernels: {label}', c / max(1.0, 1.25 * s),
+            1.0, f'{c:.3f} s / max(1 s, 1.25 x {s:.3f} s)')
     for key in ('three_link',) + (('ur5',) if have_robots else ()):
         c = results[('compiled', 'warm', key)][0]
         s = results[('scheduled', 'warm', key)][1]
-        row(f'1. new process, warm kernels: {key}', c / max(1.0, 1.25 * s)
-            * 1.25, 1.25, f'{c:.3f} s vs max(1 s, 1.25 x {s:.3f} s)')
+        row(f'1. new process, warm kernels: {key}', c / max(1.0, 1.25 * s),
+            1.0, f'{c:.3f} s / max(1 s, 1.25 x {s:.3f} s)')
     e = results[('compiled', 'empty', 'nfn')][0]
     row('2. empty caches: first scenario-1 run (s)', e, 5.0, f'{e:.1f} s')
     if paper:

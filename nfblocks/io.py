@@ -22,7 +22,8 @@ array                         content
                               ``trace_labels``, ``trace_types``, ``success``,
                               ``message``, ``params`` (arrays as lists) and
                               ``attributes``: the extra attributes
-                              :func:`nfblocks.simulate` sets (``backend``,
+                              :func:`nfblocks.simulate` sets
+                              (``run_info`` as a dict, ``backend``,
                               ``nfev``, ``wall_time``, ``segments``,
                               ``solver``); non-finite numbers as Python's
                               :mod:`json` writes them (``Infinity``,
@@ -66,7 +67,8 @@ FORMAT = 'nfblocks.response'
 #: The format version written by :func:`save`.
 VERSION = 1
 
-_ATTRIBUTES = ('backend', 'nfev', 'wall_time', 'segments', 'solver')
+_ATTRIBUTES = ('run_info', 'backend', 'nfev', 'wall_time', 'segments',
+               'solver')
 
 
 def plain(value, nonfinite=None):
@@ -96,6 +98,13 @@ def plain(value, nonfinite=None):
     if isinstance(value, (list, tuple)):
         return [plain(v, nonfinite) for v in value]
     return repr(value)
+
+
+def _attribute(response, key):
+    value = getattr(response, key)
+    if key == 'run_info' and hasattr(value, 'as_dict'):
+        return value.as_dict()
+    return value
 
 
 def _labels(labels):
@@ -141,7 +150,7 @@ def save(response, path, *, compress=False):
         'success': bool(getattr(response, 'success', True)),
         'message': getattr(response, 'message', None),
         'params': plain(getattr(response, 'params', None), 'keep'),
-        'attributes': {k: plain(getattr(response, k), 'keep')
+        'attributes': {k: plain(_attribute(response, k), 'keep')
                        for k in _ATTRIBUTES if hasattr(response, k)},
     }
     arrays = {'time': np.asarray(response.t, dtype=float),
@@ -204,5 +213,8 @@ def load(path):
     for key, value in meta.get('attributes', {}).items():
         if key == 'segments' and value is not None:
             value = [tuple(s) for s in value]
+        if key == 'run_info' and isinstance(value, dict):
+            from .engine.limits import RunInfo
+            value = RunInfo(**value)
         setattr(resp, key, value)
     return resp

@@ -58,6 +58,9 @@ def test_cosimulation_1ms_within_1e3_rad_over_10s(arm_fmu, scenario1, python_run
     np.testing.assert_array_equal(resp.time, python_run.time)
     err = np.abs(_q(resp) - _q(python_run)).max()
     assert err < 1e-3
+    info = resp.run_info            # one RunInfo, as simulate's responses
+    assert info.backend == 'cosimulation' and info.wall_time > 0
+    assert info.nfev == resp.loop_evaluations > 0
     # the FMU's states are reported under the plant's state names
     ip = [resp.state_labels.index(f'plant{ct.config.defaults["iosys.state_name_delim"]}q[{i}]')
           for i in range(2)]

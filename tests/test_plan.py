@@ -307,3 +307,23 @@ def test_plan_layout_reads_back_the_params():
     assert found[('torque', 'Kv')].tolist() == [33.0, 0.0, 0.0, 33.0]
     assert found[('nfn', 'Df')].tolist() == [2.0, 1.0]
     assert pl.I.dtype == np.int64 and a[5] == pl.I.ctypes.data
+
+
+def test_run_info_says_what_ran_and_survives_save_and_load(tmp_path):
+    from nfblocks.engine.limits import RunInfo
+    loop = sc.build(1, 'nn', T=1.0).system
+    first = nfb.simulate(loop, 1.0, backend='compiled')
+    info = first.run_info
+    assert isinstance(info, RunInfo)
+    assert (info.backend, info.nfev) == (first.backend, first.nfev)
+    assert info.wall_time == first.wall_time > info.compile_time > 0
+    assert info.cache in ('disk (new)', 'disk (warm)', 'disk (in process)')
+    second = nfb.simulate(loop, 1.0, backend='compiled')
+    assert second.run_info.compile_time == 0.0
+    assert second.run_info.cache is None
+    sched = nfb.simulate(loop, 1.0, backend='scheduled')
+    assert sched.run_info.backend == 'scheduled'
+    assert sched.run_info.cache is None
+    path = tmp_path / 'run.npz'
+    nfb.save(first, path)
+    assert nfb.load(path).run_info == info

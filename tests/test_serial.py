@@ -392,8 +392,13 @@ def test_robot_jacobians_equal_central_differences(robot, rng):
 def test_plant_runs_the_serial_kernel(pin, erd, rng):
     arm, _ = _robot(pin, erd, 'ur5')
     plant = nfb.arm_plant(arm)
-    assert plant.params == {}
-    assert set(plant.constants) == set(KERNEL_PARAMS)
+    # the chain's structure is constant, its link data are params
+    from nfblocks.blocks.plant import SERIAL_FLOATS
+    assert set(plant.params) == set(SERIAL_FLOATS)
+    assert set(plant.constants) == set(KERNEL_PARAMS) - set(SERIAL_FLOATS)
+    kp = arm.kernel_params()
+    for key in SERIAL_FLOATS:
+        np.testing.assert_array_equal(plant.params[key], kp[key])
     assert plant._jitted().compiled or not sk.JITTED
     n = arm.n
     for q, dq, tau, td in _states(rng, n, 5):
@@ -595,3 +600,59 @@ def test_ctpd_on_a_serial_arm_runs_compiled_and_is_its_inverse_dynamics(
     assert fast.backend == 'compiled'
     scale = max(np.abs(slow.states).max(), 1.0)
     assert np.abs(fast.states - slow.states).max() <= 1e-9 * scale
+
+
+def test_serial_link_data_are_run_time_params(pin, erd):
+    """A payload sweep on a SerialArm plant needs no new plant: its masses,
+    centres of mass and inertias are params, and a run with a heavier last
+    link equals a run of a plant rebuilt around ``arm.replace(...)``, on
+    the compiled backend without compiling again; the plant's Jacobian
+    and CT-PD's nominal model follow the params."""
+    from nfblocks.engine import kernelcode as kc
+    from nfblocks.blocks.plant import plant_model
+    from nfblocks.blocks.ctpd import ctpd_model
+    arm = _robot(pin, erd, 'ur5')[0]
+    n = arm.n
+    kp = arm.kernel_params()
+    masses = kp['masses'] * np.r_[np.ones(n - 1), 1.5]
+    inertias = kp['inertias'].copy()
+    inertias[-1] *= 1.5
+    payload = {'masses': masses, 'inertias': inertias}
+    heavy = arm.replace(masses=masses, inertias=inertias)
+    offset = np.array([0.0, -1.2, 1.5, -1.0, 1.4, 0.0])
+    ref = nfb.sinusoid_reference(amplitude=0.4, offset=offset)
+
+    def loop(true):
+        return nfb.closed_loop(nfb.arm_plant(true, q0=offset),
+                               nfb.ctpd_controller(arm), ref)
+
+    base = loop(arm)
+    nfb.simulate(base, 0.3, dt=0.05)
+    count = kc.COMPILED
+    swept = nfb.simulate(base, 0.3, dt=0.05, params=payload)
+    assert kc.COMPILED == count and swept.backend == 'compiled'
+    rebuilt = nfb.simulate(loop(heavy), 0.3, dt=0.05)
+    scale = max(np.abs(rebuilt.states).max(), 1.0)
+    assert np.abs(swept.states - rebuilt.states).max() <= 1e-9 * scale
+    assert not np.allclose(swept.states, nfb.simulate(base, 0.3,
+                                                      dt=0.05).states)
+    plant = [s for s in base.syslist if s.name == 'plant'][0]
+    assert plant_model(plant, payload)(0.0) == heavy
+    rng = np.random.default_rng(2)
+    x, u = rng.uniform(-1, 1, 2 * n), rng.uniform(-5, 5, 2 * n)
+    A = plant.jacobian(0.1, x, u, params=payload)[0]
+    A_heavy = nfb.arm_plant(heavy).jacobian(0.1, x, u)[0]
+    np.testing.assert_allclose(A, A_heavy, rtol=1e-10, atol=1e-10)
+    ctpd = [s for s in base.syslist if s.name == 'ctpd'][0]
+    hat = {'masses_hat': masses, 'inertias_hat': inertias}
+    assert ctpd_model(ctpd, hat) == heavy
+    uu = rng.uniform(-1, 1, 5 * n)
+    np.testing.assert_allclose(
+        ctpd.output(0.0, [], uu, params=hat),
+        nfb.ctpd_controller(heavy).output(0.0, [], uu), rtol=1e-10,
+        atol=1e-10)
+    with pytest.raises(ValueError, match="'inertias'.*symmetric"):
+        nfb.simulate(base, 0.1, params={'inertias': inertias + np.triu(
+            np.ones((3, 3)), 1)})
+    with pytest.raises(ValueError, match="'g' must have shape"):
+        nfb.simulate(base, 0.1, params={'g': 9.81})

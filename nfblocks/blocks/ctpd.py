@@ -12,7 +12,8 @@ from ..models._jit import jit
 from ..models.serial import SerialArm, KERNEL_PARAMS as SERIAL_PARAMS
 from ._block import Block, param
 from ._util import GainConvert, central_difference, names, signals
-from .plant import Frozen, _model_from, planar_params
+from .plant import (Frozen, SERIAL_FLOATS, _model_from, planar_params,
+                    serial_model, serial_params)
 
 __all__ = ['ctpd_controller', 'ctpd_model']
 
@@ -42,15 +43,15 @@ def _planar_output(t, x, u, p, y):
 def _serial_output(t, x, u, p, y):
     """CT-PD on a :class:`~nfblocks.SerialArm`: ``tau = M a + C dq + G +
     F``, the serial chain's inverse dynamics (recursive Newton-Euler) at
-    the commanded acceleration ``a``, its link data the block's
-    constants."""
+    the commanded acceleration ``a``; the chain's structure is the
+    block's constants, its link data the ``*_hat`` params."""
     n = y.size
     a = np.empty(n)
     _command(u, p.Kp, p.Kv, a)
     _sk.inverse_dynamics(u[:n], u[n:2 * n], a, p.parents, p.joint_types,
-                         p.axes, p.rotations, p.translations, p.masses,
-                         p.coms, p.inertias, p.armature, p.g, p.viscous,
-                         p.coulomb, p.smoothing, y)
+                         p.axes, p.rotations, p.translations, p.masses_hat,
+                         p.coms_hat, p.inertias_hat, p.armature_hat, p.g_hat,
+                         p.viscous_hat, p.coulomb_hat, p.smoothing_hat, y)
 
 
 class _SerialJacobian:
@@ -64,7 +65,8 @@ class _SerialJacobian:
         self.model = model
 
     def __call__(self, t, x, u, p):
-        return _terms_jacobian(self.model, u, p.Kp, p.Kv)
+        return _terms_jacobian(serial_model(self.model, p, '_hat'), u, p.Kp,
+                               p.Kv)
 
     def __getstate__(self):
         return self.model
@@ -196,7 +198,9 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
     elif isinstance(model, SerialArm):
         kp = model.kernel_params()
         output, jacobian = _serial_output, _SerialJacobian(model)
-        constants = {key: kp[key] for key in SERIAL_PARAMS}
+        params.update(serial_params(model, '_hat', 'the nominal model'))
+        constants = {key: kp[key] for key in SERIAL_PARAMS
+                     if key not in SERIAL_FLOATS}
     else:
         output, jacobian = _model_output, _model_jacobian
         constants = {'model': model}
@@ -223,9 +227,9 @@ def ctpd_model(sys, params=None):
     >>> ctpd_model(nfb.ctpd_controller(nfb.TwoLinkArm())) == nfb.TwoLinkArm()
     True
     """
-    if isinstance(sys._kernel_jacobian, _SerialJacobian):
-        return sys._kernel_jacobian.model
     p = sys.p if params is None else sys.param_tuple(params)
+    if isinstance(sys._kernel_jacobian, _SerialJacobian):
+        return serial_model(sys._kernel_jacobian.model, p, '_hat')
     if hasattr(p, 'model'):
         return p.model
     return _model_from(p._asdict(), p.masses_hat.size, '_hat')

@@ -10,10 +10,11 @@ from ..models.arm import PlanarArm, TwoLinkArm, Friction, check_model, \
 from ..models.kernels import forward_dynamics, forward_jacobians
 from ..models import serial_kernels as _sk
 from ..models.serial import SerialArm, KERNEL_PARAMS as SERIAL_PARAMS
-from ._block import Block, param
+from ._block import Block, DefaultConvert, param
 from ._util import ScalarConvert, VectorConvert, names, signals
 
-__all__ = ['arm_plant', 'planar_params', 'plant_model']
+__all__ = ['arm_plant', 'planar_params', 'plant_model', 'serial_params',
+           'serial_model']
 
 #: The kernel parameters of a planar arm, in the kernels' argument order.
 KERNEL_PARAMS = ('masses', 'lengths', 'g', 'viscous', 'coulomb', 'smoothing')
@@ -78,6 +79,127 @@ def planar_params(model, suffix='', what='the arm'):
     return {key + suffix: param(kp[key], Frozen(conv[key](key + suffix)),
                                 doc=doc[key])
             for key in KERNEL_PARAMS}
+
+
+#: The link data of a :class:`~nfblocks.SerialArm` that its blocks take as
+#: run-time params (the rest -- parents, joint types, axes, joint
+#: placements -- is the chain's structure, the blocks' constants).
+SERIAL_FLOATS = ('masses', 'coms', 'inertias', 'armature', 'g', 'viscous',
+                 'coulomb', 'smoothing')
+
+
+class _Shaped:
+    """Param conversion of an array of one shape: finite floats of exactly
+    ``shape`` (no broadcasting of a scalar), optionally symmetric in the
+    last two axes.  A class, so blocks pickle."""
+
+    __slots__ = ('name', 'shape', 'symmetric')
+
+    def __init__(self, name, shape, symmetric=False):
+        self.name, self.shape = name, tuple(int(k) for k in shape)
+        self.symmetric = bool(symmetric)
+
+    def __call__(self, value):
+        if np.ndim(value) == 0 or np.shape(value) != self.shape:
+            raise ValueError(f"param {self.name!r} must have shape "
+                             f"{self.shape}, got {value!r}")
+        arr = DefaultConvert(self.name, np.zeros(self.shape))(value)
+        if self.symmetric and np.abs(arr - np.swapaxes(arr, -1, -2)).max() \
+                > 1e-12 * max(1.0, np.abs(arr).max()):
+            raise ValueError(f"param {self.name!r} must be symmetric "
+                             f"matrices")
+        return arr
+
+    def __getstate__(self):
+        return (self.name, self.shape, self.symmetric)
+
+    def __setstate__(self, state):
+        self.name, self.shape, self.symmetric = state
+
+
+def serial_params(model, suffix='', what='the arm'):
+    """The params of a block that runs the serial-chain kernels on
+    ``model``: its link data :data:`SERIAL_FLOATS` (each name with
+    ``suffix``), so a payload or friction sweep needs no new block.
+
+    Parameters
+    ----------
+    model : SerialArm
+    suffix : str, optional
+        ``'_hat'`` for a controller's nominal model.
+    what : str, optional
+        Whose parameters they are, for the catalogue lines.
+
+    Returns
+    -------
+    dict
+        ``{name: ParamSpec}``.
+
+    Examples
+    --------
+    >>> import numpy as np, nfblocks as nfb
+    >>> arm = nfb.SerialArm(parents=[-1], joint_types=[0], axes=[[0, 0, 1]],
+    ...                     rotations=[np.eye(3)], translations=[[0, 0, 0]],
+    ...                     masses=[1.0], coms=[[0.5, 0, 0]],
+    ...                     inertias=[np.eye(3) * 0.01])
+    >>> sorted(serial_params(arm, '_hat'))[:3]
+    ['armature_hat', 'coms_hat', 'coulomb_hat']
+    """
+    n = model.n
+    kp = model.kernel_params()
+    doc = {'masses': f'link masses of {what}, kg (>= 0)',
+           'coms': f'centres of mass of {what} in the link frames, m',
+           'inertias': f'link inertias of {what} about their centres of '
+                       f'mass, kg m^2 (symmetric)',
+           'armature': f'rotor inertias of {what}, kg m^2 (>= 0)',
+           'g': f'gravity vector of {what} in the base frame, m/s^2',
+           'viscous': f'viscous friction of {what}, N m s/rad (>= 0)',
+           'coulomb': f'Coulomb friction of {what}, N m (>= 0)',
+           'smoothing': f'Coulomb smoothing rate of {what}, rad/s (> 0)'}
+    conv = {'masses': lambda k: VectorConvert(k, n, nonnegative=True),
+            'coms': lambda k: _Shaped(k, (n, 3)),
+            'inertias': lambda k: _Shaped(k, (n, 3, 3), symmetric=True),
+            'armature': lambda k: VectorConvert(k, n, nonnegative=True),
+            'g': lambda k: _Shaped(k, (3,)),
+            'viscous': lambda k: VectorConvert(k, n, nonnegative=True),
+            'coulomb': lambda k: VectorConvert(k, n, nonnegative=True),
+            'smoothing': lambda k: ScalarConvert(k, positive=True)}
+    return {key + suffix: param(kp[key], Frozen(conv[key](key + suffix)),
+                                doc=doc[key])
+            for key in SERIAL_FLOATS}
+
+
+def serial_model(model, p, suffix=''):
+    """``model`` with the link data of the kernel tuple ``p`` (the same
+    object when they are its own).
+
+    Examples
+    --------
+    >>> import numpy as np, nfblocks as nfb
+    >>> arm = nfb.SerialArm(parents=[-1], joint_types=[0], axes=[[0, 0, 1]],
+    ...                     rotations=[np.eye(3)], translations=[[0, 0, 0]],
+    ...                     masses=[1.0], coms=[[0.5, 0, 0]],
+    ...                     inertias=[np.eye(3) * 0.01])
+    >>> plant = nfb.arm_plant(arm)
+    >>> serial_model(arm, plant.p) is arm
+    True
+    >>> heavy = serial_model(arm, plant.param_tuple({'masses': 2.0}))
+    >>> heavy == arm.replace(masses=[2.0])
+    True
+    """
+    kp = model.kernel_params()
+    vals = {k: getattr(p, k + suffix) for k in SERIAL_FLOATS}
+    if all(np.array_equal(vals[k], kp[k]) for k in SERIAL_FLOATS):
+        return model
+    friction = None
+    if np.any(vals['viscous']) or np.any(vals['coulomb']):
+        friction = Friction(viscous=np.array(vals['viscous']),
+                            coulomb=np.array(vals['coulomb']),
+                            smoothing=float(vals['smoothing']))
+    return model.replace(masses=vals['masses'], coms=vals['coms'],
+                         inertias=vals['inertias'],
+                         armature=vals['armature'], g=vals['g'],
+                         friction=friction)
 
 
 def _model_from(values, n, suffix=''):
@@ -205,7 +327,8 @@ class _SerialJacobian:
 
     def __call__(self, t, x, u, p):
         n = x.size // 2
-        Jq, Jdq, Jtau = self.model.jacobians(x[:n], x[n:], u[:n], u[n:])
+        Jq, Jdq, Jtau = serial_model(self.model, p).jacobians(
+            x[:n], x[n:], u[:n], u[n:])
         return _linear_parts(n, Jq, Jdq, Jtau)
 
     def __getstate__(self):
@@ -336,13 +459,14 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
     if isinstance(model, SerialArm):
         if times:
             raise ValueError(
-                "arm_plant does not take a schedule for a SerialArm (its "
-                "link data are constants of the block); build one plant "
-                "per model instead")
+                "arm_plant does not take a schedule for a SerialArm; give "
+                "its link data (masses, coms, ...) as params of each run, "
+                "or build one plant per model")
         kp = model.kernel_params()
-        constants = {key: kp[key] for key in SERIAL_PARAMS}
+        constants = {key: kp[key] for key in SERIAL_PARAMS
+                     if key not in SERIAL_FLOATS}
         update, jacobian = _serial_update, _SerialJacobian(model)
-        params = {}
+        params = serial_params(model, what='the true arm')
         times = ()
     elif all(isinstance(m, PlanarArm) for m in (model,) + models):
         segs = [m.kernel_params() for m in models]
@@ -408,10 +532,10 @@ def plant_model(sys, params=None):
     >>> plant_model(plant, {'masses': [1.0, 0.5]})(0.0).m2
     0.5
     """
-    if isinstance(sys._kernel_jacobian, _SerialJacobian):
-        model = sys._kernel_jacobian.model
-        return lambda t: model
     p = sys.p if params is None else sys.param_tuple(params)
+    if isinstance(sys._kernel_jacobian, _SerialJacobian):
+        model = serial_model(sys._kernel_jacobian.model, p)
+        return lambda t: model
     if hasattr(p, 'models'):
         return lambda t: p.models[_segment(float(t), p.switch_times)]
     n = sys.nstates // 2

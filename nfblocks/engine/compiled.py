@@ -126,6 +126,7 @@ import numpy as np
 from control.statesp import StateSpace
 
 from . import graph as _graph
+from .limits import _Stopped, _check_budget, _check_failure, _check_state
 from .._sigint import sigint_held
 from ..blocks._block import Block
 
@@ -1181,8 +1182,6 @@ class CompiledBackend:
         t_reached : float
             The last time the solver reached.
         """
-        from .simulation import (_Stopped, _check_budget, _check_failure,
-                                 _check_state)
         cy, find_method, max_size = _cyrk()
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got "

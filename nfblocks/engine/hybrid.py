@@ -45,6 +45,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..blocks._events import EventInfo, as_result
+from .limits import _Stopped, _check_budget
 
 __all__ = ['Hybrid', 'BlockEvent', 'integrate', 'MAX_EVENTS_AT_ONE_TIME']
 
@@ -402,7 +403,6 @@ def integrate(be, hyb, a, b, x0, teval, tcap, method, rtol, atol, max_step,
     (max_state, deadline, max_nfev) hold across the restarts at events, and
     events that chatter end the run as a failure with the states so far.
     """
-    from .simulation import _Stopped, _check_budget
     step = _StepEvents(hyb, events)
     teval = np.asarray(teval, dtype=float)
     Y = np.empty((np.size(x0), teval.size))

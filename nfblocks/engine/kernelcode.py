@@ -708,8 +708,9 @@ def _jobs():
     return jobs
 
 
-#: Seconds a helper process takes to start (Python, numba, nfblocks).
-HELPER_START = 3.0
+#: Seconds a helper process takes to start (Python, numba, nfblocks) and
+#: the least it must save to be started.
+HELPER_START, HELPER_GAIN = 3.5, 1.5
 
 
 class _Helper:
@@ -780,8 +781,10 @@ def _partition(todo, driver_pending):
             theirs += e
         else:
             ours += e
-    if not share:
-        theirs = 0.0
+    sequential = (2.5 if driver_pending and not _driver_warm() else 0.0) \
+        + sum(secs.values())
+    if not share or max(ours, theirs) > sequential - HELPER_GAIN:
+        return [], sequential              # a helper would not pay
     return share, max(ours, theirs)
 
 

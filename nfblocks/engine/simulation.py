@@ -47,11 +47,14 @@ import control as ct
 
 from . import graph as _graph
 from . import hybrid as _hybrid
+from .limits import (RunInfo, SimulationDiverged, SimulationError,  # noqa
+                     SimulationInterrupted, SimulationTimeout, _HUGE,
+                     _Stopped, _check_budget, _check_failure, _check_state)
 from ..blocks._block import Block, initial_state, leaves
 
 __all__ = ['simulate', 'solver_hints', 'BackendNotice', 'SimulationError',
            'SimulationDiverged', 'SimulationTimeout',
-           'SimulationInterrupted',
+           'SimulationInterrupted', 'RunInfo',
            'ParamCollisionWarning', 'param_collisions', 'DEFAULT_RTOL',
            'DEFAULT_ATOL', 'DEFAULT_DT', 'BACKENDS']
 
@@ -64,80 +67,6 @@ DEFAULT_DT = 0.01
 #: Accepted values of ``backend``.
 BACKENDS = ('auto', 'compiled', 'compiled-inline', 'scheduled',
             'python-control')
-
-
-class SimulationError(RuntimeError):
-    """A run that could not finish; ``err.response`` is the response up to
-    the last output time reached (a ``TimeResponseData``, possibly with no
-    time points), ``err.time`` the time the solver reached."""
-
-    def __init__(self, message, time=None, response=None):
-        super().__init__(message)
-        self.time, self.response = time, response
-
-
-class SimulationDiverged(SimulationError):
-    """A state became non-finite or larger than ``max_state``;
-    ``err.signals`` names the offending states."""
-
-    def __init__(self, message, time=None, response=None, signals=()):
-        super().__init__(message, time, response)
-        self.signals = list(signals)
-
-
-class SimulationTimeout(SimulationError):
-    """The run took longer than ``max_wall_time`` or more right-hand-side
-    evaluations than ``max_nfev``."""
-
-
-class SimulationInterrupted(KeyboardInterrupt):
-    """Ctrl-C during a run: ``err.response`` keeps what was computed (a
-    ``KeyboardInterrupt``, so a script still stops)."""
-
-    def __init__(self, message, time=None, response=None):
-        super().__init__(message)
-        self.time, self.response = time, response
-
-
-class _Stopped(Exception):
-    """Internal: a backend ended a segment early (kind, time, message,
-    partial states at the first ``ncols`` evaluation times, nfev)."""
-
-    def __init__(self, kind, time, message, Y, nfev, signals=()):
-        super().__init__(message)
-        self.kind, self.time, self.Y, self.nfev = kind, time, Y, nfev
-        self.signals = signals
-
-
-def _check_state(t, y, max_state, Y, nfev):
-    """Stop as diverged when the state ``y`` at ``t`` is non-finite or
-    larger than ``max_state`` (``Y``: the columns of the segment so far)."""
-    bad = ~np.isfinite(y) | (np.abs(y) > max_state)
-    if bad.any():
-        raise _Stopped('diverged', t, 'the state became non-finite'
-                       if not np.isfinite(y).all() else
-                       f'|x| exceeded max_state = {max_state:g}', Y, nfev,
-                       np.flatnonzero(bad))
-
-
-def _check_failure(t, y, message, Y, nfev):
-    """A solver failure at a state past :data:`_HUGE` is divergence: the
-    step control failed because the stages overflowed."""
-    if not np.all(np.abs(y) < _HUGE):
-        raise _Stopped('diverged', t, f'the state grew past {_HUGE:g} and '
-                       f'the solver failed ({message})', Y, nfev,
-                       np.flatnonzero(~(np.abs(y) < _HUGE)))
-
-
-def _check_budget(t, nfev, max_nfev, deadline, Y):
-    """Stop as timed out past ``max_nfev`` evaluations or the wall-clock
-    ``deadline`` (:func:`time.perf_counter`)."""
-    if nfev > max_nfev:
-        raise _Stopped('timeout', t, f'more than max_nfev = {max_nfev:g} '
-                       f'right-hand-side evaluations', Y, nfev)
-    if _time.perf_counter() > deadline:
-        raise _Stopped('timeout', t, 'the run exceeded max_wall_time', Y,
-                       nfev)
 
 
 class _NonFinite(Exception):
@@ -674,9 +603,6 @@ def _select_backend(sys, backend):
 
 
 _IMPLICIT = ('Radau', 'BDF', 'LSODA')
-#: A solver failure at a state this large (or non-finite) counts as
-#: divergence: the stages of the next step overflow.
-_HUGE = 1e100
 _SOLVERS = {'RK23': scipy.integrate.RK23, 'RK45': scipy.integrate.RK45,
             'DOP853': scipy.integrate.DOP853, 'Radau': scipy.integrate.Radau,
             'BDF': scipy.integrate.BDF, 'LSODA': scipy.integrate.LSODA}
@@ -784,7 +710,10 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     -------
     response : control.TimeResponseData
         With states, inputs and the system's signal names.  Extra
-        attributes, the same whatever ran: ``backend`` (the backend's
+        attributes, the same whatever ran: ``run_info`` (a
+        :class:`~nfblocks.engine.limits.RunInfo`: backend, evaluations,
+        wall time, compile time, where the compiled code came from), and
+        of it on their own ``backend`` (the backend's
         name), ``nfev`` (right-hand-side evaluations), ``wall_time`` (s),
         ``segments`` (integration intervals), ``solver`` (the settings
         used), ``params``, ``t_events`` and ``x_events`` (with
@@ -878,13 +807,16 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                     else "") + "; pass backend='scheduled' (or 'auto')")
         backend = 'scheduled'
     t_build = _time.perf_counter()
+    known = [id(b) for b in sys.__dict__.get(_BACKEND_CACHE_ATTR,
+                                             {}).values()]
     be = _select_backend(sys, backend)
     t_build = _time.perf_counter() - t_build
+    built = id(be) not in known
     if progress and t_build > 1.0:
         label = progress if isinstance(progress, str) else sys.name
         print(f'{label}: prepared the {be.name} backend in {t_build:.1f} s '
-              f'(a loop shape seen before loads from the disk cache)',
-              file=_sys.stderr, flush=True)
+              f'(compiled code is cached per block kind: known blocks in a '
+              f'new loop compile nothing)', file=_sys.stderr, flush=True)
     be.prepare(params, ugrid, uvals)
     kwargs = dict(solve_ivp_kwargs or {})
     for key in ('method', 'rtol', 'atol', 'max_step', 't_eval', 'events'):
@@ -957,8 +889,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
             title=f'nfblocks.simulate of {sys.name} (partial)',
             issiso=sys.issiso(), return_x=True, params=params,
             plot_inputs=sys.ninputs > 0, success=False)
-        resp.backend, resp.nfev = be.name, nfev
-        resp.wall_time = _time.perf_counter() - start
+        _set_run_info(resp, be, nfev, start, t_build if built else 0.0,
+                      built)
         resp.segments = list(segments)
         _attach_events(resp, evs, sys.nstates, hyb)
         return resp
@@ -1034,14 +966,24 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         title=f'nfblocks.simulate of {sys.name}', sysname=sys.name,
         issiso=sys.issiso(), return_x=True, params=params,
         plot_inputs=sys.ninputs > 0)
-    resp.backend = be.name
-    resp.nfev = nfev
-    resp.wall_time = _time.perf_counter() - start
+    _set_run_info(resp, be, nfev, start, t_build if built else 0.0, built)
     resp.segments = segments
     resp.solver = dict(kwargs, method=method, rtol=rtol, atol=atol,
                        max_step=max_step)
     _attach_events(resp, evs, sys.nstates, hyb)
     return resp
+
+
+def _set_run_info(resp, be, nfev, start, compile_time, built):
+    """``resp.run_info`` (and its fields ``backend``, ``nfev``,
+    ``wall_time`` as attributes of their own, as before)."""
+    info = RunInfo(backend=be.name, nfev=int(nfev),
+                   wall_time=_time.perf_counter() - start,
+                   compile_time=float(compile_time),
+                   cache=getattr(be, 'cache', None) if built else None)
+    resp.run_info = info
+    resp.backend, resp.nfev, resp.wall_time = (info.backend, info.nfev,
+                                               info.wall_time)
 
 
 def _attach_events(resp, evs, nx, hyb=None):

@@ -773,6 +773,8 @@ class _Run:
         self.steps, self.nrejected, self.ndosteps = [], 0, 0
         self.loop_evals, self.loop_failures = 0, 0
         self.at_min_over = 0
+        import time
+        self.t_start = time.perf_counter()
 
         self.dyn, self.outf = m._evaluators()
         self.rk4 = m.method.upper() == 'RK4'
@@ -867,6 +869,10 @@ class _Run:
         resp.loop_evaluations = self.loop_evals
         resp.loop_failures = self.loop_failures
         resp.terminated = False
+        import time
+        from ..engine.limits import RunInfo
+        resp.run_info = RunInfo(backend='cosimulation', nfev=self.loop_evals,
+                                wall_time=time.perf_counter() - self.t_start)
         return resp
 
     # ------------------------------------------------------------ errors
