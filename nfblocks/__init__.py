@@ -28,7 +28,7 @@ from .blocks.nfn import NFN, nfn_estimator
 from .blocks.nn import OneLayerNN, nn_estimator
 from .engine.simulation import (simulate, BackendNotice, SimulationError,
                                 SimulationDiverged, SimulationTimeout,
-                                SimulationInterrupted)
+                                SimulationInterrupted, RunInfo)
 from .engine.compiled import compile_loop
 from .paper import scenarios
 from .fmu import fmu_plant, cosimulate

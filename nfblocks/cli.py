@@ -61,8 +61,10 @@ trajectories/<scenario>_<controller>.npz. --scenarios 1,3 runs those
 scenarios only (and writes only their figures and animations; the claims
 and checks that need another scenario are reported as not run: those of
 scenarios 3 and 4 need scenario 2's undisturbed runs as their reference).
-Time: the first run on a new machine compiles the loops (about 100-200
-s); later runs take about {warm} s for all four scenarios, plus about
+Time: the first run on a new machine compiles each block kernel once
+(about 30 s; shared by every environment of the same versions, see
+'nfblocks cache info'); later runs take about {warm} s for all four
+scenarios, plus about
 {anim} s with --animate (measured on a shared 2-core machine). DIR is
 checked before anything is computed: it must be creatable and writable,
 and empty unless --force. Each file is written under a temporary name in
@@ -190,7 +192,8 @@ def main(argv=None):
                    help="how loops are evaluated: 'auto' (default: compiled "
                         "with numba when every block compiles, else "
                         "scheduled), or one backend by name (same results "
-                        "to round-off; for comparison)")
+                        "to round-off; for comparison; 'compiled-inline' "
+                        "compiles one module per loop shape)")
     p.add_argument('--T', metavar='SECONDS', type=_seconds, default=None,
                    help="horizon of every run (default: 30, the paper's); "
                         "shorter runs are quicker, e.g. for a try-out, but "

@@ -60,7 +60,7 @@ def test_cosimulation_1ms_within_1e3_rad_over_10s(arm_fmu, scenario1, python_run
     assert err < 1e-3
     info = resp.run_info            # one RunInfo, as simulate's responses
     assert info.backend == 'cosimulation' and info.wall_time > 0
-    assert info.nfev == resp.loop_evaluations > 0
+    assert info.nfev == resp.ndosteps > 0
     # the FMU's states are reported under the plant's state names
     ip = [resp.state_labels.index(f'plant{ct.config.defaults["iosys.state_name_delim"]}q[{i}]')
           for i in range(2)]

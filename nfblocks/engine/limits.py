@@ -34,8 +34,8 @@ class RunInfo:
         ``'scheduled'``, ``'python-control'``; ``'cosimulation'`` for
         :func:`nfblocks.cosimulate`).
     nfev : int
-        Right-hand-side evaluations (for a co-simulation: evaluations of
-        the rest of the loop).
+        Right-hand-side evaluations (for a co-simulation: the slaves'
+        ``fmi2DoStep`` calls).
     wall_time : float
         Seconds from the call to the response, preparing the backend
         included.

@@ -871,7 +871,7 @@ class _Run:
         resp.terminated = False
         import time
         from ..engine.limits import RunInfo
-        resp.run_info = RunInfo(backend='cosimulation', nfev=self.loop_evals,
+        resp.run_info = RunInfo(backend='cosimulation', nfev=self.ndosteps,
                                 wall_time=time.perf_counter() - self.t_start)
         return resp
 
@@ -1645,7 +1645,10 @@ def cosimulate(fmu, system, T, step, *, X0=None, timepts=None, mapping=None,
         * ``signal_types`` -- ``{output: 'Real' | 'Integer' | 'Enumeration'
           | 'Boolean'}`` (the FMU type; 'Real' for the rest's outputs);
         * ``loop_evaluations``, ``loop_failures`` -- passes around the
-          feedthrough loop, and points where it did not converge.
+          feedthrough loop, and points where it did not converge;
+        * ``run_info`` -- a :class:`~nfblocks.RunInfo` (backend
+          ``'cosimulation'``, ``nfev`` the slaves' ``fmi2DoStep`` calls,
+          the wall time), as :func:`nfblocks.simulate`'s responses carry.
 
     Raises
     ------
