@@ -133,17 +133,7 @@ def serial_params(model, suffix='', what='the arm'):
     Returns
     -------
     dict
-        ``{name: ParamSpec}``.
-
-    Examples
-    --------
-    >>> import numpy as np, nfblocks as nfb
-    >>> arm = nfb.SerialArm(parents=[-1], joint_types=[0], axes=[[0, 0, 1]],
-    ...                     rotations=[np.eye(3)], translations=[[0, 0, 0]],
-    ...                     masses=[1.0], coms=[[0.5, 0, 0]],
-    ...                     inertias=[np.eye(3) * 0.01])
-    >>> sorted(serial_params(arm, '_hat'))[:3]
-    ['armature_hat', 'coms_hat', 'coulomb_hat']
+        ``{name: ParamSpec}`` (an example in :func:`serial_model`).
     """
     n = model.n
     kp = model.kernel_params()
@@ -180,6 +170,8 @@ def serial_model(model, p, suffix=''):
     ...                     rotations=[np.eye(3)], translations=[[0, 0, 0]],
     ...                     masses=[1.0], coms=[[0.5, 0, 0]],
     ...                     inertias=[np.eye(3) * 0.01])
+    >>> sorted(serial_params(arm, '_hat'))[:3]
+    ['armature_hat', 'coms_hat', 'coulomb_hat']
     >>> plant = nfb.arm_plant(arm)
     >>> serial_model(arm, plant.p) is arm
     True
