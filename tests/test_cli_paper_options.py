@@ -135,7 +135,8 @@ def test_help_says_what_the_options_write_and_how_long(capsys):
     text = ' '.join(capsys.readouterr().out.split())
     for words in ('--scenarios LIST', '--animate', 'anim_scenario<k>.gif',
                   'e.g. 1,3', 'not run', 'fig3, weights1: 1; fig4-fig7: 2; fig8: 3; '
-                  'fig9, torques4: 4', 'about 100-200 s', '"status": "not run"'):
+                  'fig9, torques4: 4', 'each block kernel once (about 30 s',
+                  '"status": "not run"'):
         assert words in text
     # the numbers the --animate help quotes are those write_animations uses
     a = report.ANIMATION
