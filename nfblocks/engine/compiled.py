@@ -39,6 +39,14 @@ generated code as literal sums over its nonzero entries (a summing junction
 becomes ``W[5] = W[0] - W[3]``).
 Anything else raises :class:`NotCompilable` naming the leaf and the reason.
 
+This is ``backend='compiled-inline'``.  One limit follows from the
+inlining: numba's ``try``/``except`` does not catch an exception raised
+inside a kernel inlined at its IR level, so a kernel that raises during
+the integration is reported on stderr ("Exception ignored") and the run
+goes on with what the kernel left in its output.  ``backend='compiled'``
+(:mod:`nfblocks.engine.plan`) calls each kernel as a function of its own,
+catches it, and stops the run with a :class:`~nfblocks.SimulationError`.
+
 The ``args`` vector
 -------------------
 One float64 vector carries everything that may change between runs, so a
