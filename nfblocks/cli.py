@@ -298,7 +298,7 @@ def _cache(args):
     info = cache_info()
     print(f"nfblocks compiled-code cache: {info['root']}")
     for key, what in (('kernels', 'block kernel entries and the driver'),
-                      ('compiled', "per-loop modules (compiled-inline)")):
+                      ('compiled', 'per-loop modules of compiled-inline')):
         d = info[key]
         print(f"  {key + '/':10s} {d['modules']:4d} modules, {d['files']:5d} "
               f"files, {d['bytes'] / 1e6:7.1f} MB  ({what})")
