@@ -36,7 +36,7 @@ gains -- and a loop is only a new arrangement of entries that exist.
 Disk cache
 ----------
 An entry is generated as a small module in ``kernels/`` of the nfblocks
-cache (:func:`nfblocks.engine.cache_info`), named by a hash of its source,
+cache (:func:`cache_info`), named by a hash of its source,
 of the source files of the kernel and of everything it calls in the same
 top-level package (followed through their globals), and of the numba,
 Python and nfblocks versions -- never of an install path, so every
@@ -56,7 +56,6 @@ times are recorded for the next estimate.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
 import math
 import os
@@ -73,8 +72,9 @@ try:                                       # numba is a default dependency
 except ImportError:                        # pragma: no cover - no numba
     numba = None
 
-__all__ = ['Fields', 'entry', 'entries_for', 'KernelError', 'COMPILED',
-           'kernels_dir']
+__all__ = ['Fields', 'Data', 'Entry', 'entries_for', 'entries_of',
+           'KernelError', 'COMPILED', 'kernels_dir', 'cache_info',
+           'cache_clear']
 
 #: Version of the entry template (part of every cache key).
 TEMPLATE_VERSION = 1

@@ -325,31 +325,17 @@ class PlanLoop:
         Cyd = np.hstack([g.flat.Cy, g.flat.Dy])
         for i in range(Cyd.shape[0]):
             bld.sum_op(out, _T, i, bld.row_terms(Cyd[i]))
-        head = [0] * 6
         data = bld.data
-        body = data.ints
-        # header, then the programs, then the descriptors (whose offsets
-        # were taken before the header was known: shift them)
-        shift = 6 + 2 + len(rhs) + len(out)
-        fixed_rhs = _shift_desc(rhs, shift)
-        fixed_out = _shift_desc(out, shift)
-        head[0] = 6
-        head[1] = 6 + 1 + len(rhs)
-        head[2], head[3] = g.NX, g.NU
-        head[4], head[5] = bld.U, None
-        self._head_len = 6
-        self._prog = [len(fixed_rhs)] + fixed_rhs + [len(fixed_out)] + \
-            fixed_out
-        self._bld = bld
-        self._shift = shift
-        self._G = bld.fbase + data.nfloat
-        head[5] = self._G
-        # integer data: the descriptors' own references into I move too
-        Ibody = data.finish()
-        Ibody = _shift_refs(Ibody, data, shift)
-        self.I = np.concatenate([np.array(head, dtype=np.int64),
-                                 np.array(self._prog, dtype=np.int64),
-                                 Ibody])
+        self._G = bld.fbase + data.nfloat          # the input grid's start
+        # I: a header, the two programs, then the descriptors and integer
+        # arrays, whose offsets were taken before the header and programs
+        # were known (shift them)
+        shift = 6 + 1 + len(rhs) + 1 + len(out)
+        head = [6, 6 + 1 + len(rhs), g.NX, g.NU, bld.U, self._G]
+        progs = [len(rhs)] + _shift_desc(rhs, shift) + [len(out)] + \
+            _shift_desc(out, shift)
+        self.I = np.concatenate([np.array(head + progs, dtype=np.int64),
+                                 _shift_refs(data.finish(), data, shift)])
         self._template = np.zeros(self._G)
         self._template[bld.fbase:self._G] = data.float_array()
         self._template[_TCAP] = math.inf
