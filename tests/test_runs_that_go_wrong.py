@@ -5,6 +5,7 @@ import math
 import os
 import signal
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -63,9 +64,9 @@ def test_max_nfev_stops_a_stiff_run_with_what_it_computed(backend):
     err = info.value
     resp = err.response
     assert 0 < resp.time[-1] <= err.time < 1.0
-    # the compiled backend checks every SLICE_STEPS steps (of <= 12
-    # evaluations each, with the initial-step estimate), the others after
-    # every step
+    # the compiled backend checks between CyRK calls of at most
+    # SLICE_STEPS steps (of <= 12 evaluations each, with the initial-step
+    # estimate), the others after every step
     over = 12 * compiled.SLICE_STEPS + 2 if backend == 'compiled' else 40
     assert 20000 < resp.nfev <= 20000 + over
     # the partial run is the beginning of the full one: the solvers' first
@@ -109,6 +110,49 @@ def test_ctrl_c_stops_a_compiled_run_with_what_it_computed():
     ref = nfb.simulate(loop, resp.time, params=STIFF, backend='compiled')
     np.testing.assert_allclose(resp.states, ref.states, rtol=1e-5,
                                atol=1e-7)
+
+
+@pytest.mark.skipif(signal.getsignal(signal.SIGINT)
+                    is not signal.default_int_handler,
+                    reason="Python's default SIGINT handler is not installed "
+                           "(e.g. a background job, where SIGINT is ignored)")
+@pytest.mark.parametrize('backend', ['compiled', 'compiled-inline'])
+def test_ctrl_c_between_short_compiled_runs_is_never_dropped(backend):
+    # each run ends within one CyRK slice: a Ctrl-C held during it must
+    # still stop the script, not be swallowed when the slice finishes
+    loop = sc.build(1, 'nfn', T=30.0).system
+    nfb.simulate(loop, 0.01, backend=backend)
+    for delay in (0.31, 0.43, 0.57):
+        timer = threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT))
+        start = time.perf_counter()
+        timer.start()
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                while time.perf_counter() - start < 5.0:
+                    nfb.simulate(loop, 30.0, backend=backend)
+        finally:
+            timer.cancel()
+        assert time.perf_counter() - start < delay + 1.0
+
+
+@pytest.mark.parametrize('backend', ['compiled', 'compiled-inline'])
+def test_run_limits_hold_on_a_short_compiled_run(backend):
+    loop = sc.build(1, 'nfn', T=30.0).system
+    full = nfb.simulate(loop, 30.0, backend=backend)     # 22034 evaluations
+    assert full.nfev > 20000
+    with pytest.raises(nfb.SimulationTimeout, match='max_nfev') as info:
+        nfb.simulate(loop, 30.0, backend=backend, max_nfev=2000)
+    resp = info.value.response
+    # one CyRK call of as many RK45 steps (6 evaluations) as the budget
+    # pays for, plus the initial-step estimate (2) and the evaluations of
+    # the steps it rejected
+    accepted = (2000 // 6 + 1) * 6 + 2
+    assert accepted <= resp.nfev <= accepted + 6 * 20
+    assert resp.time[-1] < 30.0
+    np.testing.assert_allclose(resp.states, full.states[:, :resp.time.size],
+                               rtol=1e-5, atol=1e-7)
+    with pytest.raises(nfb.SimulationTimeout, match='max_wall_time'):
+        nfb.simulate(loop, 30.0, backend=backend, max_wall_time=1e-4)
 
 
 class _Interrupt:

@@ -160,6 +160,12 @@ _NFEV, _TCAP, _NT, _ERR, _ERRT = 0, 1, 2, 3, 4
 #: Steps per CyRK call of :meth:`CompiledBackend.integrate`: between calls
 #: the limits of :func:`nfblocks.simulate` are checked and Ctrl-C is seen.
 SLICE_STEPS = 10000
+#: Steps per CyRK call when the run has a wall-clock limit (checked between
+#: calls).
+DEADLINE_STEPS = 1000
+#: Right-hand-side evaluations per step of the explicit methods, for
+#: slicing a run with ``max_nfev`` so that it stops within one step of it.
+_EVALS_PER_STEP = {'RK23': 3, 'RK45': 6, 'DOP853': 12}
 _MAX_STEPS = -52                   # CyRK: MAX_STEPS_USER_EXCEEDED
 _RAISED = -1000                    # ours: a block raised in the rhs
 
@@ -1160,7 +1166,11 @@ class CompiledBackend:
                   max_step, *, limits=None, prog=None):
         """Integrate from ``a`` to ``b`` (> a) from ``x0``.
 
-        CyRK integrates in slices of at most :data:`SLICE_STEPS` steps,
+        CyRK integrates in slices of at most :data:`SLICE_STEPS` steps
+        (:data:`DEADLINE_STEPS` with a wall-clock limit; with ``max_nfev``,
+        no more steps than the budget left pays for at the method's
+        evaluations per step, then at those measured; rejected steps add
+        to them),
         each resuming from the last accepted step of the one before (the
         same state; the step size is chosen afresh), so that between
         slices the limits of :func:`nfblocks.simulate` are checked and
@@ -1220,10 +1230,24 @@ class CompiledBackend:
         mcode = int(find_method(method))
         YT = None                     # rows: the states at te[:done]
         done, nfev, t, x = 0, 0, a, x0
+        # evaluations per accepted step: the method's, then as measured
+        # (rejected steps cost evaluations too)
+        per_step = float(_EVALS_PER_STEP.get(method, 1))
         with sigint_held() as interrupted:
             while True:
+                steps = SLICE_STEPS if not math.isfinite(deadline) \
+                    else DEADLINE_STEPS
+                if math.isfinite(max_nfev):
+                    # no more steps than the budget left pays for (a new
+                    # slice restarts the step size, so the slices are not
+                    # made finer than that)
+                    left = max_nfev - nfev
+                    steps = min(steps, int(left // per_step) + 1)
+                steps = max(int(steps), 1)
                 Ys, nf, status, message, t, x = self._slice(
-                    cy, t, b, x, te[done:], mcode, rt, at, ms)
+                    cy, t, b, x, te[done:], mcode, rt, at, ms, steps)
+                if status == _MAX_STEPS:
+                    per_step = max(per_step, nf / steps)
                 nfev += nf
                 k = Ys.shape[0]
                 if done == 0 and status != _MAX_STEPS:
@@ -1248,18 +1272,19 @@ class CompiledBackend:
                 if prog is not None:
                     prog(t)
                 Y = YT[:done].T
+                if interrupted:            # also when the slice finished
+                    raise _Stopped('interrupted', t, 'interrupted', Y, nfev)
                 if status != _MAX_STEPS:
                     ok = status >= 0 and t >= b
                     if not ok and status != _RAISED:
                         _check_failure(t, x, message, Y, nfev)
                     return Y, nfev, ok, message, t
                 _check_state(t, x, max_state, Y, nfev)
-                if interrupted:
-                    raise _Stopped('interrupted', t, 'interrupted', Y, nfev)
                 _check_budget(t, nfev, max_nfev, deadline, Y)
 
-    def _slice(self, cy, a, b, x0, te, mcode, rt, at, ms):
-        """One CyRK call of at most :data:`SLICE_STEPS` steps: the states at
+    def _slice(self, cy, a, b, x0, te, mcode, rt, at, ms,
+               steps=SLICE_STEPS):
+        """One CyRK call of at most ``steps`` steps: the states at
         the points of ``te`` reached (one row each), nfev, CyRK's status
         code and message, the time reached and the state there."""
         nx = self.loop.nstates
@@ -1270,7 +1295,7 @@ class CompiledBackend:
         rows = min(te.size + 1, max(1, (1 << 26) // (8 * (nx + 1))))
         ptr = cy.c_numba_cysolve_ivp(
             self.loop.rhs_address, a, b, x0.ctypes.data, nx, mcode, rows, 0,
-            args.ctypes.data, args.nbytes, SLICE_STEPS, 2000, False,
+            args.ctypes.data, args.nbytes, int(steps), 2000, False,
             te.ctypes.data if te.size else None, te.size, None, None, 0,
             rt.ctypes.data, rt.size, at.ctypes.data, at.size, ms, 0.0, True)
         if not ptr:

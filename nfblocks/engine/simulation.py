@@ -681,9 +681,16 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     max_wall_time, max_nfev : float, optional
         Stop with :class:`SimulationTimeout` after this many seconds or
         right-hand-side evaluations (default: no limit).  The scipy
-        backends check every limit after each step, the compiled backend
-        every 10000 steps (``nfblocks.engine.compiled.SLICE_STEPS``; a
-        run shorter than that takes the same steps as the scheduled one).
+        backends check every limit after each step.  The compiled
+        backends integrate in CyRK calls of at most as many steps as the
+        ``max_nfev`` left pays for (so a run stops after that many
+        accepted steps, plus the evaluations of the steps rejected on the
+        way), 1000 steps with ``max_wall_time``
+        (``nfblocks.engine.compiled.DEADLINE_STEPS``), else 10000
+        (``SLICE_STEPS``), and check the limits, ``max_state`` and Ctrl-C
+        between calls and at the end of each interval; each call starts
+        with a fresh step size, so a run with limits agrees with one
+        without to the solver's tolerance.
     events : callable or list of callables, optional
         :func:`scipy.integrate.solve_ivp`'s events: functions
         ``event(t, x)`` of the time and the loop's state vector (in
