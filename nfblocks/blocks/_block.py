@@ -567,6 +567,20 @@ def _cacheable(fn):
         path.startswith('<ipython-input')
 
 
+def probe(block):
+    """The point ``(t, x, u)`` at which a block's compiled kernels are
+    checked against its Python kernels before they are used."""
+    rng = np.random.default_rng(0)
+    return (0.1, rng.standard_normal(block.nstates) * 0.1,
+            rng.standard_normal(block.ninputs) * 0.1)
+
+
+def kernels_agree(a, b):
+    """Whether a compiled kernel's result ``b`` is the Python kernel's
+    ``a`` (to 1e-9 relative, NaN where NaN)."""
+    return np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True)
+
+
 def jit_kernels(block):
     """Compile a block's kernels with numba and check them against the
     Python kernels once; :class:`Jitted` (``compiled=False`` and the reason
@@ -577,18 +591,16 @@ def jit_kernels(block):
     try:
         ju = _njit(upd) if upd is not None else None
         jo = _njit(out) if out is not None else None
-        rng = np.random.default_rng(0)
-        x = rng.standard_normal(block.nstates) * 0.1
-        u = rng.standard_normal(block.ninputs) * 0.1
+        t, x, u = probe(block)
         p = block.p
         for fn, jfn, size in ((upd, ju, block.nstates),
                               (out, jo, block.noutputs)):
             if fn is None:
                 continue
             a, b = np.empty(size), np.empty(size)
-            fn(0.1, x, u, p, a)
-            jfn(0.1, x, u, p, b)
-            if not np.allclose(a, b, rtol=1e-9, atol=1e-12, equal_nan=True):
+            fn(t, x, u, p, a)
+            jfn(t, x, u, p, b)
+            if not kernels_agree(a, b):
                 return Jitted(upd, out, False,
                               'its numba-compiled kernel disagrees with '
                               'the Python one')

@@ -76,9 +76,16 @@ def planar_params(model, suffix='', what='the arm'):
             'viscous': lambda k: VectorConvert(k, n, nonnegative=True),
             'coulomb': lambda k: VectorConvert(k, n, nonnegative=True),
             'smoothing': lambda k: ScalarConvert(k, positive=True)}
+    return _model_params(kp, conv, doc, suffix)
+
+
+def _model_params(kp, conv, doc, suffix):
+    """``{name + suffix: ParamSpec}`` of the model numbers ``kp`` (the
+    keys of ``conv``), each converted by ``conv[name](its name)`` into a
+    read-only array, with its catalogue line ``doc[name]``."""
     return {key + suffix: param(kp[key], Frozen(conv[key](key + suffix)),
                                 doc=doc[key])
-            for key in KERNEL_PARAMS}
+            for key in conv}
 
 
 #: The link data of a :class:`~nfblocks.SerialArm` that its blocks take as
@@ -154,9 +161,7 @@ def serial_params(model, suffix='', what='the arm'):
             'viscous': lambda k: VectorConvert(k, n, nonnegative=True),
             'coulomb': lambda k: VectorConvert(k, n, nonnegative=True),
             'smoothing': lambda k: ScalarConvert(k, positive=True)}
-    return {key + suffix: param(kp[key], Frozen(conv[key](key + suffix)),
-                                doc=doc[key])
-            for key in SERIAL_FLOATS}
+    return _model_params(kp, conv, doc, suffix)
 
 
 def serial_model(model, p, suffix=''):

@@ -144,6 +144,7 @@ except ImportError:                        # pragma: no cover - no numba
     numba = None
 
 __all__ = ['available', 'compile_loop', 'CompiledLoop', 'CompiledBackend',
+           'CyRKBackend',
            'NotCompilable', 'METHODS', 'cache_dir', 'COMPILE_COUNT']
 
 #: Number of loop modules generated and loaded in this process (a params
@@ -315,12 +316,13 @@ def _file_bytes(path):
         return b''
 
 
-def _source_files(fns):
-    """``{path: bytes}`` of the files of the kernels ``fns`` and of the
-    functions and modules of the same top-level packages they reference
-    (followed recursively): what the compiled code was made from, since
-    numba's cache does not check callees in other files."""
-    files, seen = {}, set()
+def reachable(fns, modules=True):
+    """The functions (and, with ``modules``, the modules) of the
+    top-level packages of ``fns`` and of nfblocks that ``fns`` reference
+    through their globals, followed recursively (numba dispatchers read as
+    their Python functions; a module stands for its own functions), each
+    once, ``fns`` first."""
+    seen = set()
     stack = list(fns)
     tops = {getattr(fn, '__module__', '') .split('.')[0] for fn in fns}
     tops.add('nfblocks')
@@ -335,18 +337,13 @@ def _source_files(fns):
         if id(obj) in seen:
             continue
         seen.add(id(obj))
-        try:
-            path = inspect.getsourcefile(obj)
-        except TypeError:
-            path = None
-        if path and path not in files:
-            files[path] = _file_bytes(path)
+        yield obj
         if inspect.isfunction(obj):
             glb = obj.__globals__
             for name in obj.__code__.co_names:
                 ref = getattr(glb.get(name), 'py_func', glb.get(name))
-                if (inspect.isfunction(ref) or inspect.ismodule(ref)) \
-                        and ours(ref):
+                if (inspect.isfunction(ref) or (
+                        modules and inspect.ismodule(ref))) and ours(ref):
                     stack.append(ref)
         elif inspect.ismodule(obj):
             for ref in vars(obj).values():
@@ -354,6 +351,20 @@ def _source_files(fns):
                 if inspect.isfunction(ref) and ours(ref) and \
                         getattr(ref, '__module__', '') == obj.__name__:
                     stack.append(ref)
+
+
+def _source_files(fns):
+    """``{path: bytes}`` of the files of the kernels ``fns`` and of what
+    they reach (:func:`reachable`): what the compiled code was made from,
+    since numba's cache does not check callees in other files."""
+    files = {}
+    for obj in reachable(fns):
+        try:
+            path = inspect.getsourcefile(obj)
+        except TypeError:
+            path = None
+        if path and path not in files:
+            files[path] = _file_bytes(path)
     return files
 
 
@@ -1121,40 +1132,18 @@ def _within(Y, max_state):
             and hi <= max_state)
 
 
-class CompiledBackend:
-    """The compiled backend of :func:`nfblocks.simulate`.
+class CyRKBackend:
+    """What the compiled backends share: a loop laid out in a float
+    ``args`` vector (``self.loop`` with ``nstates``, ``ninputs``,
+    ``noutputs``, ``rhs_address``, ``pack`` and ``cache``), integrated by
+    CyRK through the address of its right-hand side.  A subclass builds
+    ``self.loop`` and evaluates ``outputs``, ``rhs`` and ``output``."""
 
-    Parameters
-    ----------
-    loop : control.InterconnectedSystem
-        See :func:`compile_loop`.
-
-    Raises
-    ------
-    NotCompilable
-        Naming the first block that cannot compile and why.
-
-    Examples
-    --------
-    ::
-
-        be = CompiledBackend(loop)
-        be.prepare(params, tgrid, U)
-        Y, nfev, ok, message, t_reached = be.integrate(
-            0.0, 1.0, x0, t_eval, math.inf, 'RK45', 1e-7, 1e-9, math.inf)
-        Yout = be.outputs(t_eval, Y, U_at_t_eval)
-    """
-
-    name = 'compiled-inline'
-
-    def __init__(self, loop):
-        self.loop = compile_loop(loop)
-        self.args = self.loop.pack(None)
-        self._ustatic = np.zeros(self.loop.ninputs)
+    name = None
 
     @property
     def cache(self):
-        """Where the compiled module came from (see :class:`CompiledLoop`)."""
+        """Where the compiled code came from (see the loop's ``cache``)."""
         return self.loop.cache
 
     def prepare(self, params, tgrid, U):
@@ -1331,16 +1320,65 @@ class CompiledBackend:
                        f"to see it); solver: {message}")
         return Y, nfev, status, message, t_reached, x
 
-    def outputs(self, times, X, U):
-        """System outputs (noutputs, len(times)) at states ``X`` (nstates,
-        len) and inputs ``U`` (ninputs, len)."""
+    def _xu(self, x, u):
+        """``x``, ``u`` as C float vectors of the loop's sizes (the
+        generated code reads them without bounds checks)."""
+        x = np.ascontiguousarray(x, dtype=float).reshape(-1)
+        u = np.ascontiguousarray(u, dtype=float).reshape(-1)
+        for name, v, n in (('x', x, self.loop.nstates),
+                           ('u', u, self.loop.ninputs)):
+            if v.size != n:
+                raise ValueError(f"{name} must have {n} entries, got "
+                                 f"{v.size}")
+        return x, u
+
+    def _txu(self, times, X, U):
+        """``times``, ``X`` (nstates, n), ``U`` (ninputs, n) as C float
+        arrays for the compiled output functions."""
         times = np.ascontiguousarray(times, dtype=float).reshape(-1)
         n = times.size
         X = np.ascontiguousarray(np.asarray(X, dtype=float).reshape(
             self.loop.nstates, n))
         U = np.ascontiguousarray(np.asarray(U, dtype=float).reshape(
             self.loop.ninputs, n))
-        Y = np.empty((self.loop.noutputs, n))
+        return times, X, U
+
+
+class CompiledBackend(CyRKBackend):
+    """The compiled backend of :func:`nfblocks.simulate`.
+
+    Parameters
+    ----------
+    loop : control.InterconnectedSystem
+        See :func:`compile_loop`.
+
+    Raises
+    ------
+    NotCompilable
+        Naming the first block that cannot compile and why.
+
+    Examples
+    --------
+    ::
+
+        be = CompiledBackend(loop)
+        be.prepare(params, tgrid, U)
+        Y, nfev, ok, message, t_reached = be.integrate(
+            0.0, 1.0, x0, t_eval, math.inf, 'RK45', 1e-7, 1e-9, math.inf)
+        Yout = be.outputs(t_eval, Y, U_at_t_eval)
+    """
+
+    name = 'compiled-inline'
+
+    def __init__(self, loop):
+        self.loop = compile_loop(loop)
+        self.args = self.loop.pack(None)
+
+    def outputs(self, times, X, U):
+        """System outputs (noutputs, len(times)) at states ``X`` (nstates,
+        len) and inputs ``U`` (ninputs, len)."""
+        times, X, U = self._txu(times, X, U)
+        Y = np.empty((self.loop.noutputs, times.size))
         fn = self.loop.module.outputs_all
         if fn.signatures:
             fn(times, X, U, self.args, Y)
@@ -1373,15 +1411,3 @@ class CompiledBackend:
             with _quiet_ssa_check():
                 fn(float(t), x, u, self.args, y)
         return y
-
-    def _xu(self, x, u):
-        """``x``, ``u`` as C float vectors of the loop's sizes (the
-        generated code reads them without bounds checks)."""
-        x = np.ascontiguousarray(x, dtype=float).reshape(-1)
-        u = np.ascontiguousarray(u, dtype=float).reshape(-1)
-        for name, v, n in (('x', x, self.loop.nstates),
-                           ('u', u, self.loop.ninputs)):
-            if v.size != n:
-                raise ValueError(f"{name} must have {n} entries, got "
-                                 f"{v.size}")
-        return x, u

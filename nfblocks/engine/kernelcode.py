@@ -66,6 +66,9 @@ import types as _pytypes
 
 import numpy as np
 
+from .compiled import (_importable, _quiet_ssa_check, _source_files, _write,
+                       reachable)
+
 try:                                       # numba is a default dependency
     import numba
     from numba import types as _nt
@@ -418,12 +421,11 @@ class Entry:
         Time to compile or load it.
     """
 
-    __slots__ = ('address', 'cfunc', 'cache', 'seconds', 'name')
+    __slots__ = ('address', 'cfunc', 'cache', 'seconds')
 
-    def __init__(self, cfunc, cache, seconds, name):
+    def __init__(self, cfunc, cache, seconds):
         self.cfunc, self.cache, self.seconds = cfunc, cache, seconds
         self.address = cfunc.address
-        self.name = name
 
 
 def _source(fields, role):
@@ -478,7 +480,6 @@ def _why_not_cacheable(fn):
 
 
 def _key(fn, fields, source):
-    from .compiled import _source_files
     from .. import __version__
     h = hashlib.sha256(source.encode())
     h.update(f"{TEMPLATE_VERSION}|{numba.__version__}|{__version__}|"
@@ -535,29 +536,16 @@ def _record_time(name, seconds):
 
 
 def _code_size(fn):
-    """Lines of source of ``fn`` and of the functions of its package it
-    calls (followed through their globals): what numba will type."""
+    """Lines of source of ``fn`` and of the functions it calls
+    (:func:`~nfblocks.engine.compiled.reachable`): what numba will
+    type."""
     import inspect
-    top = (getattr(fn, '__module__', '') or '').split('.')[0]
-    seen, stack, lines = set(), [fn], 0
-    while stack:
-        obj = stack.pop()
-        obj = getattr(obj, 'py_func', obj)
-        if id(obj) in seen or not inspect.isfunction(obj):
-            continue
-        seen.add(id(obj))
+    lines = 0
+    for obj in reachable([fn], modules=False):
         try:
             lines += len(inspect.getsourcelines(obj)[0])
         except (OSError, TypeError):
             lines += 20
-        glb = obj.__globals__
-        for name in obj.__code__.co_names:
-            ref = glb.get(name)
-            ref = getattr(ref, 'py_func', ref)
-            mod = getattr(ref, '__module__', '') or ''
-            if inspect.isfunction(ref) and mod.split('.')[0] in (top,
-                                                                 'nfblocks'):
-                stack.append(ref)
     return lines
 
 
@@ -575,23 +563,16 @@ def _kernel_name(fn):
     return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', fn)}"
 
 
-class Pending:
-    """The kernels of a loop that are not compiled yet (what the one line
-    before compiling names)."""
-
-    def __init__(self):
-        self.items = []                    # (block name, kernel name)
-
-
-def _status(pending, stream=None, seconds=None):
+def _status(todo, seconds, stream=None):
+    """The one line before compiling the kernels ``todo`` (``[(block,
+    role, kernel, lookup)]``), about ``seconds`` in all."""
     stream = sys.stderr if stream is None else stream
-    names = sorted({k.rsplit('.', 1)[-1] for _, k in pending.items})
-    blocks = sorted({b for b, _ in pending.items})
-    est = seconds
-    print(f"nfblocks: compiling {len(pending.items)} block kernel"
-          f"{'s' if len(pending.items) != 1 else ''} "
+    names = sorted({getattr(fn, '__name__', str(fn)) for _, _, fn, _ in todo})
+    blocks = sorted({b.name for b, _, _, _ in todo})
+    print(f"nfblocks: compiling {len(todo)} block kernel"
+          f"{'s' if len(todo) != 1 else ''} "
           f"({', '.join(names)}) of blocks {', '.join(blocks)}, about "
-          f"{est:.0f} s; once per kind and install, cached in "
+          f"{seconds:.0f} s; once per kind and install, cached in "
           f"{kernels_dir()}", file=stream, flush=True)
 
 
@@ -640,8 +621,7 @@ def entries_of(blocks, *, status=True, stream=None, how=None, also=None):
     if numba is None:
         raise KernelError("numba is not installed")
     plans = []
-    pending = Pending()
-    todo = []
+    todo = []                              # what is not compiled yet
     for block in blocks:
         fields = Fields(block)
         upd, out = block.kernels
@@ -653,13 +633,12 @@ def entries_of(blocks, *, status=True, stream=None, how=None, also=None):
             look = _lookup(fn, fields, role)
             key, source, path, why, ent = look
             if ent is None and not (path and _warm(path)):
-                pending.items.append((block.name, _kernel_name(fn)))
                 todo.append((block, role, fn, look))
             row.append((role, fn, fields, look))
         plans.append((block, row))
     share, seconds = _partition(todo, also is not None)
-    if pending.items and status:
-        _status(pending, stream, seconds)
+    if todo and status:
+        _status(todo, seconds, stream)
     helper, elsewhere = _Helper.start(share)
     if also is not None:
         also()
@@ -763,13 +742,12 @@ def _partition(todo, driver_pending):
     (largest first to the less loaded side; only kernels importable by
     name, with a disk cache) and the estimated wall time of it all."""
     est = _estimates()
-    ours = 2.5 if driver_pending and not _driver_warm() else 0.0
+    ours = driver = 2.5 if driver_pending and not _driver_warm() else 0.0
     if not todo:
         return [], 0.0
     secs = {id(it): _estimate(est, it[2]) for it in todo}
     if len(todo) < 2 or _jobs() < 2:
         return [], ours + sum(secs.values())
-    from .compiled import _importable
     theirs = HELPER_START
     share = []
     items = sorted(todo, key=lambda it: -secs[id(it)])
@@ -781,8 +759,7 @@ def _partition(todo, driver_pending):
             theirs += e
         else:
             ours += e
-    sequential = (2.5 if driver_pending and not _driver_warm() else 0.0) \
-        + sum(secs.values())
+    sequential = driver + sum(secs.values())
     if not share or max(ours, theirs) > sequential - HELPER_GAIN:
         return [], sequential              # a helper would not pay
     return share, max(ours, theirs)
@@ -823,7 +800,6 @@ def _entry(block, role, fn, fields, look):
             modname = f"_nfblocks_kernel_{key}"
             try:
                 os.makedirs(os.path.dirname(path), exist_ok=True)
-                from .compiled import _write
                 _write(path, source)
             except OSError as exc:
                 why = f"cache folder not writable ({exc})"
@@ -832,7 +808,6 @@ def _entry(block, role, fn, fields, look):
             path = None
             warm = False
         try:
-            from .compiled import _quiet_ssa_check
             with _quiet_ssa_check():
                 mod = _load_module(modname, path, source,
                                    {'_INJECTED_K': fn}, path is not None)
@@ -845,10 +820,10 @@ def _entry(block, role, fn, fields, look):
         cf = mod.entry
         seconds = time.perf_counter() - t0
         if path is None:
-            ent = Entry(cf, f"memory: {why}", seconds, _kernel_name(fn))
+            ent = Entry(cf, f"memory: {why}", seconds)
         else:
             ent = Entry(cf, 'disk (warm)' if warm else 'disk (new)',
-                        seconds, _kernel_name(fn))
+                        seconds)
         if not warm:
             check(block, role, fn, fields, ent)
             COMPILED += 1
@@ -868,13 +843,12 @@ def _entry(block, role, fn, fields, look):
 def check(block, role, fn, fields, ent):
     """Compare ``ent`` with the Python kernel ``fn`` at a random input
     (KernelError when they disagree)."""
-    rng = np.random.default_rng(0)
-    x = rng.standard_normal(block.nstates) * 0.1
-    u = rng.standard_normal(block.ninputs) * 0.1
+    from ..blocks._block import kernels_agree, probe
+    t, x, u = probe(block)
     size = block.nstates if role == 'update' else block.noutputs
     ref = np.zeros(size)
     try:
-        fn(0.1, x.copy(), u.copy(), block.p, ref)
+        fn(t, x.copy(), u.copy(), block.p, ref)
     except Exception:                        # the Python kernel itself
         return                               # raises: nothing to compare
     vals = dict(block.param_values(None))
@@ -886,11 +860,10 @@ def check(block, role, fn, fields, ent):
     y = np.zeros(size + 1)
     import ctypes
     dp, ip = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int64)
-    st = ent.cfunc.ctypes(0.1, x.ctypes.data_as(dp), u.ctypes.data_as(dp),
+    st = ent.cfunc.ctypes(t, x.ctypes.data_as(dp), u.ctypes.data_as(dp),
                           y.ctypes.data_as(dp), a.ctypes.data_as(dp),
                           I.ctypes.data_as(ip), d)
-    if st != 0 or not np.allclose(ref, y[:size], rtol=1e-9, atol=1e-12,
-                                  equal_nan=True):
+    if st != 0 or not kernels_agree(ref, y[:size]):
         raise KernelError(f"the compiled {role} kernel of block "
                           f"{block.name!r} disagrees with the Python one")
 

@@ -60,6 +60,8 @@ from control.statesp import StateSpace
 
 from . import graph as _graph
 from . import kernelcode as _kc
+from .compiled import (CyRKBackend as _CyRKBackend, NotCompilable, _cyrk,
+                       _leaf_params, _write, input_grid)
 from ..blocks._block import Block
 
 __all__ = ['PlanBackend', 'PlanLoop', 'build_plan', 'driver']
@@ -96,7 +98,6 @@ def driver():
         path = os.path.join(_kc.kernels_dir(), f"{modname}.py")
         try:
             os.makedirs(os.path.dirname(path), exist_ok=True)
-            from .compiled import _write
             _write(path, src.decode())
         except OSError:
             path = here                    # numba caches next to it
@@ -362,7 +363,6 @@ class PlanLoop:
         """The float data ``a`` for ``params`` (dict or None: merged over
         the blocks' defaults as python-control merges them) and the input
         grid ``tgrid`` (nt,), ``U`` (ninputs, nt)."""
-        from .compiled import _leaf_params, input_grid
         tgrid, U = input_grid(tgrid, U, self.ninputs)
         nt = tgrid.size
         G = self._G
@@ -426,10 +426,10 @@ def build_plan(loop, *, status=True):
     return PlanLoop(loop, status=status)
 
 
-class PlanBackend:
+class PlanBackend(_CyRKBackend):
     """The compiled backend of :func:`nfblocks.simulate`: a
     :class:`PlanLoop` executed by the driver and integrated by CyRK (the
-    integration loop of :class:`nfblocks.engine.compiled.CompiledBackend`).
+    integration loop of :class:`nfblocks.engine.compiled.CyRKBackend`).
 
     Parameters
     ----------
@@ -448,7 +448,6 @@ class PlanBackend:
     name = 'compiled'
 
     def __init__(self, loop, *, status=True):
-        from .compiled import NotCompilable, _cyrk
         if _cyrk() is None:
             raise NotCompilable("CyRK is not installed")
         try:
@@ -456,25 +455,6 @@ class PlanBackend:
         except _kc.KernelError as exc:
             raise NotCompilable(str(exc)) from None
         self.args = self.loop.pack(None)
-
-    @property
-    def cache(self):
-        """Where the kernel entries came from (see :class:`PlanLoop`)."""
-        return self.loop.cache
-
-    def prepare(self, params, tgrid, U):
-        """Pack ``params`` and the input grid into the data of the next
-        runs."""
-        self.args = self.loop.pack(params, tgrid, U)
-
-    def integrate(self, *args, **kwargs):
-        """See :meth:`nfblocks.engine.compiled.CompiledBackend.integrate`."""
-        from .compiled import CompiledBackend
-        return CompiledBackend.integrate(self, *args, **kwargs)
-
-    def _slice(self, *args):
-        from .compiled import CompiledBackend
-        return CompiledBackend._slice(self, *args)
 
     def _failed(self, what, t, x, u):
         """A kernel raised: raise its own exception, from python-control's
@@ -490,12 +470,8 @@ class PlanBackend:
     def outputs(self, times, X, U):
         """System outputs (noutputs, len(times)) at states ``X`` and inputs
         ``U`` (columns at ``times``)."""
-        times = np.ascontiguousarray(times, dtype=float).reshape(-1)
+        times, X, U = self._txu(times, X, U)
         n = times.size
-        X = np.ascontiguousarray(np.asarray(X, dtype=float).reshape(
-            self.loop.nstates, n))
-        U = np.ascontiguousarray(np.asarray(U, dtype=float).reshape(
-            self.loop.ninputs, n))
         Y = np.empty((self.loop.noutputs, n))
         if self.loop.driver.outputs_all(times, X, U, self.args, Y):
             for k in range(n):
@@ -522,7 +498,3 @@ class PlanBackend:
         if self.loop.driver.out_impl(float(t), x, u, self.args, y):
             self._failed('outputs', float(t), x, u)
         return y
-
-    def _xu(self, x, u):
-        from .compiled import CompiledBackend
-        return CompiledBackend._xu(self, x, u)
