@@ -7,6 +7,11 @@ conftest.py, plus fmpy's own simulation of them as a reference:
 ``STAIR_C``, ``STAIR_XML``
     stair (modelIdentifier ``stair``): time events, a discrete Real input,
     Integer and Boolean outputs.
+``COUNTER_C``, ``COUNTER_XML``
+    counter (modelIdentifier ``counter``): no continuous states at all,
+    time events at t = 1, 2, 3, ..., a discrete Real output ``y = gain *
+    count`` and an Integer output ``count`` (like the Modelica Reference
+    FMU ``Stair``).
 ``fmpy_reference(path, stop_time, **kw)``
     fmpy's ModelExchange run (CVode, rtol 1e-10) of a built FMU.
 ``fmpy_event_times(result, name)``
@@ -45,10 +50,12 @@ accepts any communication step.
 
 import numpy as np
 
-__all__ = ['BALL_C', 'BALL_XML', 'STAIR_C', 'STAIR_XML', 'fmpy_reference',
+__all__ = ['BALL_C', 'BALL_XML', 'STAIR_C', 'STAIR_XML', 'COUNTER_C',
+           'COUNTER_XML', 'fmpy_reference',
            'fmpy_event_times', 'ball_analytic', 'ball_impact_times',
            'stair_analytic']
 
+COUNTER_GUID = '{5b0e7a3c-2d4f-4e61-9a8b-0c0a17e00003}'
 BALL_GUID = '{5b0e7a3c-2d4f-4e61-9a8b-0ba11f000001}'
 STAIR_GUID = '{5b0e7a3c-2d4f-4e61-9a8b-057a1e000002}'
 
@@ -207,18 +214,10 @@ BALL_XML = f'''<?xml version="1.0" encoding="UTF-8"?>
 </fmiModelDescription>
 '''
 
-STAIR_C = r'''
-#include <math.h>
-#include <string.h>
-#include "fmi2Functions.h"
-/* Stair.  Real vr: 0 x, 1 der(x), 2 y, 3 x_out, 4 gain (discrete input);
-   Integer vr: 0 count; Boolean vr: 0 odd.
-   y = count steps by +1 at each time event t = 1, 2, 3, ... (y = 0 on [t0, 1) for t0 = 0),
-   der(x) = gain * y.  No event indicators: the events are announced by nextEventTime. */
-#define TTOL 1e-12     /* a time event fires at t >= next - TTOL */
-typedef struct { double x, gain, t, next; int count; const fmi2CallbackFunctions *cb; } M;
-static void start(M *m, double t0) { m->x = 0.0; m->gain = 1.0; m->t = t0; m->count = 0;
-                                     m->next = floor(t0 + TTOL) + 1.0; }
+# What the two time-event FMUs (Stair, Counter) share: a model ``M`` with
+# fields ``t``, ``next``, ``count``, ``cb`` and a ``start(m, t0)``; the count
+# steps at t = 1, 2, 3, ... and is Integer vr 0.
+_TIME_EVENTS_C = r'''
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String loc,
@@ -233,6 +232,32 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean a, fmi2Real b, fmi2R
 { M *m = (M *)c; (void)a; (void)b; (void)d; (void)e; m->t = t0; m->next = floor(t0 + TTOL) + 1.0; return fmi2OK; }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component c) { start((M *)c, 0.0); return fmi2OK; }
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
+    size_t i;
+    for (i = 0; i < n; i++) { if (vr[i] != 0) return fmi2Error; v[i] = ((M *)c)->count; }
+    return fmi2OK; }
+/* time events: every integer time reached (within TTOL) steps y; the next one is announced */
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) {
+    M *m = (M *)c;
+    memset(e, 0, sizeof(*e));
+    while (m->t >= m->next - TTOL) { m->count++; m->next += 1.0; }
+    e->nextEventTimeDefined = fmi2True; e->nextEventTime = m->next;
+    return fmi2OK; }
+'''
+
+STAIR_C = (r'''
+#include <math.h>
+#include <string.h>
+#include "fmi2Functions.h"
+/* Stair.  Real vr: 0 x, 1 der(x), 2 y, 3 x_out, 4 gain (discrete input);
+   Integer vr: 0 count; Boolean vr: 0 odd.
+   y = count steps by +1 at each time event t = 1, 2, 3, ... (y = 0 on [t0, 1) for t0 = 0),
+   der(x) = gain * y.  No event indicators: the events are announced by nextEventTime. */
+#define TTOL 1e-12     /* a time event fires at t >= next - TTOL */
+typedef struct { double x, gain, t, next; int count; const fmi2CallbackFunctions *cb; } M;
+static void start(M *m, double t0) { m->x = 0.0; m->gain = 1.0; m->t = t0; m->count = 0;
+                                     m->next = floor(t0 + TTOL) + 1.0; }
+''' + _TIME_EVENTS_C + r'''
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real val[]) {
     M *m = (M *)c; size_t i;
     for (i = 0; i < n; i++) {
@@ -250,10 +275,6 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
         else if (vr[i] == 4) m->gain = val[i];
         else return fmi2Error; }
     return fmi2OK; }
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
-    size_t i;
-    for (i = 0; i < n; i++) { if (vr[i] != 0) return fmi2Error; v[i] = ((M *)c)->count; }
-    return fmi2OK; }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
     size_t i;
     for (i = 0; i < n; i++) { if (vr[i] != 0) return fmi2Error; v[i] = ((M *)c)->count % 2 ? fmi2True : fmi2False; }
@@ -262,13 +283,6 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     { (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK; }
 NOPE(fmi2GetString, fmi2String)
 NOPE(fmi2SetInteger, const fmi2Integer) NOPE(fmi2SetBoolean, const fmi2Boolean) NOPE(fmi2SetString, const fmi2String)
-/* time events: every integer time reached (within TTOL) steps y; the next one is announced */
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *e) {
-    M *m = (M *)c;
-    memset(e, 0, sizeof(*e));
-    while (m->t >= m->next - TTOL) { m->count++; m->next += 1.0; }
-    e->nextEventTimeDefined = fmi2True; e->nextEventTime = m->next;
-    return fmi2OK; }
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n)
 { if (n != 1) return fmi2Error; ((M *)c)->x = x[0]; return fmi2OK; }
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n)
@@ -287,7 +301,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real H, fmi2Boolean nsp) 
         m->x += m->gain * m->count * (m->next - s); s = m->next; m->count++; m->next += 1.0; }
     m->x += m->gain * m->count * (end - s);
     m->t = end; return fmi2OK; }
-'''.replace('"GUID"', '"' + STAIR_GUID + '"') + _COMMON_C
+''').replace('"GUID"', '"' + STAIR_GUID + '"') + _COMMON_C
 
 STAIR_XML = f'''<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="Stair" guid="{STAIR_GUID}"
@@ -312,6 +326,67 @@ STAIR_XML = f'''<?xml version="1.0" encoding="UTF-8"?>
 </fmiModelDescription>
 '''
 
+
+COUNTER_C = (r'''
+#include <math.h>
+#include <string.h>
+#include "fmi2Functions.h"
+/* Counter: no continuous states.  Real vr: 0 y, 1 gain (parameter); Integer vr: 0 count.
+   count steps by +1 at each time event t = 1, 2, 3, ... (0 on [t0, 1) for t0 = 0);
+   y = gain * count.  The events are announced by nextEventTime. */
+#define TTOL 1e-12
+typedef struct { double gain, t, next; int count; const fmi2CallbackFunctions *cb; } M;
+static void start(M *m, double t0) { m->gain = 1.0; m->t = t0; m->count = 0;
+                                     m->next = floor(t0 + TTOL) + 1.0; }
+''' + _TIME_EVENTS_C + r'''
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real val[]) {
+    M *m = (M *)c; size_t i;
+    for (i = 0; i < n; i++) {
+        if (vr[i] == 0) val[i] = m->gain * m->count;
+        else if (vr[i] == 1) val[i] = m->gain;
+        else return fmi2Error; }
+    return fmi2OK; }
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real val[]) {
+    M *m = (M *)c; size_t i;
+    for (i = 0; i < n; i++) { if (vr[i] != 1) return fmi2Error; m->gain = val[i]; }
+    return fmi2OK; }
+#define NOPE(name, T) fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, T v[]) \
+    { (void)c; (void)vr; (void)v; return n ? fmi2Error : fmi2OK; }
+NOPE(fmi2GetBoolean, fmi2Boolean) NOPE(fmi2GetString, fmi2String)
+NOPE(fmi2SetInteger, const fmi2Integer) NOPE(fmi2SetBoolean, const fmi2Boolean) NOPE(fmi2SetString, const fmi2String)
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n)
+{ (void)c; (void)x; return n ? fmi2Error : fmi2OK; }
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n)
+{ (void)c; (void)dx; return n ? fmi2Error : fmi2OK; }
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) { (void)c; (void)z; return n ? fmi2Error : fmi2OK; }
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n)
+{ (void)c; (void)x; return n ? fmi2Error : fmi2OK; }
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n)
+{ (void)c; (void)x; return n ? fmi2Error : fmi2OK; }
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real H, fmi2Boolean nsp) {
+    M *m = (M *)c; double end = m->t + H; (void)t; (void)nsp;
+    if (H < 0.0) return fmi2Error;
+    while (m->next <= end + TTOL) { m->count++; m->next += 1.0; }
+    m->t = end; return fmi2OK; }
+''').replace('"GUID"', '"' + COUNTER_GUID + '"') + _COMMON_C
+
+COUNTER_XML = f'''<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="Counter" guid="{COUNTER_GUID}"
+  generationTool="nfblocks tests (hand-written)" numberOfEventIndicators="0">
+  <ModelExchange modelIdentifier="counter" completedIntegratorStepNotNeeded="true"/>
+  <CoSimulation modelIdentifier="counter" canHandleVariableCommunicationStepSize="true"/>
+  <DefaultExperiment startTime="0" stopTime="3"/>
+  <ModelVariables>
+    <ScalarVariable name="y" valueReference="0" causality="output" variability="discrete" initial="calculated"><Real/></ScalarVariable>
+    <ScalarVariable name="gain" valueReference="1" causality="parameter" variability="fixed" initial="exact"><Real start="1"/></ScalarVariable>
+    <ScalarVariable name="count" valueReference="0" causality="output" variability="discrete" initial="calculated"><Integer/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="1" dependencies=""/><Unknown index="3" dependencies=""/></Outputs>
+    <InitialUnknowns><Unknown index="1"/><Unknown index="3"/></InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+'''
 
 def fmpy_reference(path, stop_time, **kw):
     """fmpy's own ModelExchange simulation of the FMU at ``path`` over

@@ -110,13 +110,17 @@ def test_bad_events(bad, exc, phrase):
         nfb.simulate(_oscillator(), 1.0, events=bad)
 
 
-def test_compiled_refuses_events_and_solve_ivp_kwargs_events_is_refused():
+def test_compiled_refuses_events_and_solve_ivp_kwargs_events_are_events():
     loop = _oscillator()
     with pytest.raises(ValueError, match='does not locate events'):
         nfb.simulate(loop, 1.0, events=_position, backend='compiled')
-    with pytest.raises(TypeError, match='pass events to simulate'):
-        nfb.simulate(loop, 1.0, backend='scheduled',
+    # python-control passes solve_ivp_kwargs to solve_ivp: events there
+    # are events
+    a = nfb.simulate(loop, 3.0, backend='scheduled',
                      solve_ivp_kwargs={'events': _position})
+    b = nfb.simulate(loop, 3.0, backend='scheduled', events=_position)
+    assert len(a.t_events[0]) > 0
+    np.testing.assert_array_equal(a.t_events[0], b.t_events[0])
 
 
 def test_bad_terminal():

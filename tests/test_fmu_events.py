@@ -5,6 +5,7 @@ of the same files and with the closed-form solutions."""
 
 import copy
 import pickle
+import warnings
 
 import numpy as np
 import pytest
@@ -30,6 +31,12 @@ def ball_fmu(tmp_path_factory, build_c_fmu):
 def stair_fmu(tmp_path_factory, build_c_fmu):
     return build_c_fmu(tmp_path_factory.mktemp('stair'), 'stair', hf.STAIR_C,
                        hf.STAIR_XML)
+
+
+@pytest.fixture(scope='module')
+def counter_fmu(tmp_path_factory, build_c_fmu):
+    return build_c_fmu(tmp_path_factory.mktemp('counter'), 'counter',
+                       hf.COUNTER_C, hf.COUNTER_XML)
 
 
 @pytest.fixture(scope='module')
@@ -114,6 +121,37 @@ def test_stair_fmu_time_events_and_its_discrete_output(stair_fmu):
     ref = hf.fmpy_reference(stair_fmu, 3.5)
     assert hf.fmpy_event_times(ref, 'count').tolist() == [1.0, 2.0, 3.0]
     assert ref['x_out'][-1] == pytest.approx(resp.states[0, -1], abs=1e-9)
+
+
+@pytest.mark.parametrize('backend', ['auto', 'scheduled', 'python-control'])
+def test_a_model_exchange_fmu_without_states_runs_its_time_events(
+        counter_fmu, backend):
+    """No continuous state at all, only time events (as the Modelica
+    Reference FMU Stair): the outputs at each time point are those after
+    the events up to it, count = floor(t) and y = gain count, as fmpy's own
+    Model Exchange run has them; a param reaches the FMU."""
+    counter = nfmu.fmu_plant(counter_fmu)
+    assert counter.nstates == 0 and counter.ninputs == 0
+    t = np.linspace(0, 3.5, 15)
+    with warnings.catch_warnings():
+        # an FMU block declares that it does not compile: no notice
+        warnings.simplefilter('error', nfb.BackendNotice)
+        resp = nfb.simulate(counter, t, params={'gain': 2.5},
+                            backend=backend)
+    assert resp.backend == ('scheduled' if backend == 'auto' else backend)
+    assert [(e.time, e.kind) for e in resp.block_events] == [
+        (1.0, 'time'), (2.0, 'time'), (3.0, 'time')]
+    assert resp.states.shape == (0, t.size)
+    count = resp.outputs[counter.output_labels.index('count')]
+    np.testing.assert_array_equal(count, np.floor(t))
+    np.testing.assert_array_equal(
+        resp.outputs[counter.output_labels.index('y')], 2.5 * np.floor(t))
+    ref = fmpy.simulate_fmu(str(counter_fmu), fmi_type='ModelExchange',
+                            stop_time=3.5, output_interval=0.25)
+    # fmpy's rows at the time points (its two rows at an event: the last)
+    rt = np.asarray(ref['time'])
+    last = np.searchsorted(rt, t, side='right') - 1
+    np.testing.assert_array_equal(count, ref['count'][last])
 
 
 def test_stair_fmu_discrete_input_changes_at_a_step_event(stair_fmu):

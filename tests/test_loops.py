@@ -159,9 +159,9 @@ def test_simulate_errors():
     loop = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm))
     with pytest.raises(ValueError, match='timepts must be a positive'):
         nfb.simulate(loop, -1.0)
-    with pytest.raises(ValueError, match='initial_state must have 4'):
-        nfb.simulate(loop, 1.0, X0=[0, 0, 0])
-    with pytest.raises(ValueError, match='inputs must be a scalar, 2 values'):
+    with pytest.raises(ValueError, match='initial_state has 5 entries'):
+        nfb.simulate(loop, 1.0, X0=[0, 0, 0, 0, 0])
+    with pytest.raises(ValueError, match=r'inputs \(U\): Wrong shape \(3, 101'):
         nfb.simulate(loop, 1.0, U=[1, 2, 3])
     with pytest.raises(ValueError, match='timepts must be .* strictly'):
         nfb.simulate(loop, [0.0, np.nan, 1.0])

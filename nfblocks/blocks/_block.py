@@ -272,6 +272,15 @@ class Block(ct.NonlinearIOSystem):
     doc : dict, optional
         Catalogue entries: ``{'summary': ..., 'equations': ...}``.
 
+    Attributes
+    ----------
+    compilable : bool
+        Class attribute: whether the compiled backends may try the block's
+        kernels (True).  A subclass whose kernels call code numba cannot
+        compile by design (an FMU through ctypes) sets it False: a loop with
+        it then runs on the scheduled backend under ``backend='auto'``,
+        without a :class:`~nfblocks.engine.simulation.BackendNotice`.
+
     Notes
     -----
     ``sys.p`` is the named tuple the kernels see for the current params
@@ -279,6 +288,8 @@ class Block(ct.NonlinearIOSystem):
     params dict.  Blocks pickle when their kernels are module-level
     functions (every bundled block's are).
     """
+
+    compilable = True
 
     def __init__(self, update, output, *, inputs, outputs, states=None,
                  params=None, constants=None, x0=None, feedthrough=True,

@@ -142,16 +142,16 @@ def solver_hints(sys):
     return tuple(sorted(bps)), step
 
 
-def _time_grid(T, dt):
+def _time_grid(T, dt, name='timepts'):
     """Output grid from a horizon (``0, dt, ..., T``) or explicit points."""
     if np.ndim(T) == 0:
         try:
             Tf = float(T)
         except (TypeError, ValueError):
-            raise TypeError(f"timepts must be a horizon (s) or an array of "
+            raise TypeError(f"{name} must be a horizon (s) or an array of "
                             f"time points, got {T!r}") from None
         if not (math.isfinite(Tf) and Tf > 0):
-            raise ValueError(f"timepts must be a positive finite horizon, "
+            raise ValueError(f"{name} must be a positive finite horizon, "
                              f"got {T!r}")
         dt = float(dt)
         if not (math.isfinite(dt) and dt > 0):
@@ -169,38 +169,123 @@ def _time_grid(T, dt):
     try:
         timepts = np.asarray(T, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise TypeError(f"timepts must be a horizon (s) or an array of time "
+        raise TypeError(f"{name} must be a horizon (s) or an array of time "
                         f"points, got {T!r}") from None
-    if timepts.size < 2 or not np.all(np.isfinite(timepts)) or np.any(
-            np.diff(timepts) <= 0):
+    if timepts.size < (2 if name == 'timepts' else 1) or not np.all(
+            np.isfinite(timepts)) or np.any(np.diff(timepts) <= 0):
         raise ValueError(
-            "timepts must be a horizon or at least two finite, strictly "
-            "increasing time points")
+            f"{name} must be a horizon or at least two finite, strictly "
+            f"increasing time points" if name == 'timepts' else
+            f"{name} must be finite, strictly increasing time points")
     return timepts
 
 
 def _initial_state(sys, X0):
-    """``X0`` as a flat array; default ``sys.x0`` (or the blocks' x0)."""
+    """``X0`` as a flat array, by python-control's rules: default the
+    blocks' declared ``x0`` (zero for other systems); a scalar fills every
+    state; a list (or tuple) of arrays and numbers is flattened and
+    concatenated; a vector shorter than the state is padded with zeros,
+    with a warning when its last entry is not zero (``[x_plant, 0]``
+    starts a loop's other blocks at zero)."""
+    n = sys.nstates
     if X0 is None:
-        X0 = initial_state(sys)
+        return initial_state(sys)
     try:
-        X0 = np.asarray(X0, dtype=float).reshape(-1)
+        if isinstance(X0, (list, tuple)):
+            parts = [np.asarray(v, dtype=float).reshape(-1) for v in X0]
+            X0 = np.concatenate(parts) if parts else np.zeros(0)
+        elif np.ndim(X0) == 0:
+            X0 = np.full(n, float(X0))
+        else:
+            X0 = np.asarray(X0, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise TypeError(f"initial_state must be an array of numbers, got "
                         f"{X0!r}") from None
-    if X0.size == 1 and sys.nstates > 1:
-        X0 = np.full(sys.nstates, float(X0[0]))
-    if X0.shape != (sys.nstates,):
-        raise ValueError(
-            f"initial_state must have {sys.nstates} entries, got {X0.size}")
+    if 0 < X0.size < n:
+        if X0[-1] != 0:
+            warnings.warn(f"X0 too short; padding with zeros (initial_state "
+                          f"has {X0.size} entries, {sys.name!r} "
+                          f"{n} states)", UserWarning, stacklevel=4)
+        X0 = np.concatenate([X0, np.zeros(n - X0.size)])
+    if X0.shape != (n,):
+        raise ValueError(f"inconsistent information to determine size of "
+                         f"X0: initial_state has {X0.size} entries, "
+                         f"{sys.name!r} {n} states")
     if not np.all(np.isfinite(X0)):
         raise ValueError("initial_state must be finite")
     return X0
 
 
+def _sized(sys, X0, U, timepts):
+    """``sys``, or for a system declared without sizes (python-control's
+    ``nlsys(updfcn, outfcn)``) a copy sized as python-control sizes it:
+    states from ``X0``, inputs from ``U``, outputs from one evaluation of
+    the output function at the start."""
+    if None not in (sys.nstates, sys.ninputs, sys.noutputs):
+        return sys
+    nstates, ninputs = sys.nstates, sys.ninputs
+    if nstates is None:
+        nstates = 0 if X0 is None else np.concatenate(
+            [np.asarray(v, dtype=float).reshape(-1) for v in X0]).size \
+            if isinstance(X0, (list, tuple)) and X0 else np.size(X0)
+    if ninputs is None:
+        arr = np.asarray(_stacked(U, timepts.size), dtype=float)
+        ninputs = arr.shape[0] if arr.size > 1 else arr.size
+    noutputs = sys.noutputs
+    if noutputs is None:
+        if sys.outfcn is None:
+            noutputs = nstates
+        else:
+            x0 = np.zeros(nstates) if X0 is None else \
+                _initial_state(_Sizes(nstates, sys.name), X0)
+            ugrid, uvals = _inputs(_Sizes(0, sys.name, ninputs), U, timepts)
+            noutputs = np.size(sys.outfcn(timepts[0], x0, uvals[:, 0],
+                                          sys.params))
+    return ct.nlsys(sys.updfcn, sys.outfcn, states=nstates, inputs=ninputs,
+                    outputs=noutputs, params=sys.params, dt=sys.dt,
+                    name=sys.name)
+
+
+class _Sizes:
+    """What :func:`_initial_state` and :func:`_inputs` read of a system."""
+
+    def __init__(self, nstates, name, ninputs=0):
+        self.nstates, self.name, self.ninputs = nstates, name, ninputs
+
+
+def _stacked(U, nt):
+    """The inputs ``U`` as one array, python-control's way: a list (or
+    tuple) whose length is not the number of time points ``nt`` is a list
+    of parts, stacked in order (a number or a vector: constant rows, one
+    per entry; an array with ``nt`` columns: its rows); anything else is
+    returned as it is."""
+    if isinstance(U, (list, tuple)) and len(U) != nt:
+        rows = []
+        for i, part in enumerate(U):
+            try:
+                arr = np.asarray(part, dtype=float)
+            except (TypeError, ValueError):
+                raise TypeError(f"inputs[{i}] must be numbers, got "
+                                f"{part!r}") from None
+            if arr.ndim == 0 or (arr.ndim == 1 and arr.size != nt):
+                arr = np.outer(arr, np.ones(nt))
+            elif arr.ndim == 1 or (arr.ndim == 2 and arr.shape[1] == nt):
+                arr = arr.reshape(-1, nt)
+            else:
+                raise ValueError(
+                    f"inputs[{i}] has inconsistent shape {arr.shape}: a part "
+                    f"of the inputs is a number, a vector or an array with "
+                    f"{nt} columns (one per time point)")
+            rows.append(arr)
+        U = np.vstack(rows) if rows else np.zeros((0, nt))
+    return U
+
+
 def _inputs(sys, U, timepts):
-    """(grid, values (m, len(grid))) of the piecewise-linear inputs."""
-    m = sys.ninputs
+    """(grid, values (m, len(grid))) of the piecewise-linear inputs (``U``
+    as :func:`_stacked` reads it)."""
+    m, nt = sys.ninputs, timepts.size
+    U = _stacked(U, nt)
     try:
         Uarr = np.asarray(U, dtype=float)
     except (TypeError, ValueError):
@@ -211,14 +296,14 @@ def _inputs(sys, U, timepts):
     elif Uarr.ndim == 1 and Uarr.shape == (m,):
         vals = np.repeat(Uarr[:, None], 2, axis=1)
         grid = timepts[[0, -1]]
-    elif Uarr.shape == (m, timepts.size) or (
-            m == 1 and Uarr.shape == (timepts.size,)):
-        vals = Uarr.reshape(m, timepts.size).copy()
+    elif Uarr.shape == (m, nt) or (m == 1 and Uarr.shape == (nt,)):
+        vals = Uarr.reshape(m, nt).copy()
         grid = timepts
     else:
         raise ValueError(
-            f"inputs must be a scalar, {m} values, or an array of shape ({m}, "
-            f"{timepts.size}), got shape {Uarr.shape}")
+            f"inputs (U): Wrong shape {Uarr.shape}; give a scalar, {m} "
+            f"values, or an array of shape ({m}, {nt}) (one column per time "
+            f"point)")
     if not np.all(np.isfinite(vals)):
         raise ValueError("inputs must be finite")
     return np.ascontiguousarray(grid), np.ascontiguousarray(vals)
@@ -441,13 +526,8 @@ class _SolveIvpBackend:
         if use_jac and 'jac' not in kwargs:
             jac = self.loop_jacobian()
             kwargs['jac'] = lambda t, x: jac(min(t, tcap), x)
-        cls = _SOLVERS.get(method, method) if isinstance(method, str) \
-            else method
-        if isinstance(cls, str) or not (isinstance(cls, type) and issubclass(
-                cls, scipy.integrate.OdeSolver)):
-            raise ValueError(f"solve_ivp_method must be one of "
-                             f"{sorted(_SOLVERS)} or an OdeSolver class, got "
-                             f"{method!r}")
+        # (simulate() checked the method)
+        cls = _SOLVERS[method] if isinstance(method, str) else method
         max_state, deadline, max_nfev = limits or (math.inf, math.inf,
                                                    math.inf)
         t_eval = np.asarray(t_eval, dtype=float)
@@ -561,12 +641,27 @@ def _cached_backend(sys, name):
     return cache[name]
 
 
+def _notice(sys, reason, stacklevel=4):
+    """A :class:`BackendNotice`, once per loop and reason, and only for a
+    loop with at least one :class:`~nfblocks.Block` (a loop of
+    python-control systems alone runs where it runs best, without one)."""
+    said = sys.__dict__.setdefault(_BACKEND_CACHE_ATTR, {}).setdefault(
+        'notices', set())
+    if reason not in said and any(isinstance(leaf, Block)
+                                  for leaf in leaves(sys)):
+        said.add(reason)
+        warnings.warn(f"nfblocks.simulate: {reason} (said once per loop; "
+                      f"pass backend= to choose one and silence this)",
+                      BackendNotice, stacklevel=stacklevel)
+
+
 def _select_backend(sys, backend):
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got "
-                         f"{backend!r}")
+    """The backend that runs ``sys``: ``backend`` (one of
+    :data:`BACKENDS`, or ``'discrete'``: python-control's stepping of a
+    discrete-time system), built once per loop object."""
     cache = sys.__dict__.setdefault(_BACKEND_CACHE_ATTR, {})
     if 'checked' not in cache:
+        _check_sizes(sys)
         cache['checked'] = True
         for key, names in param_collisions(sys).items():
             warnings.warn(
@@ -575,10 +670,17 @@ def _select_backend(sys, backend):
                 f"gives every block one params dict, so they all see one "
                 f"value (rename the param of one block)",
                 ParamCollisionWarning, stacklevel=3)
+    if backend == 'discrete':
+        if backend not in cache:
+            cache[backend] = _DiscreteBackend(sys)
+        return cache[backend]
     if backend == 'python-control' or not isinstance(
             _graph.unwrap(sys), ct.InterconnectedSystem) and \
             not isinstance(sys, ct.NonlinearIOSystem):
         return _cached_backend(sys, 'python-control')
+    if backend == 'auto' and not all(
+            leaf.compilable for leaf in leaves(sys) if isinstance(leaf, Block)):
+        backend = 'scheduled'          # by the block's own declaration
     if backend in ('auto', 'compiled', 'compiled-inline'):
         be = _cached_backend(sys, 'compiled' if backend == 'auto'
                              else backend)
@@ -586,8 +688,7 @@ def _select_backend(sys, backend):
             return be
         if backend != 'auto':
             raise ValueError(f"backend={backend!r}: {be}")
-        warnings.warn(f"nfblocks.simulate: {be}; running on the scheduled "
-                      f"backend", BackendNotice, stacklevel=3)
+        _notice(sys, f"{be}; running on the scheduled backend")
     be = _cached_backend(sys, 'scheduled')
     if be is None:
         if backend == 'scheduled':
@@ -595,11 +696,49 @@ def _select_backend(sys, backend):
                 "backend='scheduled': the loop has an algebraic loop (a "
                 "cycle through direct feedthrough); use "
                 "backend='python-control'")
-        warnings.warn("nfblocks.simulate: the loop has an algebraic loop; "
-                      "running on python-control's evaluation",
-                      BackendNotice, stacklevel=3)
+        _notice(sys, "the loop has an algebraic loop; running on "
+                "python-control's evaluation")
         be = _cached_backend(sys, 'python-control')
     return be
+
+
+class _DiscreteBackend:
+    """A discrete-time system stepped as python-control steps it:
+    ``x[k+1] = f(t[k], x[k], u(t[k]))`` at the output times, with the run
+    limits of :func:`simulate` checked after each step."""
+
+    name = 'python-control'
+
+    def __init__(self, sys):
+        self.sys = sys
+        self._ufun = None
+
+    def prepare(self, params, tgrid, U):
+        self.sys._update_params(params)
+        self._ufun = input_function(tgrid, U)
+
+    def integrate(self, a, b, x0, t_eval, tcap, method, rtol, atol,
+                  max_step, *, prog=None, limits=None, **ignored):
+        max_state, deadline, max_nfev = limits
+        Y = np.empty((np.size(x0), len(t_eval)))
+        x = np.asarray(x0, dtype=float)
+        for k, t in enumerate(t_eval):
+            Y[:, k] = x
+            if max_state < math.inf:
+                _check_state(t, x, max_state, Y[:, :k], k)
+            if k + 1 < len(t_eval):
+                x = np.asarray(self.sys._rhs(t, x, self._ufun(t)),
+                               dtype=float).reshape(-1)
+                _check_budget(t, k + 1, max_nfev, deadline, Y[:, :k + 1])
+                if prog is not None:
+                    prog(t)
+        return Y, len(t_eval) - 1, True, None, float(t_eval[-1])
+
+    def outputs(self, times, X, U):
+        Y = np.empty((self.sys.noutputs, times.size))
+        for i, t in enumerate(times):
+            Y[:, i] = self.sys._out(t, X[:, i], U[:, i])
+        return Y
 
 
 _IMPLICIT = ('Radau', 'BDF', 'LSODA')
@@ -608,76 +747,249 @@ _SOLVERS = {'RK23': scipy.integrate.RK23, 'RK45': scipy.integrate.RK45,
             'BDF': scipy.integrate.BDF, 'LSODA': scipy.integrate.LSODA}
 
 
+#: python-control's keyword aliases of ``input_output_response``: name ->
+#: (alias, legacy alias; the legacy one warns PendingDeprecationWarning).
+_ALIASES = {'timepts': ('T', None), 'inputs': ('U', 'u'),
+            'initial_state': ('X0', 'x0'),
+            'return_states': ('return_x', None),
+            'evaluation_times': ('t_eval', None)}
+
+
+def _given(value, default):
+    """Whether an argument was given (differs from its default)."""
+    if value is default:
+        return False
+    try:
+        return not (np.ndim(value) == 0 and np.ndim(default) == 0
+                    and bool(value == default))
+    except (TypeError, ValueError):
+        return True
+
+
+def _keywords(kwargs, args, defaults):
+    """Fold python-control's aliases in ``kwargs`` into ``args`` (in place)
+    and return the integration method named by ``solve_ivp_method`` or
+    ``method``; anything left is an unrecognized keyword, as in
+    python-control."""
+    for name, (alias, legacy) in _ALIASES.items():
+        for kw in (legacy, alias):
+            if kw is None or kw not in kwargs:
+                continue
+            if kw == legacy:
+                warnings.warn(f"alias `{kw}` is legacy name; use `{name}` "
+                              f"instead", PendingDeprecationWarning,
+                              stacklevel=3)
+            value = kwargs.pop(kw)
+            if _given(args[name], defaults[name]) and \
+                    value is not args[name]:
+                raise TypeError(f"multiple values for parameter `{name}` "
+                                f"(via {kw})")
+            args[name] = value
+    method, alias = kwargs.pop('solve_ivp_method', None), \
+        kwargs.pop('method', None)
+    if method is not None and alias is not None:
+        raise ValueError("ivp_method specified more than once "
+                         "(solve_ivp_method and method)")
+    if kwargs:
+        raise TypeError(f"simulate() got unrecognized keyword(s): "
+                        f"{', '.join(sorted(kwargs))}")
+    return alias if method is None else method
+
+
+def _solver_options(solve_ivp_kwargs, method, given):
+    """Split ``solve_ivp_kwargs`` as python-control does: ``method`` and
+    ``t_eval`` are its own (``solve_ivp_method`` and ``evaluation_times``
+    win over them), ``rtol``, ``atol``, ``max_step`` and ``events`` are
+    simulate()'s keywords (``given``: their values, None when not given;
+    naming one in both places is an error), ``dense_output`` has no effect
+    on the response; the rest go to the scipy solver.  Returns
+    ``(method, given, options)``."""
+    if solve_ivp_kwargs is None:
+        return method, given, {}
+    if not isinstance(solve_ivp_kwargs, dict):
+        raise TypeError(f"solve_ivp_kwargs must be a dict, got "
+                        f"{solve_ivp_kwargs!r}")
+    options, given = dict(solve_ivp_kwargs), dict(given)
+    inner = options.pop('method', None)
+    method = inner if method is None else method
+    for key in ('rtol', 'atol', 'max_step', 'events', 't_eval'):
+        if key not in options:
+            continue
+        value = options.pop(key)
+        if key == 't_eval':
+            if _given(given['evaluation_times'], 'T'):
+                raise ValueError("t_eval specified more than once "
+                                 "(evaluation_times and solve_ivp_kwargs)")
+            given['evaluation_times'] = value
+        elif given[key] is not None:
+            raise TypeError(f"{key} given twice (as a keyword of simulate() "
+                            f"and in solve_ivp_kwargs)")
+        else:
+            given[key] = value
+    options.pop('dense_output', None)
+    for key in ('args', 'vectorized'):
+        if key in options:
+            raise TypeError(f"solve_ivp_kwargs: simulate() does not take "
+                            f"{key!r} (params go in params=; the blocks are "
+                            f"evaluated one time point at a time)")
+    return method, given, options
+
+
+def _check_sizes(sys):
+    """python-control's check that a system's functions return as many
+    values as it declares, for every leaf that is not a
+    :class:`~nfblocks.Block` or a ``StateSpace`` (a Block's kernels write
+    into arrays of the declared sizes): each is probed once, at t = 0 with
+    zero states and inputs and its default params; a function that raises
+    there is left to the run to report."""
+    for leaf in leaves(sys):
+        if isinstance(leaf, (Block, ct.StateSpace)) or not isinstance(
+                leaf, ct.NonlinearIOSystem):
+            continue
+        x0, u0 = np.zeros(leaf.nstates), np.zeros(leaf.ninputs)
+        probes = [('outputs', 'output', leaf._out, leaf.noutputs)]
+        if leaf.nstates and leaf.updfcn is not None:
+            probes.append(('states', 'update', leaf._rhs, leaf.nstates))
+        for what, kind, fn, n in probes:
+            try:
+                with np.errstate(all='ignore'), warnings.catch_warnings():
+                    warnings.simplefilter('ignore')
+                    got = np.size(fn(0.0, x0, u0))
+            except Exception:                       # noqa: BLE001
+                continue
+            if got != n:
+                raise RuntimeError(
+                    f"inconsistent size of {what}: system {leaf.name!r} "
+                    f"declares {n} {what}, its {kind} function returned "
+                    f"{got} value{'s' if got != 1 else ''}")
+
+
 def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
-             *, backend='auto', solve_ivp_method=None, solve_ivp_kwargs=None,
-             rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, max_step=None,
+             ignore_errors=False, transpose=False, return_states=False,
+             squeeze=None, solve_ivp_kwargs=None, evaluation_times='T', *,
+             backend='auto', rtol=None, atol=None, max_step=None,
              breakpoints=None, dt=DEFAULT_DT, progress=False,
-             max_state=1e8, max_wall_time=None, max_nfev=None, events=None,
-             T=None, U=None, X0=None, method=None):
+             max_state='auto', max_wall_time=None, max_nfev=None,
+             events=None, **kwargs):
     """Simulate a (closed-loop) system and return its time response.
 
-    A front end to the backends of :mod:`nfblocks.engine` with
-    python-control's arguments, that (1) uses solver defaults suited to the
-    paper's loops, (2) restarts the integrator at the blocks' breakpoints (a
-    disturbance window opening or closing, a payload switch) so that no
-    step straddles a discontinuity (within an interval the blocks are
-    evaluated at most at the left limit of its end), (3) bounds the step by
-    the blocks' ``max_step`` (a tenth of the period of a fast sinusoidal
-    disturbance) and (4) runs on the fastest backend available.
+    :func:`control.input_output_response` with every one of its arguments
+    (in its order, with its meanings and aliases), on faster backends, and
+    in addition: (1) solver defaults suited to the paper's loops, (2)
+    restarts of the integrator at the blocks' breakpoints (a disturbance
+    window opening or closing, a payload switch), so that no step
+    straddles a discontinuity (within an interval the blocks are evaluated
+    at most at the left limit of its end), (3) a step bound from the
+    blocks' ``max_step`` (a tenth of the period of a fast sinusoidal
+    disturbance), (4) run limits, (5) the blocks' events and (6) the choice
+    of backend.
 
     Parameters
     ----------
-    sys : control.NonlinearIOSystem
-        Any continuous-time python-control I/O system (not only nfblocks').
+    sys : control.NonlinearIOSystem or list of them
+        Any python-control I/O system (not only nfblocks'): continuous
+        time, with or without states, or discrete time (stepped as
+        python-control steps it).  A list gives a
+        ``control.TimeResponseList``, one response per system.
     timepts : float or array_like
-        Horizon (s), giving the output grid ``0, dt, ..., T``, or the
-        output time points themselves (finite, strictly increasing).  Alias
-        ``T``.
-    inputs : float or array_like, optional
-        External inputs: a constant (scalar or per input) or an array of
-        shape (ninputs, len(timepts)) interpolated linearly, as in
-        :func:`control.input_output_response`.  Alias ``U``.
-    initial_state : array_like, optional
+        The time points (finite, strictly increasing) at which ``inputs``
+        are given and, by default, the response is returned; or a horizon
+        (s), giving the grid ``0, dt, ..., T``.  Alias ``T``.
+    inputs : float, array_like or list, optional
+        External inputs: a constant (scalar or one value per input) or an
+        array of shape (ninputs, len(timepts)), interpolated linearly
+        between the time points; or, as in python-control, a list of
+        parts stacked in order (a number or a vector: constant rows; an
+        array with len(timepts) columns: its rows).  Alias ``U`` (legacy
+        ``u``).
+    initial_state : array_like or list, optional
         Initial state; default the blocks' declared ``x0`` (zero for
-        blocks that are not :class:`~nfblocks.Block`).  Alias ``X0``.
+        systems that are not :class:`~nfblocks.Block`).  As in
+        python-control, a scalar fills every state, a list of arrays and
+        numbers is flattened and concatenated, and a vector shorter than
+        the state is padded with zeros (with a ``UserWarning`` when its
+        last entry is not zero).  Alias ``X0`` (legacy ``x0``, with
+        python-control's ``PendingDeprecationWarning``).
     params : dict, optional
         Parameters passed to the blocks (python-control's params: one dict
         for every block; each :class:`~nfblocks.Block` takes the names it
         declares).  One built loop serves a whole sweep.  When every
         nonlinear block is a :class:`~nfblocks.Block`, a name that no block
         declares is an error.
+    ignore_errors : bool, optional
+        If True, a run that cannot finish (diverged, a limit reached, the
+        solver failed) returns the response up to the last time point
+        reached, with ``response.success`` False and the reason in
+        ``response.message`` (worded as python-control words it,
+        ``'solve_ivp failed: ...'``, whichever backend ran), instead of
+        raising.  Ctrl-C still raises.
+    transpose : bool, optional
+        Return the arrays of the response (and of its tuple form) with time
+        as the first axis (MATLAB's and ``scipy.signal.lsim``'s layout).
+    return_states : bool, optional
+        The response unpacks as ``(t, y, x)`` instead of ``(t, y)``; the
+        states are in ``response.states`` either way.  Alias ``return_x``.
+    squeeze : bool, optional
+        True: the outputs of a single-output system as a 1-D array; False:
+        always 2-D; None (default): python-control's setting
+        ``config.defaults['control.squeeze_time_response']``.
+    solve_ivp_kwargs : dict, optional
+        Keywords for :func:`scipy.integrate.solve_ivp`, as in
+        python-control: ``method``, ``t_eval``, ``rtol``, ``atol``,
+        ``max_step`` and ``events`` mean what the arguments of the same
+        names here mean (naming one in both places is an error;
+        ``solve_ivp_method`` and ``evaluation_times`` win over ``method``
+        and ``t_eval``); ``dense_output`` changes nothing in the
+        response; any other (``first_step``, ``jac``, ``min_step``, ...)
+        goes to the scipy solver, so ``backend='auto'`` then runs the
+        scheduled backend.
+    evaluation_times : array_like, optional
+        The times at which the response is returned (default ``'T'``: the
+        time points ``timepts``), within ``[timepts[0], timepts[-1]]``; the
+        run starts at ``timepts[0]`` either way.  Alias ``t_eval``.
     backend : {'auto', 'compiled', 'compiled-inline', 'scheduled', \
 'python-control'}
         See the module docstring.  ``'auto'`` runs ``'compiled'`` when every
-        block compiles, else ``'scheduled'``; it never picks
-        ``'compiled-inline'``.
-    solve_ivp_method : str, optional
+        block compiles and the solver settings are CyRK's, else
+        ``'scheduled'``; it never picks ``'compiled-inline'``.  When it
+        cannot use the compiled backend it says why in one
+        :class:`BackendNotice` per loop and reason, for a loop with at
+        least one :class:`~nfblocks.Block` (naming a backend silences
+        it).  A discrete-time system is stepped by python-control's
+        evaluation (``'auto'`` or ``'python-control'``).
+    solve_ivp_method : str or scipy.integrate.OdeSolver, optional
         Integration method (default ``'RK45'``: the loops are not stiff at
-        the paper's gains).  Implicit methods (``'Radau'``, ``'BDF'``,
-        ``'LSODA'``) get the loop Jacobian assembled from the blocks'
-        Jacobians on the scheduled and python-control backends.  Alias
-        ``method``.
-    solve_ivp_kwargs : dict, optional
-        Further keywords for :func:`scipy.integrate.solve_ivp`.
+        the paper's gains); python-control's keyword.  Implicit methods
+        (``'Radau'``, ``'BDF'``, ``'LSODA'``) get the loop Jacobian
+        assembled from the blocks' Jacobians on the scheduled and
+        python-control backends.  Alias ``method``.
     rtol, atol : float, optional
-        Tolerances (defaults 1e-7 and 1e-9: the scenarios' MSE then agree
-        with a run at rtol 1e-10, atol 1e-12 to 1e-4 relative).
+        Tolerances, default 1e-7 and 1e-9 (:data:`DEFAULT_RTOL`,
+        :data:`DEFAULT_ATOL`): the scenarios' MSE then agree with a run at
+        rtol 1e-10, atol 1e-12 to 1e-4 relative.  These are tighter than
+        python-control's (scipy's 1e-3 and 1e-6), which is why nfblocks'
+        answers are closer to the exact ones;
+        ``simulate(..., rtol=1e-3, atol=1e-6)`` runs at python-control's.
     max_step : float, optional
         Step bound; default the smallest ``max_step`` declared by the
         blocks (none: unbounded).
     breakpoints : sequence of float, optional
         Extra restart times, added to those the blocks declare.
     dt : float, optional
-        Output grid spacing when ``timepts`` is a horizon (default 0.01 s);
-        when it does not divide the horizon the last interval is shorter:
-        the grid always ends exactly at ``T``.
+        Output grid spacing when ``timepts`` is a horizon (default 0.01 s;
+        for a discrete-time system its sampling time); when it does not
+        divide the horizon the last interval is shorter: the grid always
+        ends exactly at ``T``.
     progress : bool or str, optional
         Print progress to stderr (a string is used as the label).
-    max_state : float or None, optional
+    max_state : float, None or 'auto', optional
         The run stops with :class:`SimulationDiverged` when a state becomes
-        non-finite or larger than this in magnitude (default 1e8; None: no
-        bound: non-finite states, and a solver failure at a state larger
-        than 1e100, still stop it as diverged).
+        non-finite or larger than this in magnitude.  ``'auto'`` (default):
+        1e8 for a continuous-time system (past it, a blow-up only stalls the
+        solver), no check for a discrete-time one (stepped exactly, as by
+        python-control).  None: no bound, but for a continuous-time system
+        non-finite states, and a solver failure at a state larger than
+        1e100, still stop the run as diverged.
     max_wall_time, max_nfev : float, optional
         Stop with :class:`SimulationTimeout` after this many seconds or
         right-hand-side evaluations (default: no limit).  The scipy
@@ -716,7 +1028,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     Returns
     -------
     response : control.TimeResponseData
-        With states, inputs and the system's signal names.  Extra
+        With states, inputs and the system's signal names, and
+        python-control's title, ``success`` and ``message``.  Extra
         attributes, the same whatever ran: ``run_info`` (a
         :class:`~nfblocks.engine.limits.RunInfo`: backend, evaluations,
         wall time, compile time, where the compiled code came from), and
@@ -733,11 +1046,18 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     ------
     SimulationDiverged, SimulationTimeout, SimulationError
         The run could not finish (diverged, a limit reached, the solver
-        failed); ``err.response`` is the response up to the last output
-        time reached and ``err.time`` the time the solver reached.
+        failed), unless ``ignore_errors``; ``err.response`` is the response
+        up to the last output time reached and ``err.time`` the time the
+        solver reached.  They are ``RuntimeError`` s, as python-control's.
     SimulationInterrupted
         Ctrl-C during the run (a ``KeyboardInterrupt``), with the partial
         response in ``err.response``.
+    RuntimeError
+        A system that is not a :class:`~nfblocks.Block` returns more or
+        fewer outputs (or derivatives) than it declares.
+    TypeError
+        An unrecognized keyword, or a keyword given twice (as itself and
+        an alias).
 
     Notes
     -----
@@ -746,6 +1066,11 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     loop object from several threads at once: give each thread its own
     copy (``copy.deepcopy(loop)`` or a pickle round trip, which drop the
     kept backends; :func:`nfblocks.sweep` does this for its workers).
+
+    A system without states is evaluated at the output times (its time
+    events and the blocks' events are applied in between, by the scipy
+    backends); one whose ``evaluation_times`` start after ``timepts[0]``
+    is integrated from ``timepts[0]``, as in python-control.
 
     Examples
     --------
@@ -757,39 +1082,78 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     ((12, 201), 'scheduled')
     >>> bool(abs(resp.outputs[loop.output_labels.index('e[1]'), -1]) < 1e-3)
     True
+
+    The same call as python-control's, with its keywords:
+
+    >>> import control as ct, numpy as np
+    >>> lag = ct.nlsys(lambda t, x, u, p: -x + u, None, inputs=1, states=1)
+    >>> t, y, x = nfb.simulate(lag, np.linspace(0, 1, 11), 1.0, [0],
+    ...                        return_x=True, rtol=1e-3, atol=1e-6)
+    >>> y.shape, x.shape, bool(abs(y[-1] - (1 - np.exp(-1))) < 1e-3)
+    ((11,), (1, 11), True)
     """
     start = _time.perf_counter()
-    for alias, value, name in ((T, timepts, 'timepts'), (U, None, 'inputs'),
-                               (X0, initial_state, 'initial_state')):
-        if alias is not None and value is not None and name != 'inputs':
-            raise TypeError(f"{name} given twice (as {name} and its alias)")
-    if T is not None:
-        timepts = T
-    if U is not None:
-        inputs = U
-    if X0 is not None:
-        initial_state = X0
-    if method is not None:
-        if solve_ivp_method is not None:
-            raise TypeError("solve_ivp_method given twice (as method too)")
-        solve_ivp_method = method
-    method = solve_ivp_method or 'RK45'
+    args = dict(timepts=timepts, inputs=inputs, initial_state=initial_state,
+                return_states=return_states,
+                evaluation_times=evaluation_times)
+    method = _keywords(kwargs, args, _SIGNATURE_DEFAULTS)
+    if isinstance(sys, (list, tuple)):
+        return ct.TimeResponseList([simulate(
+            each, args['timepts'], args['inputs'], args['initial_state'],
+            params, ignore_errors, transpose, args['return_states'], squeeze,
+            solve_ivp_kwargs, args['evaluation_times'], backend=backend,
+            rtol=rtol, atol=atol, max_step=max_step, breakpoints=breakpoints,
+            dt=dt, progress=progress, max_state=max_state,
+            max_wall_time=max_wall_time, max_nfev=max_nfev, events=events,
+            solve_ivp_method=method) for each in sys])
+    method, given, options = _solver_options(
+        solve_ivp_kwargs, method,
+        dict(rtol=rtol, atol=atol, max_step=max_step, events=events,
+             evaluation_times=args['evaluation_times']))
+    rtol, atol, max_step, events, t_eval = (
+        given[k] for k in ('rtol', 'atol', 'max_step', 'events',
+                           'evaluation_times'))
+    rtol = DEFAULT_RTOL if rtol is None else rtol
+    atol = DEFAULT_ATOL if atol is None else atol
+    method = method or 'RK45'
+    if not (method in _SOLVERS if isinstance(method, str) else isinstance(
+            method, type) and issubclass(method, scipy.integrate.OdeSolver)):
+        raise ValueError(f"solve_ivp_method must be one of "
+                         f"{sorted(_SOLVERS)} or an OdeSolver class, got "
+                         f"{method!r}")
+    timepts = args['timepts']
     if timepts is None:
         raise TypeError("simulate() needs timepts (a horizon or time points)")
-    if not isinstance(sys, ct.InputOutputSystem) or not sys.isctime():
+    if not isinstance(sys, ct.NonlinearIOSystem):
         raise TypeError(
-            f"sys must be a continuous-time control.InputOutputSystem, got "
-            f"{sys!r}")
-    if not sys.nstates:
-        raise ValueError("sys has no states; use sys.output() directly")
+            f"sys must be a control.NonlinearIOSystem (a StateSpace, an "
+            f"nlsys, an interconnect; control.ss converts a transfer "
+            f"function), got {sys!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got "
+                         f"{backend!r}")
+    discrete = sys.isdtime(strict=True)
     if params is not None and not isinstance(params, dict):
         raise TypeError(f"params must be a dict, got {params!r}")
     if params:
         _check_param_names(sys, params)
+    if discrete:
+        if backend not in ('auto', 'python-control'):
+            raise ValueError(
+                f"backend={backend!r}: {sys.name!r} is a discrete-time "
+                f"system, stepped by python-control's evaluation (pass "
+                f"backend='auto' or 'python-control')")
+        if events is not None or _hybrid_of(sys) is not None:
+            raise ValueError(f"{sys.name!r} is a discrete-time system: "
+                             f"events are located in continuous time only")
+        if sys.dt is not True:
+            dt = sys.dt
     timepts = _time_grid(timepts, dt)
-    t0, tf = timepts[0], timepts[-1]
-    X0 = _initial_state(sys, initial_state)
-    ugrid, uvals = _inputs(sys, inputs, timepts)
+    sys = _sized(sys, args['initial_state'], args['inputs'], timepts)
+    X0 = _initial_state(sys, args['initial_state'])
+    ugrid, uvals = _inputs(sys, args['inputs'], timepts)
+    grid, skip = _output_grid(sys, timepts, t_eval, discrete)
+    t0, tf = grid[0], grid[-1]
     for name, value in (('rtol', rtol), ('atol', atol)):
         arr = np.asarray(value, dtype=float)
         if not np.all(arr > 0) or not np.all(np.isfinite(arr)):
@@ -801,6 +1165,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
             raise ValueError(f"breakpoints must be finite, got "
                              f"{breakpoints!r}")
         bps = tuple(sorted(set(bps) | set(extra.tolist())))
+    if discrete:
+        if breakpoints is not None:
+            raise ValueError(f"{sys.name!r} is a discrete-time system: it "
+                             f"is stepped at its sample times, without "
+                             f"breakpoints")
+        bps = ()
     if max_step is None:
         max_step = hint
     evs = None if events is None else _Events(events)
@@ -813,10 +1183,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                     f" (blocks {hyb.names} declare events)" if hyb is not None
                     else "") + "; pass backend='scheduled' (or 'auto')")
         backend = 'scheduled'
+    if backend == 'auto' and (options or not _compiled_method(method)):
+        backend = 'scheduled'         # scipy's solvers, scipy's options
     t_build = _time.perf_counter()
     known = [id(b) for b in sys.__dict__.get(_BACKEND_CACHE_ATTR,
                                              {}).values()]
-    be = _select_backend(sys, backend)
+    be = _select_backend(sys, 'discrete' if discrete else backend)
     t_build = _time.perf_counter() - t_build
     built = id(be) not in known
     if progress and t_build > 1.0:
@@ -825,21 +1197,11 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
               f'(compiled code is cached per block kind: known blocks in a '
               f'new loop compile nothing)', file=_sys.stderr, flush=True)
     be.prepare(params, ugrid, uvals)
-    kwargs = dict(solve_ivp_kwargs or {})
-    for key in ('method', 'rtol', 'atol', 'max_step', 't_eval', 'events'):
-        if key in kwargs:
-            raise TypeError(f"pass {key} to simulate() itself, not in "
-                            f"solve_ivp_kwargs")
-    for key in ('dense_output', 'args', 'vectorized'):
-        if key in kwargs:
-            raise TypeError(f"solve_ivp_kwargs: simulate() does not take "
-                            f"{key!r} (the response holds the states at "
-                            f"timepts; params go in params=)")
     prog = None
     if progress:
         prog = _Progress(progress if isinstance(progress, str)
                          else sys.name, t0, tf)
-    X = np.empty((sys.nstates, timepts.size))
+    X = np.empty((sys.nstates, grid.size))
     x = X0
     segments = []
     nfev = 0
@@ -847,11 +1209,13 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     if not be.name.startswith('compiled'):
         extra['use_jac'] = method in _IMPLICIT
         extra['events'] = evs
-        extra.update(kwargs)
-    elif kwargs:
+        extra.update(options)
+    elif options:
         raise ValueError(f"the compiled backend takes no solve_ivp_kwargs "
-                         f"(got {sorted(kwargs)}); pass "
+                         f"(got {sorted(options)}); pass "
                          f"backend='scheduled'")
+    if isinstance(max_state, str) and max_state == 'auto':
+        max_state = None if discrete else 1e8
     for name, value in (('max_state', max_state),
                         ('max_wall_time', max_wall_time),
                         ('max_nfev', max_nfev)):
@@ -881,24 +1245,32 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         hyb.start(t0, X0)
         run = functools.partial(_hybrid.integrate, be, hyb)
 
-    def partial():
-        """The response up to the last grid point reached."""
-        Uo = inputs_at(timepts[:done])
-        Yo = hyb.recorded(timepts[:done], X[:, :done]) if hyb is not None \
+    def response(message=None):
+        """The response at the output times of the grid points reached
+        (all of them unless ``message`` says why the run stopped)."""
+        times, Xs = grid[skip:done], X[:, skip:done]
+        Us = inputs_at(times)
+        Ys = hyb.recorded(grid[:done], X[:, :done]) if hyb is not None \
             else None
-        if Yo is None:
-            Yo = be.outputs(timepts[:done], X[:, :done], Uo) if done \
-                else np.empty((sys.noutputs, 0))
+        if Ys is not None:
+            Ys = Ys[:, skip:]
+        elif times.size:
+            Ys = be.outputs(times, Xs, Us)
+        else:
+            Ys = np.empty((sys.noutputs, 0))
         resp = ct.TimeResponseData(
-            timepts[:done], Yo, X[:, :done], Uo,
-            output_labels=sys.output_labels, state_labels=sys.state_labels,
-            input_labels=sys.input_labels, sysname=sys.name,
-            title=f'nfblocks.simulate of {sys.name} (partial)',
-            issiso=sys.issiso(), return_x=True, params=params,
-            plot_inputs=sys.ninputs > 0, success=False)
+            times, Ys, Xs, Us, output_labels=sys.output_labels,
+            state_labels=sys.state_labels, input_labels=sys.input_labels,
+            title=f'Input/output response for {sys.name}',
+            sysname=sys.name, issiso=sys.issiso(), transpose=transpose,
+            return_x=args['return_states'], squeeze=squeeze, params=params,
+            plot_inputs=sys.ninputs > 0, success=message is None,
+            message=message)
         _set_run_info(resp, be, nfev, start, t_build if built else 0.0,
                       built)
         resp.segments = list(segments)
+        resp.solver = dict(options, method=method, rtol=rtol, atol=atol,
+                           max_step=max_step)
         _attach_events(resp, evs, sys.nstates, hyb)
         return resp
 
@@ -911,16 +1283,18 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         names = [sys.state_labels[i] for i in signals]
         text = (f"nfblocks.simulate of {sys.name!r} stopped at t = "
                 f"{when:.6g} s ({be.name} backend): {message}"
-                + (f"; states {names[:8]}" if names else '')
-                + f"; err.response holds the run up to t = "
-                f"{timepts[done - 1] if done else t0:.6g} s")
+                + (f"; states {names[:8]}" if names else ''))
         if kind == 'timeout' and when > t0:
             pace = (_time.perf_counter() - start) / (when - t0)
             text += (f"; at this pace the whole run would take about "
                      f"{pace * (tf - t0):.3g} s (a stiff loop, one whose "
                      f"step size collapsed, may run faster with "
                      f"solve_ivp_method='Radau' or 'BDF')")
-        resp = partial()
+        resp = response(f"solve_ivp failed: {text}")
+        if ignore_errors and kind != 'interrupted':
+            return resp
+        text += (f"; err.response holds the run up to t = "
+                 f"{grid[done - 1] if done else t0:.6g} s")
         if kind == 'diverged':
             raise SimulationDiverged(text, when, resp, names)
         if kind == 'timeout':
@@ -930,7 +1304,11 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         raise SimulationError(text, when, resp)
 
     extra['limits'] = (max_state, deadline, nfev_limit)
-    for a, b, sel, teval, last in _segments(timepts, bps):
+    if grid.size == 1 or (sys.nstates == 0 and evs is None and hyb is None):
+        # nothing to integrate: the outputs at the output times
+        X[:, :] = X0[:, None]
+        done = grid.size
+    for a, b, sel, teval, last in (() if done else _segments(grid, bps)):
         tcap = float(np.nextafter(b, a)) if not last or b in bps \
             else math.inf
         if hyb is not None:
@@ -940,17 +1318,16 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                 a, b, x, teval, tcap, method, rtol, atol, max_step, **extra)
         except _Stopped as exc:
             nfev += exc.nfev
-            stop(exc.kind, exc.time, str(exc), exc.Y, exc.signals)
+            return stop(exc.kind, exc.time, str(exc), exc.Y, exc.signals)
         nfev += nf
         if not ok:
-            stop('failed', reached, f"the solver failed on the interval "
-                 f"[{a}, {b}] s: {message}", ys)
+            return stop('failed', reached, f"the solver failed on the "
+                        f"interval [{a}, {b}] s: {message}", ys)
         if (evs is not None and evs.terminated is not None) or (
                 hyb is not None and hyb.terminated is not None):
             idx = np.flatnonzero(sel)[:ys.shape[1]]
             X[:, idx] = ys[:, :idx.size]
             done = int(idx[-1]) + 1 if idx.size else done
-            timepts, X = timepts[:done], X[:, :done]
             segments.append((a, reached))
             break
         x = np.ascontiguousarray(ys[:, -1])
@@ -959,26 +1336,59 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         segments.append((a, b))
         if not last and (nfev > nfev_limit
                          or _time.perf_counter() > deadline):
-            stop('timeout', b, 'the run exceeded max_nfev or '
-                 'max_wall_time', np.empty((sys.nstates, 0)))
+            return stop('timeout', b, 'the run exceeded max_nfev or '
+                        'max_wall_time', np.empty((sys.nstates, 0)))
     if prog is not None:
         prog.done()
-    Uout = inputs_at(timepts)
-    Y = hyb.recorded(timepts, X) if hyb is not None else None
-    if Y is None:
-        Y = be.outputs(timepts, X, Uout)
-    resp = ct.TimeResponseData(
-        timepts, Y, X, Uout, output_labels=sys.output_labels,
-        state_labels=sys.state_labels, input_labels=sys.input_labels,
-        title=f'nfblocks.simulate of {sys.name}', sysname=sys.name,
-        issiso=sys.issiso(), return_x=True, params=params,
-        plot_inputs=sys.ninputs > 0)
-    _set_run_info(resp, be, nfev, start, t_build if built else 0.0, built)
-    resp.segments = segments
-    resp.solver = dict(kwargs, method=method, rtol=rtol, atol=atol,
-                       max_step=max_step)
-    _attach_events(resp, evs, sys.nstates, hyb)
-    return resp
+    return response()
+
+
+_SIGNATURE_DEFAULTS = {'timepts': None, 'inputs': 0.0, 'initial_state': None,
+                       'return_states': False, 'evaluation_times': 'T'}
+
+
+def _compiled_method(method):
+    """Whether the compiled backends integrate with ``method``."""
+    try:
+        from .compiled import METHODS
+    except ImportError:                           # pragma: no cover
+        return False
+    return isinstance(method, str) and method in METHODS
+
+
+def _output_grid(sys, timepts, t_eval, discrete):
+    """The grid the run fills and how many of its first points are not
+    output times: ``evaluation_times`` (default ``timepts``), starting
+    with ``timepts[0]`` (the state at which the run starts) when they do
+    not; a discrete-time system is stepped at its output times, which must
+    be evenly spaced by its sampling time (as in python-control)."""
+    if isinstance(t_eval, str) and t_eval == 'T':
+        grid = timepts
+    elif t_eval is None:
+        raise ValueError(
+            "evaluation_times=None (the solver's own steps) is not taken: "
+            "give the output times (default: timepts)")
+    else:
+        grid = _time_grid(np.atleast_1d(t_eval), None, 'evaluation_times')
+        span = max(abs(timepts[0]), abs(timepts[-1]), 1.0) * 1e-12
+        if grid[0] < timepts[0] - span or grid[-1] > timepts[-1] + span:
+            raise ValueError(
+                f"evaluation_times must lie within timepts, [{timepts[0]:g}, "
+                f"{timepts[-1]:g}] s, got [{grid[0]:g}, {grid[-1]:g}] s")
+    if discrete:
+        steps = np.diff(grid)
+        if steps.size and not np.allclose(steps, steps[0]):
+            raise ValueError("parameter `t_eval`: time values must be "
+                             "equally spaced (a discrete-time system)")
+        if steps.size and sys.dt is not True and \
+                not np.isclose(steps[0], sys.dt):
+            raise ValueError(f"Time steps `T` must be equal to sampling "
+                             f"time: {steps[0]:g} s, {sys.name!r} samples "
+                             f"every {sys.dt:g} s")
+        return grid, 0
+    if grid[0] > timepts[0]:
+        return np.concatenate([timepts[:1], grid]), 1
+    return grid, 0
 
 
 def _set_run_info(resp, be, nfev, start, compile_time, built):

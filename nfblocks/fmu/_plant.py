@@ -866,6 +866,8 @@ class FMUBlock(Block):
     when it is made or unpickled.
     """
 
+    compilable = False
+
     @property
     def fmu(self):
         """The FMU instance (``plant.fmu.free()`` releases it early;
