@@ -252,3 +252,23 @@ def test_a_block_that_declares_it_does_not_compile_runs_scheduled_silently():
         resp = nfb.simulate(g, T, 1.0)
     assert resp.backend == 'scheduled'
     np.testing.assert_array_equal(resp.outputs, 2.0)
+
+
+def test_decreasing_time_points_run_backwards_in_time():
+    """dx/dt = -x + u + t, u = 0.5, x(2) = 1, integrated from t = 2 down
+    to 0: x = t - 0.5 - 0.5 exp(2 - t), as python-control computes it."""
+    sys = ct.nlsys(lambda t, x, u, p: -x + u + t, None, inputs=1, states=1,
+                   name='back')
+    tb = np.linspace(2, 0, 41)
+    exact = tb - 0.5 - 0.5 * np.exp(2 - tb)
+    resp = nfb.simulate(sys, tb, 0.5, [1.0], rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(resp.time, tb)
+    assert resp.backend == 'scheduled' and resp.segments == [(2.0, 0.0)]
+    np.testing.assert_allclose(resp.outputs, exact, rtol=1e-8)
+    theirs = pc(sys, tb, 0.5, [1.0])
+    np.testing.assert_allclose(resp.outputs, theirs.outputs, rtol=1e-2)
+    some = nfb.simulate(sys, tb, 0.5, [1.0], t_eval=[1.5, 0.5], rtol=1e-10,
+                        atol=1e-12)
+    np.testing.assert_allclose(some.outputs, exact[[10, 30]], rtol=1e-8)
+    with pytest.raises(ValueError, match='integrates forward in time only'):
+        nfb.simulate(sys, tb, backend='compiled')

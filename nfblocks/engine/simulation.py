@@ -171,12 +171,15 @@ def _time_grid(T, dt, name='timepts'):
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be a horizon (s) or an array of time "
                         f"points, got {T!r}") from None
+    steps = np.diff(timepts)
     if timepts.size < (2 if name == 'timepts' else 1) or not np.all(
-            np.isfinite(timepts)) or np.any(np.diff(timepts) <= 0):
+            np.isfinite(timepts)) or not (np.all(steps > 0) or
+                                          np.all(steps < 0)):
         raise ValueError(
             f"{name} must be a horizon or at least two finite, strictly "
-            f"increasing time points" if name == 'timepts' else
-            f"{name} must be finite, strictly increasing time points")
+            f"increasing (or, for a run backwards in time, decreasing) time "
+            f"points" if name == 'timepts' else
+            f"{name} must be finite, strictly monotonic time points")
     return timepts
 
 
@@ -488,6 +491,16 @@ class _SolveIvpBackend:
         self._ufun = input_function(tgrid, U)
         self._params = params
         self._jac = None            # the loop Jacobian follows the params
+
+    def reversed(self):
+        """This backend in reversed time ``s = -t`` (a run over decreasing
+        time points): ``dx/ds = -f(-s, x, u)``, outputs ``g(-s, x, u)``,
+        the inputs given on the grid in ``s``; implicit methods then
+        difference the right-hand side for their Jacobian."""
+        rhs, out = self._rhs, self._out
+        return _SolveIvpBackend(self.name, self.sys,
+                                lambda s, x, u: -rhs(-s, x, u),
+                                lambda s, x, u: out(-s, x, u), self._update)
 
     def loop_jacobian(self):
         """``jac(t, x)`` for implicit solvers, from the blocks' Jacobians."""
@@ -894,7 +907,11 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     timepts : float or array_like
         The time points (finite, strictly increasing) at which ``inputs``
         are given and, by default, the response is returned; or a horizon
-        (s), giving the grid ``0, dt, ..., T``.  Alias ``T``.
+        (s), giving the grid ``0, dt, ..., T``.  Strictly decreasing time
+        points run the system backwards in time from ``initial_state`` at
+        ``timepts[0]``, as solve_ivp does (on the scipy backends, without
+        events; implicit methods then difference their Jacobian).  Alias
+        ``T``.
     inputs : float, array_like or list, optional
         External inputs: a constant (scalar or one value per input) or an
         array of shape (ninputs, len(timepts)), interpolated linearly
@@ -1152,6 +1169,25 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     sys = _sized(sys, args['initial_state'], args['inputs'], timepts)
     X0 = _initial_state(sys, args['initial_state'])
     ugrid, uvals = _inputs(sys, args['inputs'], timepts)
+    # a run backwards in time (decreasing time points) integrates in
+    # s = -t: dx/ds = -f(-s, x, u), on the scipy backends
+    sign = -1.0 if timepts[-1] < timepts[0] else 1.0
+    if sign < 0:
+        if discrete:
+            raise ValueError(f"Time steps `T` must be equal to sampling "
+                             f"time: {sys.name!r} is a discrete-time system, "
+                             f"stepped forward only")
+        if backend in ('compiled', 'compiled-inline'):
+            raise ValueError(f"backend={backend!r} integrates forward in "
+                             f"time only; pass backend='scheduled' for "
+                             f"decreasing time points")
+        if events is not None or _hybrid_of(sys) is not None:
+            raise ValueError("events are located forward in time only: "
+                             "give increasing time points")
+        backend = 'scheduled' if backend == 'auto' else backend
+        timepts, ugrid = -timepts, -ugrid     # increasing in s
+        if not (isinstance(t_eval, str) and t_eval == 'T'):
+            t_eval = -np.asarray(t_eval, dtype=float)
     grid, skip = _output_grid(sys, timepts, t_eval, discrete)
     t0, tf = grid[0], grid[-1]
     for name, value in (('rtol', rtol), ('atol', atol)):
@@ -1165,6 +1201,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
             raise ValueError(f"breakpoints must be finite, got "
                              f"{breakpoints!r}")
         bps = tuple(sorted(set(bps) | set(extra.tolist())))
+    bps = tuple(sorted(sign * b for b in bps))
     if discrete:
         if breakpoints is not None:
             raise ValueError(f"{sys.name!r} is a discrete-time system: it "
@@ -1189,6 +1226,8 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     known = [id(b) for b in sys.__dict__.get(_BACKEND_CACHE_ATTR,
                                              {}).values()]
     be = _select_backend(sys, 'discrete' if discrete else backend)
+    if sign < 0:
+        be = be.reversed()
     t_build = _time.perf_counter() - t_build
     built = id(be) not in known
     if progress and t_build > 1.0:
@@ -1207,7 +1246,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     nfev = 0
     extra = {'prog': prog}
     if not be.name.startswith('compiled'):
-        extra['use_jac'] = method in _IMPLICIT
+        extra['use_jac'] = method in _IMPLICIT and sign > 0
         extra['events'] = evs
         extra.update(options)
     elif options:
@@ -1259,7 +1298,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         else:
             Ys = np.empty((sys.noutputs, 0))
         resp = ct.TimeResponseData(
-            times, Ys, Xs, Us, output_labels=sys.output_labels,
+            sign * times, Ys, Xs, Us, output_labels=sys.output_labels,
             state_labels=sys.state_labels, input_labels=sys.input_labels,
             title=f'Input/output response for {sys.name}',
             sysname=sys.name, issiso=sys.issiso(), transpose=transpose,
@@ -1268,7 +1307,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
             message=message)
         _set_run_info(resp, be, nfev, start, t_build if built else 0.0,
                       built)
-        resp.segments = list(segments)
+        resp.segments = [(sign * a, sign * b) for a, b in segments]
         resp.solver = dict(options, method=method, rtol=rtol, atol=atol,
                            max_step=max_step)
         _attach_events(resp, evs, sys.nstates, hyb)
@@ -1282,7 +1321,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         done = int(idx[-1]) + 1 if idx.size else done
         names = [sys.state_labels[i] for i in signals]
         text = (f"nfblocks.simulate of {sys.name!r} stopped at t = "
-                f"{when:.6g} s ({be.name} backend): {message}"
+                f"{sign * when:.6g} s ({be.name} backend): {message}"
                 + (f"; states {names[:8]}" if names else ''))
         if kind == 'timeout' and when > t0:
             pace = (_time.perf_counter() - start) / (when - t0)
@@ -1294,14 +1333,14 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         if ignore_errors and kind != 'interrupted':
             return resp
         text += (f"; err.response holds the run up to t = "
-                 f"{grid[done - 1] if done else t0:.6g} s")
+                 f"{sign * (grid[done - 1] if done else t0):.6g} s")
         if kind == 'diverged':
-            raise SimulationDiverged(text, when, resp, names)
+            raise SimulationDiverged(text, sign * when, resp, names)
         if kind == 'timeout':
-            raise SimulationTimeout(text, when, resp)
+            raise SimulationTimeout(text, sign * when, resp)
         if kind == 'interrupted':
-            raise SimulationInterrupted(text, when, resp)
-        raise SimulationError(text, when, resp)
+            raise SimulationInterrupted(text, sign * when, resp)
+        raise SimulationError(text, sign * when, resp)
 
     extra['limits'] = (max_state, deadline, nfev_limit)
     if grid.size == 1 or (sys.nstates == 0 and evs is None and hyb is None):
@@ -1370,6 +1409,9 @@ def _output_grid(sys, timepts, t_eval, discrete):
             "give the output times (default: timepts)")
     else:
         grid = _time_grid(np.atleast_1d(t_eval), None, 'evaluation_times')
+        if grid.size > 1 and grid[1] < grid[0]:
+            raise ValueError("evaluation_times must run the same way as "
+                             "timepts (both increasing, or both decreasing)")
         span = max(abs(timepts[0]), abs(timepts[-1]), 1.0) * 1e-12
         if grid[0] < timepts[0] - span or grid[-1] > timepts[-1] + span:
             raise ValueError(
