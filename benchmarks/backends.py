@@ -16,15 +16,17 @@ the same process:
    Jacobians vs RK45, and the difference of their final states: the
    scenario-1 NFN with Lambda = 1e4, Kv = 1e5 (over 0.01 s: RK45 needs
    about 3.3 million evaluations per second of it, and Radau is slower
-   still, see the README) and the CT-PD loop with Kp = 1e8, Kv = 2e4 (1 s).
+   still, see benchmarks/README.md) and the CT-PD loop with Kp = 1e8,
+   Kv = 2e4 (1 s).
    The table also gives each loop's most oscillatory Jacobian eigenvalue
    along the run and its damping ratio, which say why: the NFN loop's
    fast modes are lightly damped oscillations (about 2e5 rad/s, damping
    0.015), which every accurate method must resolve, where the CT-PD
    loop's are real and strongly damped, which Radau steps over.
 
-`nfblocks paper` end to end is timed from the shell (see README.md):
-``nfblocks paper --backend scheduled`` vs the default.
+`nfblocks paper` end to end is timed from the shell (see
+benchmarks/README.md): ``nfblocks paper --backend scheduled`` vs the
+default.
 """
 
 import argparse

@@ -23,8 +23,8 @@ the output folder::
     python examples/linearize_scenario1.py [--out DIR] [--horizon 30]
                                            [--points 200] [--backend auto]
 
-``--out`` defaults to the current folder (the README's figures are made
-with ``--out docs/img``); ``--backend`` is passed to
+``--out`` defaults to the current folder (the figures of
+docs/linearization.md are made with ``--out docs/img``); ``--backend`` is passed to
 :func:`nfblocks.simulate`.
 """
 

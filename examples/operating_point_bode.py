@@ -22,8 +22,8 @@ output folder::
 
     python examples/operating_point_bode.py [--out DIR]
 
-``--out`` defaults to the current folder (the README's figure is made with
-``--out docs/img``).
+``--out`` defaults to the current folder (the figure of
+docs/linearization.md is made with ``--out docs/img``).
 """
 
 import argparse

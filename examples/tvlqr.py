@@ -27,8 +27,8 @@ gains K(t)) into the output folder::
 
     python examples/tvlqr.py [--out DIR] [--horizon 10]
 
-``--out`` defaults to the current folder (the README's figure is made with
-``--out docs/img``).
+``--out`` defaults to the current folder (the figure of
+docs/linearization.md is made with ``--out docs/img``).
 """
 
 import argparse

@@ -171,22 +171,26 @@ def test_no_page_mentions_the_spec_or_issue_numbers(site):
                              text), page
 
 
-def test_guides_show_the_readme_sections(site):
-    """The guides include the README's sections (not copies of them), and
-    the command's help comes from its parser."""
+def test_the_readmes_links_reach_the_guides(site):
+    """The README is the front page: every guide it links to is a page of
+    the site, and the guides hold what the README only introduces (its
+    first words of each topic are theirs); the command's help comes from
+    its parser."""
     readme = (ROOT / 'README.md').read_text(encoding='utf-8')
-    for page, heading in (('hand_built_loop', '## Build a loop by hand'),
-                          ('paper', '## The paper, reproduced'),
-                          ('fmu', '## The plant as an FMU (FMI 2.0 and 3.0)'),
-                          ('linearization',
-                           '## Linearized analysis around trajectories')):
-        section = readme.split(heading, 1)[1].split('\n## ', 1)[0]
-        first = next(line for line in section.splitlines()
-                     if line.strip() and not line.startswith(('```', '!')))
-        words = re.sub(r'[`*\[\]]|\(http[^)]*\)', '', first).split()[:6]
+    linked = set(re.findall(r'\]\(docs/([a-z_]+)\.md\)', readme))
+    assert {'own_blocks', 'catalogue', 'paper', 'robots', 'fmu',
+            'linearization', 'sweeps'} <= linked
+    for page in linked:
+        assert (site.out / f'{page}.html').exists(), page
+    for page, words in (('hand_built_loop', "The paper's NFN loop of "
+                         "section 6.2, wired by name"),
+                        ('paper', 'runs all 13 controller runs'),
+                        ('fmu', 'The plant can come from another tool as an '
+                         'FMU'),
+                        ('linearization', 'linearize_along')):
         text = ' '.join(_text(site.out / f'{page}.html').split())
         text = text.replace('\u2019', "'").replace('\u2018', "'")
-        assert ' '.join(words) in text, (page, words)
+        assert words in text, (page, words)
     paper = _text(site.out / 'paper.html')
     assert 'usage: nfblocks paper' in paper and '--out DIR' in paper
 
