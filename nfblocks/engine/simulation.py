@@ -144,6 +144,9 @@ def solver_hints(sys):
 
 def _time_grid(T, dt, name='timepts'):
     """Output grid from a horizon (``0, dt, ..., T``) or explicit points."""
+    if isinstance(T, (str, bytes)):
+        raise TypeError(f"{name} must be a horizon (s) or an array of time "
+                        f"points, got the string {T!r}")
     if np.ndim(T) == 0:
         try:
             Tf = float(T)
@@ -160,17 +163,26 @@ def _time_grid(T, dt, name='timepts'):
         # whole steps that fit (the 1e-9 absorbs rounding of T / dt), and T
         # itself when it is not on the grid: the grid never passes T
         nseg = int(math.floor(Tf / dt + 1e-9))
-        timepts = np.linspace(0.0, nseg * dt, nseg + 1)
+        try:
+            timepts = np.linspace(0.0, nseg * dt, nseg + 1)
+        except MemoryError:
+            raise MemoryError(
+                f"{name}={Tf:g} s at dt={dt:g} s is {nseg + 1:.3g} time "
+                f"points, more than fit in memory; choose a larger dt or "
+                f"give the time points") from None
         if timepts[-1] < Tf - 1e-9 * dt:
             timepts = np.append(timepts, Tf)
         else:
             timepts[-1] = Tf
         return timepts
     try:
-        timepts = np.asarray(T, dtype=float).reshape(-1)
+        timepts = np.asarray(T, dtype=float)
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be a horizon (s) or an array of time "
                         f"points, got {T!r}") from None
+    if timepts.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D array of time points, got "
+                         f"shape {timepts.shape}")
     steps = np.diff(timepts)
     if timepts.size < (2 if name == 'timepts' else 1) or not np.all(
             np.isfinite(timepts)) or not (np.all(steps > 0) or
@@ -1240,7 +1252,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     if progress:
         prog = _Progress(progress if isinstance(progress, str)
                          else sys.name, t0, tf)
-    X = np.empty((sys.nstates, grid.size))
+    try:
+        X = np.empty((sys.nstates, grid.size))
+    except MemoryError:
+        raise MemoryError(
+            f"{grid.size:.3g} time points of {sys.nstates} states do not fit "
+            f"in memory; choose a larger dt or fewer time points") from None
     x = X0
     segments = []
     nfev = 0
@@ -1258,8 +1275,9 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
     for name, value in (('max_state', max_state),
                         ('max_wall_time', max_wall_time),
                         ('max_nfev', max_nfev)):
-        if value is not None and (isinstance(value, bool) or not (
-                np.ndim(value) == 0 and float(value) > 0)):
+        if value is not None and (isinstance(value, (bool, str, bytes))
+                                  or not (np.ndim(value) == 0
+                                          and float(value) > 0)):
             raise ValueError(f"{name} must be a positive number or None, got "
                              f"{value!r}")
     max_state = math.inf if max_state is None else float(max_state)
