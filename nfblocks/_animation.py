@@ -26,7 +26,7 @@ import os
 
 import numpy as np
 
-from .models.arm import _real
+from ._checks import real
 
 __all__ = ['animate_arm', 'plot_arm']
 
@@ -396,9 +396,9 @@ def animate_arm(response, model, *, path=None, fps=20.0, speed=1.0,
     """
     if path is not None:                   # refused before any drawing
         path, writer_name = _writer_for(path)
-    fps = _real('fps', fps)
-    speed = _real('speed', speed)
-    dpi = _real('dpi', dpi)
+    fps = real('fps', fps, positive=True)
+    speed = real('speed', speed, positive=True)
+    dpi = real('dpi', dpi, positive=True)
     trail = _trail(trail)
     time, q, qd = _prepare(response, model, desired)
     times = _frame_times(time, fps, speed, frames)
@@ -576,7 +576,7 @@ def plot_arm(response, model, t=None, *, path=None, trail=2.0, desired=True,
         except TypeError:
             raise TypeError(f"path must be a file name (str or path-like), "
                             f"got {path!r}") from None
-    dpi = _real('dpi', dpi)
+    dpi = real('dpi', dpi, positive=True)
     trail = _trail(trail)
     time, q, qd = _prepare(response, model, desired)
     t = float(time[-1]) if t is None else _instant(time, t)

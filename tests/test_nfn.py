@@ -504,7 +504,6 @@ def test_jacobian_inside_deadzone_and_at_zero_r():
     (dict(centres=[[1, 2], [np.nan, 3]]), 'centres'),
     (dict(Df=-1.0), 'Df'),
     (dict(Df=[1.0, 2.0, 3.0]), 'Df'),
-    (dict(Df='big'), 'Df'),
     (dict(terms=SigmoidTerms.first_order(4)), 'terms'),
     (dict(terms='first'), 'terms'),
     (dict(terms=SigmoidTerms.first_order(10), sigmoid=(1, 1, 1)), 'sigmoid'),
@@ -530,6 +529,19 @@ def test_bad_arguments(kwargs, argname):
     args = dict(centres=XF, Df=DF)
     args.update(kwargs)
     with pytest.raises(ValueError, match=rf'\b{argname}\b'):
+        nfn_estimator(args.pop('centres'), args.pop('Df'), **args)
+
+
+@pytest.mark.parametrize('kwargs, argname', [
+    (dict(Df='big'), 'Df'), (dict(Df='1.8'), 'Df'), (dict(Df=True), 'Df'),
+    (dict(modification='hopping', bound='5'), 'bound'),
+    (dict(modification='hopping', bound=5.0, kappa='1'), 'kappa'),
+])
+def test_arguments_of_the_wrong_kind(kwargs, argname):
+    # strings, even numeric ones, and bools are refused, not converted
+    args = dict(centres=XF, Df=DF)
+    args.update(kwargs)
+    with pytest.raises(TypeError, match=rf'\b{argname}\b'):
         nfn_estimator(args.pop('centres'), args.pop('Df'), **args)
 
 

@@ -177,8 +177,6 @@ def test_immutable_hashable_picklable():
 
 @pytest.mark.parametrize('call, argname', [
     (lambda: SigmoidTerms.first_order(0), 'ninputs'),
-    (lambda: SigmoidTerms.first_order(2.5), 'ninputs'),
-    (lambda: SigmoidTerms.first_order(3, a='x'), 'a'),
     (lambda: SigmoidTerms.first_order(3, beta=0.0), 'beta'),
     (lambda: SigmoidTerms.first_order(3, gamma=np.inf), 'gamma'),
     (lambda: SigmoidTerms.products(3, 0), 'order'),
@@ -195,6 +193,16 @@ def test_immutable_hashable_picklable():
 ])
 def test_bad_arguments(call, argname):
     with pytest.raises(ValueError, match=rf'\b{argname}\b'):
+        call()
+
+
+@pytest.mark.parametrize('call, argname', [
+    (lambda: SigmoidTerms.first_order(2.5), 'ninputs'),
+    (lambda: SigmoidTerms.first_order(3, a='x'), 'a'),
+    (lambda: SigmoidTerms.first_order(3, a='0.5'), 'a'),
+])
+def test_arguments_of_the_wrong_kind(call, argname):
+    with pytest.raises(TypeError, match=rf'\b{argname}\b'):
         call()
 
 

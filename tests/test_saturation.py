@@ -60,9 +60,11 @@ def test_limits_from_scalars_vectors_and_models():
     assert torque_saturation(Model()).p.limits.tolist() == [150.0, 28.0]
     with pytest.raises(ValueError, match='limits has 2 entries but n=3'):
         torque_saturation([1.0, 2.0], n=3)
-    for bad in (0.0, -1.0, [1.0, np.nan]):
+    for bad in (0.0, -1.0):
         with pytest.raises(ValueError, match='limits must be > 0'):
             torque_saturation(bad)
+    with pytest.raises(ValueError, match='limits must not be NaN'):
+        torque_saturation([1.0, np.nan])
     with pytest.raises(TypeError, match='limits'):
         torque_saturation('big')
     with pytest.raises(ValueError, match='smooth must be >= 0'):
@@ -414,7 +416,8 @@ def test_sampled_references_quintic_and_function():
 
 def test_the_check_refuses_bad_arguments():
     ref = nfb.sinusoid_reference()
-    with pytest.raises(ValueError, match='2 values'):
+    with pytest.raises(ValueError, match=r'2 numbers \(the reference has 2 '
+                       r'joints\), got shape \(3,\)'):
         check_reference_limits(ref, -1.0, [1.0, 1.0, 1.0], T=1.0)
     with pytest.raises(ValueError, match='lower <= upper'):
         check_reference_limits(ref, 1.0, -1.0, T=1.0)

@@ -40,6 +40,17 @@ def test_build_every_documented_key():
             assert s.system.nstates == n_expected
 
 
+@pytest.mark.parametrize('T, dt, points', [
+    (1.0, 0.3, 5), (1.0, 5.0, 2), (1.0, 0.25, 5), (2.0, 0.1, 21)])
+def test_the_grid_ends_at_T_with_points_at_most_dt_apart(T, dt, points):
+    # dt that does not divide T shrinks to T / ceil(T / dt); the horizon is
+    # never cut short (T=1, dt=0.3 ended at 0.9 s) nor one point (dt > T)
+    t = sc.build(1, 'nfn', T=T, dt=dt).timepts
+    assert t[0] == 0.0 and t[-1] == T and t.size == points
+    assert np.allclose(np.diff(t), T / (points - 1))
+    assert np.diff(t).max() <= dt + 1e-12
+
+
 def test_build_errors():
     with pytest.raises(ValueError, match='scenario'):
         sc.build(5, 'nfn')

@@ -72,11 +72,11 @@ import collections
 import inspect
 import math
 import os
-import numbers
 
 import numpy as np
 import control as ct
 
+from .._checks import real
 from ._events import Events
 
 __all__ = ['Block', 'ParamSpec', 'param']
@@ -355,11 +355,8 @@ class Block(ct.NonlinearIOSystem):
             raise ValueError(f"breakpoints of block {self.name!r} must be "
                              f"finite, got {breakpoints!r}")
         self.breakpoints = bps
-        max_step = float(max_step)
-        if not max_step > 0:
-            raise ValueError(f"max_step of block {self.name!r} must be > 0, "
-                             f"got {max_step!r}")
-        self.max_step = max_step
+        self.max_step = real(f"max_step of block {self.name!r}", max_step,
+                             positive=True, finite=False)
         if events is not None and not isinstance(events, Events):
             raise TypeError(f"events of block {self.name!r} must be an "
                             f"nfblocks.Events or None, got {events!r}")
@@ -639,21 +636,6 @@ def _entry(disp, x, u, p):
 def is_block(sys):
     """Whether ``sys`` is a :class:`Block`."""
     return isinstance(sys, Block)
-
-
-def as_real(name, value, *, positive=False, nonnegative=False):
-    """A finite float from a number (bools and strings refused)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-            value, (numbers.Real, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and not v > 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if nonnegative and v < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return v
 
 
 def leaves(sys):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import control as ct
 
+from .._checks import floats, real, vector
+
 __all__ = ['signals', 'names', 'gain_matrix', 'make_block']
 
 
@@ -32,16 +34,6 @@ def names(given, default, what, argname):
     return given
 
 
-def _floats(value, argname):
-    """``np.asarray(value, float)``, with a TypeError naming the argument."""
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(
-            f"{argname} must be a number or an array of numbers, got "
-            f"{value!r}") from None
-
-
 def gain_matrix(value, n, argname, *, positive_definite=False,
                 symmetric=False):
     """Turn a scalar, a vector (diagonal) or a matrix into an (n, n) array.
@@ -50,7 +42,7 @@ def gain_matrix(value, n, argname, *, positive_definite=False,
     entries, or (when asked) a matrix that is not symmetric positive
     definite.
     """
-    arr = _floats(value, argname)
+    arr = floats(argname, value)
     if arr.ndim == 0:
         mat = float(arr) * np.eye(n)
     elif arr.ndim == 1:
@@ -142,9 +134,6 @@ class GainConvert:
         self.symmetric = bool(symmetric)
 
     def __call__(self, value):
-        if isinstance(value, (bool, np.bool_, str, bytes)):
-            raise TypeError(f"{self.name} must be a number or an array of "
-                            f"numbers, got {value!r}")
         mat = np.array(gain_matrix(value, self.n, self.name,
                                    positive_definite=self.positive_definite,
                                    symmetric=self.symmetric))
@@ -172,27 +161,10 @@ class VectorConvert:
         self.allow_inf = bool(allow_inf)
 
     def __call__(self, value):
-        if isinstance(value, (bool, np.bool_, str, bytes)):
-            raise TypeError(f"{self.name} must be a number or {self.n} "
-                            f"numbers, got {value!r}")
-        arr = _floats(value, self.name)
-        if arr.ndim == 0:
-            arr = np.full(self.n, float(arr))
-        if self.allow_inf:
-            if arr.shape != (self.n,):
-                raise ValueError(f"{self.name} must be a scalar or {self.n} "
-                                 f"values, got shape {arr.shape}")
-            if np.any(np.isnan(arr)) or (self.positive and np.any(arr <= 0)):
-                bound = '> 0' if self.positive else 'a number'
-                raise ValueError(f"{self.name} must be {bound} (inf: "
-                                 f"unlimited), got {value!r}")
-        elif arr.shape != (self.n,) or not np.all(np.isfinite(arr)):
-            raise ValueError(f"{self.name} must be a finite scalar or {self.n}"
-                             f" finite values, got {value!r}")
-        if self.positive and np.any(arr <= 0):
-            raise ValueError(f"{self.name} must be > 0, got {value!r}")
-        if self.nonnegative and np.any(arr < 0):
-            raise ValueError(f"{self.name} must be >= 0, got {value!r}")
+        arr = vector(self.name, value, self.n, positive=self.positive,
+                     nonnegative=self.nonnegative, finite=not self.allow_inf,
+                     what='numbers (inf: unlimited)' if self.allow_inf
+                     else 'numbers')
         return np.ascontiguousarray(arr, dtype=float)
 
     def __getstate__(self):
@@ -216,9 +188,8 @@ class ScalarConvert:
         self.positive, self.nonnegative = bool(positive), bool(nonnegative)
 
     def __call__(self, value):
-        from ._block import as_real
-        return as_real(self.name, value, positive=self.positive,
-                       nonnegative=self.nonnegative)
+        return real(self.name, value, positive=self.positive,
+                    nonnegative=self.nonnegative)
 
     def __getstate__(self):
         return (self.name, self.positive, self.nonnegative)

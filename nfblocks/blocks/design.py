@@ -12,25 +12,11 @@ import numbers
 
 import numpy as np
 
-from ..models.arm import _real, check_model
+from .._checks import real, vector
+from ..models.arm import check_model
 from .reference import _reference_function, _reference_source, _reference_times
 
 __all__ = ['nfn_centres']
-
-
-def _nonnegative(name, value, n):
-    try:
-        v = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a number or {n} numbers, got "
-                        f"{value!r}") from None
-    if isinstance(value, (bool, np.bool_, str, bytes)) or v.ndim > 1 or \
-            (v.ndim == 1 and v.size != n):
-        raise ValueError(f"{name} must be a number or {n} numbers (one per "
-                         f"joint), got {value!r}")
-    if not np.all(np.isfinite(v)) or np.any(v < 0):
-        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-    return np.broadcast_to(v, (n,)).astype(float)
 
 
 def nfn_centres(model, reference, T, m=5, *, margin=0.1, min_margin=1.0,
@@ -124,10 +110,11 @@ def nfn_centres(model, reference, T, m=5, *, margin=0.1, min_margin=1.0,
         raise ValueError(f"m must be an integer >= 2 (one centre cannot "
                          f"span a torque range), got {m!r}")
     m = int(m)
-    T = _real('T', T)
-    dt = _real('dt', dt)
-    margin = _nonnegative('margin', margin, n)
-    min_margin = _nonnegative('min_margin', min_margin, n)
+    T = real('T', T, positive=True)
+    dt = real('dt', dt, positive=True)
+    margin, min_margin = (
+        vector(nm, v, n, nonnegative=True, what='numbers (one per joint)')
+        for nm, v in (('margin', margin), ('min_margin', min_margin)))
     _reference_source(reference, n)
 
     times = _reference_times(reference, 0.0, T, dt)

@@ -20,7 +20,8 @@ import math
 import numpy as np
 
 from ._block import Block
-from ._util import _floats, names, signals
+from .._checks import floats, integer
+from ._util import names, signals
 
 __all__ = ['Constant', 'Sinusoid', 'Window', 'SignalSum', 'FunctionSignal',
            'disturbance', 'constant_disturbance']
@@ -49,7 +50,7 @@ class Signal:
 
 
 def _value(name, value):
-    v = _floats(value, name)
+    v = floats(name, value)
     if v.ndim > 1 or not np.all(np.isfinite(v)):
         raise ValueError(
             f"{name} must be a finite scalar or vector, got {value!r}")
@@ -129,8 +130,8 @@ class Window(Signal):
     def __init__(self, inner, t_on, t_off=math.inf):
         if not isinstance(inner, Signal):
             raise TypeError(f"inner must be a Signal, got {inner!r}")
-        t_on = float(_floats(t_on, 't_on'))
-        t_off = float(_floats(t_off, 't_off'))
+        t_on = float(floats('t_on', t_on))
+        t_off = float(floats('t_off', t_off))
         if not (math.isfinite(t_on) and t_off > t_on):
             raise ValueError(
                 f"Window needs a finite t_on < t_off, got t_on={t_on}, "
@@ -219,8 +220,8 @@ class FunctionSignal(Signal):
             raise TypeError(f"fun must be callable, got {fun!r}")
         self.fun = fun
         self.breakpoints = tuple(sorted(
-            float(b) for b in _floats(breakpoints, 'breakpoints').ravel()))
-        step = _floats(max_step, 'max_step')
+            float(b) for b in floats('breakpoints', breakpoints).ravel()))
+        step = floats('max_step', max_step)
         if step.ndim or not step > 0:
             raise ValueError(f"max_step must be a number > 0, got "
                              f"{max_step!r}")
@@ -263,8 +264,7 @@ def disturbance(signal, n=2, *, name='disturbance', outputs=None):
     >>> d.output(5.0, [], []).tolist()
     [0.0, 0.0]
     """
-    if not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
+    n = integer('n', n, minimum=1)
     if not isinstance(signal, Signal):
         if callable(signal):
             signal = FunctionSignal(signal)

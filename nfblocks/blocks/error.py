@@ -8,6 +8,7 @@ import math
 
 from ._block import Block, param
 from ._util import GainConvert, gain_matrix, names, signals
+from .._checks import integer
 
 __all__ = ['filtered_error']
 
@@ -56,8 +57,7 @@ def filtered_error(Lambda=5.0, n=2, *, name='error', inputs=None,
     >>> y[:6].round(12).tolist()   # e, de, r
     [0.2, 0.0, 0.0, 0.0, 1.0, 0.0]
     """
-    if not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
+    n = integer('n', n, minimum=1)
     L = gain_matrix(Lambda, n, 'Lambda', positive_definite=True)
     default_in = (signals('q', n) + signals('dq', n) + signals('qd', n)
                   + signals('dqd', n) + signals('ddqd', n))

@@ -12,6 +12,7 @@ from ._util import GainConvert, gain_matrix, names, signals
 from .error import filtered_error
 from .reference import sinusoid_reference
 from .saturation import torque_saturation
+from .._checks import integer
 
 __all__ = ['torque_sum', 'closed_loop']
 
@@ -55,8 +56,7 @@ def torque_sum(Kv=20.0, n=2, *, robust=True, name='torque', inputs=None,
     >>> s.output(0, [], [1.0, 2.0, 0.1, 0.0, -3.0, 0.0]).tolist()
     [6.0, 2.0]
     """
-    if not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
+    n = integer('n', n, minimum=1)
     K = gain_matrix(Kv, n, 'Kv', positive_definite=True)
 
     default_in = signals('fhat', n) + signals('r', n) + (

@@ -29,7 +29,8 @@ import numpy as np
 
 from ._block import Block, param, _tuple_type
 from ._util import ScalarConvert, VectorConvert
-from .regressors import (_check_real, _default_terms, _gains,
+from .._checks import real
+from .regressors import (_default_terms, _gains,
                          _estimator_ports, _jitable,
                          _terms_values, sigmoid_terms, terms_constants,
                          terms_from_constants)
@@ -657,15 +658,15 @@ class NFN:
             if key != needed and val is not None:
                 raise ValueError(f"{key}={val!r} is not used by "
                                  f"modification={modification!r}")
-        kappa = _check_real('kappa', kappa, positive=True)
-        sigma = _check_real('sigma', sigma, positive=True)
-        nu = _check_real('nu', nu, positive=True)
+        kappa = real('kappa', kappa, positive=True)
+        sigma = real('sigma', sigma, positive=True)
+        nu = real('nu', nu, positive=True)
         if bound is not None:
             bound = _gains('bound', bound, n)
         if threshold is not None:
             threshold = _gains('threshold', threshold, n)
         if r0 is not None:
-            r0 = _check_real('r0', r0, positive=True)
+            r0 = real('r0', r0, positive=True)
         kmin = None
         if bound is not None:
             XX = np.einsum('ik,ik->i', Xf, Xf)

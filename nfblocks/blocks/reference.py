@@ -13,7 +13,8 @@ import numpy as np
 import control as ct
 
 from ._block import Block, param
-from ._util import VectorConvert, _floats, names, signals
+from .._checks import floats, integer, vector
+from ._util import VectorConvert, names, signals
 
 __all__ = ['sinusoid_reference', 'quintic_reference', 'function_reference',
            'check_reference_limits']
@@ -95,8 +96,8 @@ def sinusoid_reference(amplitude=1.0, omega=1.0, phase=None,
     >>> np.allclose(ref.output(np.pi / 2, [], []), [1, 0, 0, -1, -1, 0])
     True
     """
-    if n is not None and (not isinstance(n, (int, np.integer)) or n < 1):
-        raise ValueError(f"n must be a positive integer, got {n!r}")
+    if n is not None:
+        n = integer('n', n, minimum=1)
     if n is None:
         sizes = {np.size(a) for a in (amplitude, omega, phase, offset)
                  if a is not None and np.ndim(a) > 0}
@@ -147,7 +148,7 @@ def quintic_reference(q0, qf, t0=0.0, tf=1.0, *, name='reference',
     >>> np.allclose(ref.output(1.0, [], [])[:2], [0.5, 1.0])
     True
     """
-    q0 = np.atleast_1d(_floats(q0, 'q0'))
+    q0 = np.atleast_1d(floats('q0', q0))
     n = q0.size
     q0 = VectorConvert('q0', n)(q0)
     qf = VectorConvert('qf', n)(qf)
@@ -208,8 +209,7 @@ def function_reference(fun, n, *, name='reference', outputs=None,
     """
     if not callable(fun):
         raise TypeError(f"fun must be callable, got {fun!r}")
-    if not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
+    n = integer('n', n, minimum=1)
 
     return _source(_function_output, int(n), name, outputs,
                    constants={'fun': _RefFunction(fun, int(n))},
@@ -304,7 +304,7 @@ def check_reference_limits(reference, lower, upper=None, *, T, t0=0.0,
                              "not with a model")
         if joint_names is None:
             joint_names = getattr(lower, 'joint_names', None)
-        pl = _floats(model_limits, 'position_limits')
+        pl = floats('position_limits', model_limits)
         if pl.shape != (n, 2):
             raise ValueError(
                 f"the model's position_limits have shape {pl.shape}, but the "
@@ -314,8 +314,9 @@ def check_reference_limits(reference, lower, upper=None, *, T, t0=0.0,
         if upper is None:
             raise TypeError("upper limits are required (or give a model "
                             "with position_limits as lower)")
-        lo, hi = (_limit_vector(v, n, nm) for v, nm in ((lower, 'lower'),
-                                                        (upper, 'upper')))
+        lo, hi = (vector(nm, v, n, finite=False,
+                         what=f'numbers (the reference has {n} joints)')
+                  for v, nm in ((lower, 'lower'), (upper, 'upper')))
     if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
         raise ValueError(f"the limits must satisfy lower <= upper, got lower"
                          f" {lo.tolist()}, upper {hi.tolist()}")
@@ -361,19 +362,6 @@ def _is_kernel(fn, kernel):
     return fn is kernel or (
         getattr(fn, '__module__', None) == kernel.__module__
         and getattr(fn, '__qualname__', None) == kernel.__qualname__)
-
-
-def _limit_vector(value, n, name):
-    if isinstance(value, (bool, np.bool_, str, bytes)):
-        raise TypeError(f"{name} must be a number or {n} numbers, got "
-                        f"{value!r}")
-    arr = _floats(value, name)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must be a scalar or {n} values (the "
-                         f"reference has {n} joints), got shape {arr.shape}")
-    return arr.astype(float)
 
 
 def _sin_exit(A, w, ph, c, U, t0, T):

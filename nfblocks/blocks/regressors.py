@@ -39,6 +39,8 @@ import numbers
 
 import numpy as np
 
+from .._checks import integer, real, vector
+
 __all__ = ['sigmoid', 'sigmoid_derivative', 'SigmoidTerms', 'sigmoid_terms',
            'terms_constants', 'terms_from_constants']
 
@@ -108,28 +110,6 @@ def sigmoid_derivative(x, a, beta, gamma):
     """
     sig = _logistic(beta * np.asarray(x, dtype=float))
     return a * beta * sig * (1.0 - sig)
-
-
-def _check_real(name, value, positive=False):
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    value = float(value)
-    if not np.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise ValueError(f"{name} must be positive, got {value!r}")
-    return value
-
-
-def _check_int(name, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ValueError(f"{name} must be an integer >= {minimum}, "
-                         f"got {value!r}")
-    value = int(value)
-    if value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, "
-                         f"got {value!r}")
-    return value
 
 
 class SigmoidTerms:
@@ -205,10 +185,10 @@ class SigmoidTerms:
 
     def __init__(self, ninputs, index_sets, exponents=None, *, a=0.5,
                  beta=0.4, gamma=0.3):
-        ninputs = _check_int('ninputs', ninputs, 1)
-        a = _check_real('a', a)
-        beta = _check_real('beta', beta)
-        gamma = _check_real('gamma', gamma)
+        ninputs = integer('ninputs', ninputs, minimum=1)
+        a = real('a', a)
+        beta = real('beta', beta)
+        gamma = real('gamma', gamma)
         if beta == 0.0:
             raise ValueError("beta must be non-zero, got 0.0")
 
@@ -310,7 +290,7 @@ class SigmoidTerms:
         >>> SigmoidTerms.first_order(10).nterms
         10
         """
-        ninputs = _check_int('ninputs', ninputs, 1)
+        ninputs = integer('ninputs', ninputs, minimum=1)
         return cls(ninputs, [(j,) for j in range(ninputs)], a=a, beta=beta,
                    gamma=gamma)
 
@@ -348,8 +328,8 @@ class SigmoidTerms:
         >>> SigmoidTerms.products(10, 2).nterms   # 10 + 55
         65
         """
-        ninputs = _check_int('ninputs', ninputs, 1)
-        order = _check_int('order', order, 1)
+        ninputs = integer('ninputs', ninputs, minimum=1)
+        order = integer('order', order, minimum=1)
         sets, exps = [], []
         for deg in range(1, order + 1):
             if distinct:
@@ -722,17 +702,9 @@ def _signal_names(kind, value, default):
 
 
 def _gains(name, value, n):
-    """A positive gain given as a scalar or one value per joint -> (n,)."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive scalar or a sequence of "
-                         f"{n} positive values, got {value!r}") from None
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise ValueError(f"{name} must be a positive scalar or a sequence of "
-                         f"{n} positive values, got {value!r}")
+    """A positive gain given as a scalar or one value per joint -> (n,),
+    read-only."""
+    arr = vector(name, value, n, positive=True)
     arr.flags.writeable = False
     return arr
 

@@ -14,8 +14,9 @@ import numpy as np
 import math
 
 from ._block import Block, param
-from ._util import (GainConvert, ScalarConvert, VectorConvert, _floats,
-                    gain_matrix, names, signals)
+from .._checks import integer, real, vector
+from ._util import (GainConvert, ScalarConvert, VectorConvert, gain_matrix,
+                    names, signals)
 
 __all__ = ['robust_term']
 
@@ -71,8 +72,7 @@ def robust_term(kind='linear', gain=300.0, n=2, *, width=0.05,
     """
     if kind not in _KINDS:
         raise ValueError(f"kind must be one of {_KINDS}, got {kind!r}")
-    if not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
+    n = integer('n', n, minimum=1)
     if kind == 'linear':
         K = gain_matrix(gain, n, 'gain')
         if np.any(np.linalg.eigvals(0.5 * (K + K.T)).real < 0):
@@ -80,17 +80,9 @@ def robust_term(kind='linear', gain=300.0, n=2, *, width=0.05,
                 f"gain must be positive (semi)definite, got {gain!r}")
         k = None
     else:
-        k = _floats(gain, 'gain')
-        if k.ndim == 0:
-            k = np.full(n, float(k))
-        if k.shape != (n,) or not np.all(np.isfinite(k)) or np.any(k < 0):
-            raise ValueError(
-                f"gain must be a scalar or {n} non-negative values for kind "
-                f"{kind!r}, got {gain!r}")
+        k = vector('gain', gain, n, nonnegative=True)
         K = np.diag(k)
-    width = float(_floats(width, 'width')) if np.ndim(width) == 0 else None
-    if width is None or not width > 0:
-        raise ValueError(f"width must be > 0, got {width!r}")
+    width = real('width', width, positive=True)
 
     src = 'e' if kind == 'linear' else 'r'
     if kind == 'linear':

@@ -8,7 +8,8 @@ import math
 import numpy as np
 
 from ._block import Block, param
-from ._util import ScalarConvert, VectorConvert, _floats, names, signals
+from .._checks import floats, integer
+from ._util import ScalarConvert, VectorConvert, names, signals
 
 __all__ = ['torque_saturation']
 
@@ -93,16 +94,18 @@ def torque_saturation(limits, *, n=None, smooth=None, name='saturation',
     if isinstance(limits, (bool, np.bool_, str, bytes)) or limits is None:
         raise TypeError(f"limits must be a number, {n or 'n'} numbers or a "
                         f"model with effort_limits, got {limits!r}")
-    arr = _floats(limits, 'limits')
+    arr = floats('limits', limits)
     if arr.ndim > 1:
         raise ValueError(f"limits must be a scalar or a vector, got shape "
                          f"{arr.shape}")
-    if n is not None and (isinstance(n, (bool, np.bool_)) or not isinstance(
-            n, (int, np.integer)) or n < 1):
-        raise ValueError(f"n must be a positive integer, got {n!r}")
+    if n is not None:
+        n = integer('n', n, minimum=1)
     if arr.ndim == 1:
         if n is not None and arr.size != n:
             raise ValueError(f"limits has {arr.size} entries but n={n}")
+        if not arr.size:
+            raise ValueError("limits must have one entry per joint, got "
+                             "none ([])")
         n = arr.size
     elif n is None:
         n = 2

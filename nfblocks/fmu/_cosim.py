@@ -16,6 +16,7 @@ import control as ct
 from ._fmi import (CS, FMUError, FMULoadError, FMUTerminated, FMUValueError, Instance, load,
                    _vr_array)
 from ._names import loop_name, resolve_mapping, settable
+from .._checks import real
 from ..blocks._block import initial_state
 from ..engine.graph import check_wired_by_name
 
@@ -258,14 +259,7 @@ class _Slave:
 
 def _real(name, value, *, positive=False):
     """``value`` as a finite float, or ValueError/TypeError naming ``name``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise TypeError(f"cosimulate: {name} must be a real number"
-                        + (" > 0" if positive else "") + f", got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or (positive and not v > 0):
-        raise ValueError(f"cosimulate: {name} must be a finite number"
-                         + (" > 0" if positive else "") + f", got {value!r}")
-    return v
+    return real(f"cosimulate: {name}", value, positive=positive)
 
 
 def _optional_real(name, value):

@@ -9,6 +9,7 @@ import numpy as np
 
 from ._fmi import ME, FMUCallError, FMUError, FMULoadError, FMUValueError, Instance, load
 from ._names import article, loop_name, resolve_mapping, settable
+from .._checks import real
 from ..blocks._block import Block, Jitted, ParamSpec
 from ..blocks._events import EventResult, Events
 
@@ -190,12 +191,11 @@ def fmu_plant(path, *, mapping=None, parameters=None, start_values=None, name='p
 
 
 def _number(what, value):
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
-        raise FMUValueError(f"fmu_plant: {what} must be a real number, got {value!r}")
-    v = float(value)
-    if not np.isfinite(v):
-        raise FMUValueError(f"fmu_plant: {what} must be finite, got {value!r}")
-    return v
+    """``value`` as a finite float, or an FMUValueError naming ``what``."""
+    try:
+        return real(f"fmu_plant: {what}", value)
+    except (TypeError, ValueError) as exc:
+        raise FMUValueError(str(exc)) from None
 
 
 def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, strict,

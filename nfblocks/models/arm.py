@@ -39,13 +39,13 @@ Jacobians, ``jacobians(q, dq, tau, tau_d=None)``; for other models
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from . import kernels as _k
+from .._checks import floats, integer, real
 
 __all__ = ['Manipulator', 'Friction', 'TwoLinkArm', 'PlanarArm',
            'ThreeLinkArm', 'numerical_jacobians', 'check_model']
@@ -74,20 +74,8 @@ class Manipulator(Protocol):
     def inverse_dynamics(self, q, dq, ddq): ...
 
 
-def _real(name, value, allow_zero=False):
-    """A finite float > 0 (>= 0 with ``allow_zero``) from a real number;
-    bools and strings (even numeric ones) raise TypeError."""
-    if isinstance(value, np.ndarray) and value.ndim == 0:
-        value = value[()]
-    if isinstance(value, (bool, np.bool_)) or not isinstance(
-            value, (numbers.Real, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        expected = 'a finite number >= 0' if allow_zero else \
-            'a finite number > 0'
-        raise ValueError(f"{name} must be {expected}, got {value!r}")
-    return v
+#: Largest condition number of ``M(q)`` a planar arm is built with.
+_MAX_INERTIA_COND = 1e12
 
 
 def _frozen(arr, dtype=float):
@@ -144,7 +132,7 @@ class Friction:
                 raise ValueError(
                     f"Friction {name} must be finite and >= 0, got "
                     f"{value!r}")
-        _real('Friction smoothing', self.smoothing)
+        real('Friction smoothing', self.smoothing, positive=True)
 
     def __call__(self, dq):
         dq = np.asarray(dq, dtype=float)
@@ -229,15 +217,14 @@ class _ArmModel:
 
     # -- arguments ------------------------------------------------------------
     def _vec(self, name, value):
-        """``value`` as a new float array of shape (n,); errors name it."""
-        try:
-            a = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise TypeError(f"{name} must be an array of {self.n} numbers, "
-                            f"got {value!r}") from None
+        """``value`` as a new float array of shape (n,), finite; errors
+        name it."""
+        a = floats(name, value)
         if a.shape != (self.n,):
             raise ValueError(f"{name} must have shape ({self.n},), got shape "
                              f"{a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} must be finite, got {value!r}")
         return a
 
     def _forward_args(self, q, dq, tau, tau_d):
@@ -333,7 +320,7 @@ class PlanarArm(_ArmModel):
             raise ValueError(
                 f"masses and lengths must have the same non-zero length, got "
                 f"{len(masses)} and {len(lengths)}")
-        self._setup(masses, lengths, _real('g', g, allow_zero=True),
+        self._setup(masses, lengths, real('g', g, nonnegative=True),
                     friction)
 
     @staticmethod
@@ -346,7 +333,8 @@ class PlanarArm(_ArmModel):
                 'iuf' else list(values.reshape(-1))
         elif not hasattr(values, '__len__'):
             values = [values]
-        return tuple(_real(f'{name}[{i}]', v) for i, v in enumerate(values))
+        return tuple(real(f'{name}[{i}]', v, positive=True)
+                     for i, v in enumerate(values))
 
     def _setup(self, masses, lengths, g, friction):
         n = len(masses)
@@ -362,6 +350,22 @@ class PlanarArm(_ArmModel):
         set_(self, '_kp', kp)
         set_(self, '_dargs', (kp['masses'], kp['lengths'], g, kp['viscous'],
                               kp['coulomb'], kp['smoothing']))
+        self._check_inertia()
+
+    def _check_inertia(self):
+        """Refuse masses and lengths whose ``M(q)`` is singular in floating
+        point (one many orders of magnitude below the others): its inverse,
+        and so the dynamics, would be infinite.  Checked at ``q = 0`` (the
+        stretched arm) and at every joint at 90 degrees."""
+        for q in (np.zeros(self.n), np.full(self.n, 0.5 * math.pi)):
+            cond = np.linalg.cond(self.inertia(q))
+            if not cond < _MAX_INERTIA_COND:
+                raise ValueError(
+                    f"{type(self).__name__}: the inertia matrix M(q) is "
+                    f"singular at q = {q.tolist()} (condition number "
+                    f"{cond:.3g}): a mass or length is too small beside the "
+                    f"others (masses {list(self.masses)}, lengths "
+                    f"{list(self.lengths)})")
 
     # -- value semantics ------------------------------------------------------
     def _init_kwargs(self):
@@ -599,9 +603,11 @@ class TwoLinkArm(PlanarArm):
 
     def __init__(self, m1=1.0, m2=1.0, a1=1.0, a2=1.0, g=9.8,
                  friction=None):
-        self._setup((_real('m1', m1), _real('m2', m2)),
-                    (_real('a1', a1), _real('a2', a2)),
-                    _real('g', g, allow_zero=True), friction)
+        self._setup(tuple(real(k, v, positive=True)
+                          for k, v in (('m1', m1), ('m2', m2))),
+                    tuple(real(k, v, positive=True)
+                          for k, v in (('a1', a1), ('a2', a2))),
+                    real('g', g, nonnegative=True), friction)
 
     m1 = property(lambda self: self.masses[0], doc="Mass at tip 1, kg.")
     m2 = property(lambda self: self.masses[1], doc="Mass at tip 2, kg.")
@@ -688,6 +694,5 @@ def check_model(model, name='model'):
             f"{name} must meet the nfblocks.Manipulator protocol; "
             f"{type(model).__name__} lacks {missing}")
     n = model.n
-    if not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"{name}.n must be a positive integer, got {n!r}")
+    n = integer(f'{name}.n', n, minimum=1)
     return int(n)

@@ -28,8 +28,9 @@ import threading
 
 import numpy as np
 
+from .._checks import floats, real
 from .arm import (Friction, _ArmModel, _check_friction, _friction_params,
-                  _frozen, _real)
+                  _frozen)
 from . import serial_kernels as _sk
 
 __all__ = ['SerialArm', 'KERNEL_PARAMS']
@@ -76,7 +77,7 @@ def _gravity_vector(g, default):
         g = g[()]
     if isinstance(g, (numbers.Real, np.integer, np.floating)) and \
             not isinstance(g, (bool, np.bool_)):
-        mag = _real('g', g, allow_zero=True)
+        mag = real('g', g, nonnegative=True)
         norm = float(np.linalg.norm(default))
         direction = default / norm if norm > 0 else np.array([0.0, 0.0,
                                                               -1.0])
@@ -300,11 +301,7 @@ class SerialArm(_ArmModel):
 
     @staticmethod
     def _floats(name, value, shape, finite=True):
-        try:
-            a = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise TypeError(f"{name} must be an array of numbers, got "
-                            f"{value!r}") from None
+        a = floats(name, value)
         if a.shape != shape:
             raise ValueError(f"{name} must have shape {shape}, got shape "
                              f"{a.shape}")
@@ -412,7 +409,7 @@ class SerialArm(_ArmModel):
             if np.any(damping != 0) or np.any(dry != 0):
                 friction = Friction(tuple(damping.tolist()),
                                     tuple(dry.tolist()),
-                                    _real('smoothing', smoothing))
+                                    real('smoothing', smoothing, positive=True))
         lower = _first_attr(model, ('lowerPositionLimit',))
         upper = _first_attr(model, ('upperPositionLimit',))
         velocity = _first_attr(model, ('upperVelocityLimit',

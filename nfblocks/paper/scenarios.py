@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._checks import real
 from ..models.arm import TwoLinkArm
 from ..blocks.ctpd import ctpd_controller
 from ..blocks.disturbances import Constant, Sinusoid, Window, disturbance
@@ -171,17 +172,6 @@ def _nn(name='nn'):
     return nn_estimator(2, p['F'], sigmoid=tuple(p['sigmoid']), name=name)
 
 
-def _real(name, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a real number, got {value!r}") \
-            from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
-
-
 def build(scenario, controller, *, T=None, dt=None, tau_d=None,
           arm=None, bound=None, start_on_reference=False):
     """Build one controller run of one of the paper's scenarios.
@@ -193,7 +183,10 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
     controller : str
         One of ``CONTROLLERS[scenario]``.
     T, dt : float, optional
-        Horizon and output grid spacing (default 30 s and 0.01 s).
+        Horizon and output grid spacing (default 30 s and 0.01 s): the
+        output grid runs from 0 to ``T``, its points ``dt`` apart, or
+        slightly less where ``dt`` does not divide ``T`` (``T=1, dt=0.3``
+        gives the points 0, 0.25, ..., 1).
     tau_d : float, optional
         Scenario 3 only: a constant disturbance kept on both joints, for
         the alternative reading of scenario 3 (default none).
@@ -229,17 +222,13 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
     if tau_d is not None:
         if scenario != 3:
             raise ValueError("tau_d applies to scenario 3 only")
-        tau_d = _real('tau_d', tau_d)
-    T = _real('T', SETTINGS['T'] if T is None else T)
-    dt = _real('dt', SETTINGS['dt'] if dt is None else dt)
-    if not (T > 0 and dt > 0):
-        raise ValueError(f"T and dt must be > 0, got T={T}, dt={dt}")
+        tau_d = real('tau_d', tau_d)
+    T = real('T', SETTINGS['T'] if T is None else T, positive=True)
+    dt = real('dt', SETTINGS['dt'] if dt is None else dt, positive=True)
     if bound is not None:
         if not controller.startswith('nfn'):
             raise ValueError("bound applies to the NFN runs only")
-        bound = _real('bound', bound)
-        if bound <= 0:
-            raise ValueError(f"bound must be > 0, got {bound}")
+        bound = real('bound', bound, positive=True)
     arm = TwoLinkArm(**SETTINGS['arm']) if arm is None else arm
     if not isinstance(arm, TwoLinkArm):
         raise TypeError(
@@ -279,8 +268,10 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
         system = closed_loop(plant, ctpd_controller(nominal, Kp, p['Kv']),
                              disturbance=dist, Lambda=Lam,
                              name=f'scenario{scenario}_{controller}')
-    n = int(round(T / dt))
-    timepts = np.linspace(0.0, n * dt, n + 1)
+    # the horizon ends at T, the points at most dt apart (dt itself when it
+    # divides T, as the defaults do)
+    n = max(1, math.ceil(T / dt - 1e-9))
+    timepts = np.linspace(0.0, T, n + 1)
     window = _WINDOWS[scenario]
     if window is not None:
         window = (window[0], min(window[1], T)) if T > window[0] else None
