@@ -15,6 +15,8 @@ Tolerances
   compare at ``2e-5 * max(1, max|J|)`` per matrix.
 """
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -497,3 +499,21 @@ def test_examples_run(tmp_path, script, args):
     spec.loader.exec_module(mod)
     mod.main(['--out', str(tmp_path)] + args)
     assert list(tmp_path.glob('*.png'))
+
+
+def test_linearizing_a_loop_along_another_loops_run_warns():
+    # the states are matched by name, so a CT-PD loop takes its plant
+    # states from an NFN run silently; now it says so
+    arm = nfb.TwoLinkArm()
+    mine = nfb.closed_loop(nfb.arm_plant(arm), nfb.ctpd_controller(arm),
+                           name='mine')
+    other = nfb.closed_loop(nfb.arm_plant(arm), nfb.nn_estimator(2, 10.0),
+                            Kv=20.0, name='other')
+    run = nfb.simulate(other, 0.2, backend='scheduled')
+    with pytest.warns(UserWarning, match=r"linearizing the loop 'mine' along "
+                      r"a run of 'other'"):
+        nfb.linearize_along(mine, run, times=[0.1])
+    own = nfb.simulate(mine, 0.2, backend='scheduled')
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', UserWarning)
+        nfb.linearize_along(mine, own, times=[0.1])

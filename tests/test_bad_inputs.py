@@ -38,6 +38,11 @@ def _zeros3(t):
     return [0.0, 0.0, 0.0]
 
 
+def _nan_after_03(t):
+    return (np.array([nan if t > 0.3 else 0.0, 0.0]), np.zeros(2),
+            np.zeros(2))
+
+
 def _decay(t, x, u, p, dx):
     dx[0] = -p.rate * x[0]
 
@@ -310,6 +315,26 @@ CASES = [
      'singular at q = [0.0, 0.0] (condition number inf): a mass or length '
      'is too small beside the others (masses [1e-300, 1.0]',
      lambda: nfb.TwoLinkArm(m1=1e-300)),
+    # an initial state is a vector of numbers (python-control flattens a
+    # (2, 2) array silently; a row or a column is still taken)
+    ('sim X0 2x2', ValueError, "initial_state must be a vector (or a single "
+     "row or column) of 4 values, got shape (2, 2)",
+     lambda: nfb.simulate(L, 0.1, initial_state=np.zeros((2, 2)))),
+    ('sim X0 str', TypeError, "initial_state must be a real number, got "
+     "'0'", lambda: nfb.simulate(L, 0.1, initial_state='0')),
+    ('sim X0 list of str', TypeError, "initial_state must be a number or an "
+     "array of numbers, got '0'",
+     lambda: nfb.simulate(L, 0.1, initial_state=[[0, 0], '0'])),
+    # a reference's check: its own params only, and a finite reference
+    ('limits unknown param', ValueError, "params ['amp'] are not params of "
+     "the reference 'reference'; it declares ['qd_amplitude', 'qd_offset', "
+     "'qd_omega', 'qd_phase']",
+     lambda: nfb.check_reference_limits(nfb.sinusoid_reference(), -2, 2,
+                                        T=1.0, params={'amp': 5.0})),
+    ('limits nan reference', ValueError, "reference 'reference': qd[0] is "
+     "not finite (nan) at t = 0.301 s",
+     lambda: nfb.check_reference_limits(nfb.function_reference(
+         _nan_after_03, 2), -2, 2, T=1.0)),
     # FMU entry points (their broken-file cases: tests/test_fmu_broken.py)
     ('fmu missing file', ValueError, "the FMU '/nonexistent/arm.fmu' does "
      "not exist", lambda: nfb.fmu_plant('/nonexistent/arm.fmu')),

@@ -461,3 +461,47 @@ def test_a_user_block_declares_where_its_jacobian_comes_from():
     with pytest.raises(ValueError, match='jacobian_kind'):
         nfb.Block(_lin_update, None, inputs=['u'], outputs=['x'], states=['x'],
                   jacobian=_lin_jac_fd, jacobian_kind='guessed')
+
+
+def _decay_rate(t, x, u, p, dx):
+    dx[0] = -p.rate * x[0]
+
+
+def _state_out(t, x, u, p, y):
+    y[0] = x[0]
+
+
+@pytest.mark.parametrize('backend', ['scheduled', 'compiled',
+                                     'python-control'])
+def test_block_qualified_params_set_one_block_of_a_kind(backend):
+    # two blocks of one kind read one plain 'rate'; 'b2.rate' is b2's alone
+    # and wins over the plain name, on every backend
+    b1, b2 = (nfb.Block(_decay_rate, _state_out, inputs=0,
+                        outputs=[f'y{k}'], states=['x'],
+                        params={'rate': 1.0}, x0=[1.0], name=f'b{k}')
+              for k in (1, 2))
+    loop = ct.interconnect([b1, b2], inplist=[], outlist=['b1.y1', 'b2.y2'],
+                           outputs=['y1', 'y2'], name='two')
+    t = np.linspace(0, 1, 6)
+    r = nfb.simulate(loop, t, params={'rate': 0.5, 'b2.rate': 3.0},
+                     backend=backend, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(r.outputs[0], np.exp(-0.5 * t), rtol=1e-7)
+    np.testing.assert_allclose(r.outputs[1], np.exp(-3.0 * t), rtol=1e-7)
+    with pytest.raises(ValueError, match=r"params \['b3.rate'\] are not "
+                       r"params of any block of 'two'.*such as 'b1.rate'"):
+        nfb.simulate(loop, t, params={'b3.rate': 1.0}, backend=backend)
+
+
+def test_compiled_after_a_scheduled_run_with_params():
+    # the compiled kernels' check compared them at the defaults with the
+    # Python kernel at the last run's params: a user's block with params
+    # run on the scheduled backend then refused to compile
+    b = nfb.Block(_decay_rate, _state_out, inputs=0, outputs=['y'],
+                  states=['x'], params={'rate': 1.0}, x0=[1.0], name='once')
+    t = np.linspace(0, 1, 6)
+    rs = nfb.simulate(b, t, params={'rate': 0.5}, backend='scheduled',
+                      rtol=1e-10, atol=1e-12)
+    rc = nfb.simulate(b, t, params={'rate': 0.5}, backend='compiled',
+                      rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(rc.outputs, rs.outputs, rtol=1e-8)
+    np.testing.assert_allclose(rc.outputs[0], np.exp(-0.5 * t), rtol=1e-7)

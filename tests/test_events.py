@@ -3,6 +3,7 @@ and across breakpoints, against the crossing times of analytic
 solutions."""
 
 import math
+import warnings
 
 import control as ct
 import numpy as np
@@ -129,3 +130,59 @@ def test_bad_terminal():
     ev.terminal = -1
     with pytest.raises(ValueError, match='terminal must be'):
         nfb.simulate(_oscillator(), 1.0, events=ev)
+
+
+# ------------------------------------------- events through an algebraic loop
+def _sawtooth_loop(nested=False):
+    """A plant Block with a reset event that declares feedthrough it does
+    not use, in a cycle with a python-control static controller: an
+    algebraic loop by the declarations, which python-control's fixed-point
+    evaluation resolves (the plant's output is its state)."""
+    def rate(t, x, u, p, dx):
+        dx[0] = u[0]
+
+    def state(t, x, u, p, y):
+        y[0] = x[0]
+
+    def half(t, x, u, p, z):
+        z[0] = x[0] - 0.5
+
+    def reset(t, x, u, p, info):
+        return nfb.EventResult(x=[0.0])
+
+    plant = nfb.Block(rate, state, inputs=['u'], outputs=['y'],
+                      states=['x'], name='plant', feedthrough=True,
+                      events=nfb.Events(half, n=1, direction=1,
+                                        update=reset))
+    ctrl = ct.nlsys(None, lambda t, x, u, params: 1.0 + 0.0 * u,
+                    inputs=['y'], outputs=['u'], name='ctrl')
+    if nested:
+        inner = ct.interconnect([ctrl], inplist=['ctrl.y'], inputs=['y'],
+                                outlist=['ctrl.u'], outputs=['u'],
+                                name='inner')
+        return ct.interconnect([plant, inner], inplist=[],
+                               outlist=['plant.y'], outputs=['y'],
+                               name='nested')
+    return ct.interconnect([plant, ctrl], inplist=[], outlist=['plant.y'],
+                           outputs=['y'], name='sawtooth')
+
+
+@pytest.mark.parametrize('backend', ['auto', 'python-control'])
+def test_events_run_through_an_algebraic_loop(backend):
+    # x' = 1, reset to 0 at x = 0.5: x(t) = t mod 0.5 (it raised a private
+    # _AlgebraicLoop on every backend)
+    t = np.linspace(0, 1.9, 39)
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', nfb.BackendNotice)
+        r = nfb.simulate(_sawtooth_loop(), t, backend=backend)
+    assert r.run_info.backend == 'python-control'
+    assert np.allclose(r.outputs, np.mod(t, 0.5), atol=1e-9)
+    assert np.allclose([e.time for e in r.block_events], [0.5, 1.0, 1.5],
+                       atol=1e-9)
+
+
+def test_events_through_a_nested_algebraic_loop_say_what_to_do():
+    with pytest.raises(ValueError, match=r"the events of 'nested' need its "
+                       r"signals, which run through an algebraic loop .* "
+                       r"nested interconnect"):
+        nfb.simulate(_sawtooth_loop(nested=True), np.linspace(0, 1, 3))

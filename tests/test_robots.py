@@ -152,14 +152,17 @@ def test_centres_bad_inputs(arm, ref):
     for m in (2.5, True, '5'):
         with pytest.raises(ValueError, match='m must be an integer'):
             nfn_centres(arm, ref, 1.0, m)
-    for T in (0.0, -1.0, math.nan, math.inf):
-        with pytest.raises(ValueError, match='T must be a finite number > 0'):
+    for T in (0.0, -1.0):
+        with pytest.raises(ValueError, match=f'T must be > 0, got {T}'):
+            nfn_centres(arm, ref, T)
+    for T in (math.nan, math.inf):
+        with pytest.raises(ValueError, match=f'T must be finite, got {T}'):
             nfn_centres(arm, ref, T)
     with pytest.raises(TypeError, match='T must be a real number'):
         nfn_centres(arm, ref, '1')
-    with pytest.raises(ValueError, match='dt must be a finite number > 0'):
+    with pytest.raises(ValueError, match='dt must be > 0, got 0.0'):
         nfn_centres(arm, ref, 1.0, dt=0.0)
-    with pytest.raises(ValueError, match='margin must be finite and >= 0'):
+    with pytest.raises(ValueError, match='margin must be >= 0, got -0.1'):
         nfn_centres(arm, ref, 1.0, margin=-0.1)
     with pytest.raises(ValueError, match=r'min_margin must be a number or 2'):
         nfn_centres(arm, ref, 1.0, min_margin=[1.0, 2.0, 3.0])

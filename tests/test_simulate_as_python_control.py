@@ -82,6 +82,17 @@ def test_list_forms_of_inputs_and_initial_state():
     np.testing.assert_allclose(ours.states, theirs.states, atol=1e-9)
 
 
+@pytest.mark.parametrize('shape', [(2,), (2, 1), (1, 2)])
+def test_an_initial_state_as_a_row_or_a_column_is_flattened(shape):
+    # as python-control does; only arrays of two non-singleton axes (which
+    # it flattens too) are refused as ambiguous
+    X0 = np.array([1.0, 0.5]).reshape(shape)
+    ours = nfb.simulate(lag2(), T, 0.0, X0, **PC_TOL)
+    theirs = pc(lag2(), T, 0.0, X0)
+    np.testing.assert_allclose(ours.states[:, 0], [1.0, 0.5])
+    np.testing.assert_allclose(ours.states, theirs.states, atol=1e-9)
+
+
 def test_a_short_initial_state_is_padded_with_zeros_and_warns():
     with pytest.warns(UserWarning, match='X0 too short; padding with zeros'):
         ours = nfb.simulate(lag2(), T, 0.0, [1])

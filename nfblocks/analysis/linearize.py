@@ -47,6 +47,8 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 
+import warnings
+
 import numpy as np
 import control as ct
 from control.statesp import StateSpace
@@ -104,6 +106,24 @@ def _response_arrays(response, trace):
     Uu = None if Uu is None else np.asarray(Uu, dtype=float).reshape(
         -1, t.size)
     return t, X.T, None if Uu is None else Uu.T, None, ([], [], [])
+
+
+def _check_origin(sys, response):
+    """Warn when a loop is linearized along the run of another system:
+    the response names a system other than ``sys`` and its states are not
+    ``sys``'s (a block of the run's loop is matched by name silently)."""
+    run = getattr(response, 'sysname', None)
+    if not isinstance(sys, ct.InterconnectedSystem) or not run or \
+            run == sys.name:
+        return
+    states = list(getattr(response, 'state_labels', None) or [])
+    if states != list(sys.state_labels):
+        warnings.warn(
+            f"linearizing the loop {sys.name!r} along a run of {run!r} "
+            f"({len(states)} states, {sys.nstates} in {sys.name!r}): its "
+            f"states and inputs are taken from the run by name; pass a run "
+            f"of {sys.name!r} itself unless that is what you mean",
+            UserWarning, stacklevel=4)
 
 
 def _pick(sys, t, X, Uu, Y, labels):
@@ -187,6 +207,7 @@ def _at_times(t, Xs, times):
 
 
 def _operating_points(sys, response, times, trace=None):
+    _check_origin(sys, response)
     t, X, Uu, Y, labels = _response_arrays(response, trace)
     if t.size == 0:
         raise ValueError("response has no time points")

@@ -72,11 +72,12 @@ import collections
 import inspect
 import math
 import os
+import warnings
 
 import numpy as np
 import control as ct
 
-from .._checks import real
+from .._checks import floats, real
 from ._events import Events
 
 __all__ = ['Block', 'ParamSpec', 'param']
@@ -339,10 +340,27 @@ class Block(ct.NonlinearIOSystem):
             self._outfcn if output is not None else None,
             inputs=inputs, outputs=outputs, states=states, name=name,
             params={k: s.default for k, s in specs.items()})
+        for kind, given, size in ((
+                'inputs', inputs, self.ninputs), ('outputs', outputs,
+                                                  self.noutputs),
+                ('states', states, self.nstates)):
+            given_names = [given] if isinstance(given, str) else \
+                list(given) if isinstance(given, (list, tuple)) else []
+            twice = sorted({s for s in given_names
+                            if given_names.count(s) > 1})
+            if twice or len(getattr(self, kind[:-1] + '_index')) != size:
+                raise ValueError(
+                    f"block {self.name!r}: {kind} must have distinct names "
+                    f"(signals wire by name), got {twice or given_names} more "
+                    f"than once")
         nx = self.nstates
         if x0 is None:
             x0 = np.zeros(nx)
-        x0 = np.array(x0, dtype=float).reshape(-1)
+        x0 = floats(f"x0 of block {self.name!r}", x0)
+        if x0.ndim > 1:
+            raise ValueError(f"x0 of block {self.name!r} must be a vector of "
+                             f"{nx} values, got shape {x0.shape}")
+        x0 = x0.reshape(-1)
         if x0.shape != (nx,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"x0 of block {self.name!r} must be {nx} finite "
                              f"values, got {x0!r}")
@@ -350,7 +368,8 @@ class Block(ct.NonlinearIOSystem):
         self.feedthrough = _check_feedthrough(
             feedthrough if output is not None else False, self.noutputs,
             self.ninputs, self.name)
-        bps = tuple(sorted(float(b) for b in breakpoints))
+        bps = tuple(sorted(floats(f"breakpoints of block {self.name!r}",
+                                  breakpoints).reshape(-1).tolist()))
         if any(not math.isfinite(b) for b in bps):
             raise ValueError(f"breakpoints of block {self.name!r} must be "
                              f"finite, got {breakpoints!r}")
@@ -369,6 +388,57 @@ class Block(ct.NonlinearIOSystem):
         self._p_key = None
         self.p = self.param_tuple(None)
         self._jit = None
+        if type(self).compilable:
+            self._check_kernels()
+
+    def _check_kernels(self):
+        """The kernels' signatures, and one call of each in Python at t = 0
+        with ``x0``, zero inputs and the default params: a kernel that cannot
+        take ``(t, x, u, p, out)`` (the Jacobian ``(t, x, u, p)``), that
+        indexes past an array or that leaves an entry of its output array
+        unwritten is an error here, naming the block and the kernel, not a
+        raw error (or a value left over in the buffer) in the run.  Other
+        exceptions at the probe point are left to the run to report."""
+        kernels = (('update', self._kernel_update, 'dx', self.nstates),
+                   ('output', self._kernel_output, 'y', self.noutputs),
+                   ('jacobian', self._kernel_jacobian, None, None))
+        for kind, fn, out, n in kernels:
+            if fn is None:
+                continue
+            py = getattr(fn, 'py_func', fn)       # a numba dispatcher's
+            args = '(t, x, u, p)' if out is None else f'(t, x, u, p, {out})'
+            try:
+                inspect.signature(py).bind(*range(4 if out is None else 5))
+            except TypeError:
+                raise TypeError(
+                    f"block {self.name!r}: its {kind} kernel must take "
+                    f"{args}, got {getattr(py, '__name__', py)}"
+                    f"{inspect.signature(py)}") from None
+            except ValueError:                     # no signature to read
+                continue
+            if out is None:
+                continue
+            x, u = self.x0.copy(), np.zeros(self.ninputs)
+            buf = np.full(n, _UNWRITTEN)
+            try:
+                with np.errstate(all='ignore'), warnings.catch_warnings():
+                    warnings.simplefilter('ignore')
+                    py(0.0, x, u, self.p, buf)
+            except IndexError as exc:
+                raise IndexError(
+                    f"block {self.name!r}: its {kind} kernel indexes past an "
+                    f"array at t = 0 (x has {self.nstates} entries, u "
+                    f"{self.ninputs}, {out} {n}): {exc}") from None
+            except Exception:                      # noqa: BLE001
+                continue
+            unset = np.flatnonzero(buf.view(np.uint64) == _UNWRITTEN_BITS)
+            if unset.size:
+                raise ValueError(
+                    f"block {self.name!r}: its {kind} kernel must write "
+                    f"every entry of {out} on every call; at t = 0 (x = x0, "
+                    f"u = 0) it left {', '.join(f'{out}[{i}]' for i in unset)}"
+                    f" unwritten (their value would be whatever the buffer "
+                    f"held)")
 
     # ---------------------------------------------------------- declaration
     @property
@@ -398,11 +468,27 @@ class Block(ct.NonlinearIOSystem):
         """The params the kernels see: defaults overridden by ``params``
         (unknown names are ignored, as python-control does, since one
         params dict serves every block of a loop); each value converted and
-        checked by its :class:`ParamSpec`."""
+        checked by its :class:`ParamSpec`.
+
+        A name qualified by the block's name, ``'<block>.<param>'``, is
+        this block's alone and wins over the plain ``'<param>'`` that every
+        block declaring it reads: two blocks of one kind in a loop (two
+        arms, two instances of one FMU) take different values so.
+
+        Examples
+        --------
+        >>> import nfblocks as nfb
+        >>> e = nfb.filtered_error(5.0, name='err1')
+        >>> float(e.param_values({'Lambda': 2.0, 'err1.Lambda': 3.0})
+        ...       ['Lambda'][0, 0])
+        3.0
+        """
         out = {}
+        prefix = f'{self.name}.'
         for key, spec in self._param_specs.items():
-            if params is not None and key in params:
-                value = params[key]
+            if params is not None and (prefix + key in params
+                                       or key in params):
+                value = params.get(prefix + key, params.get(key))
                 if value is spec.default:
                     out[key] = value
                 else:
@@ -501,6 +587,12 @@ class Block(ct.NonlinearIOSystem):
         if self._constants:
             text += f"\nConstants: {list(self._constants)}"
         return text
+
+
+#: A NaN whose payload no arithmetic produces: entries of a kernel's
+#: output array still holding it after a call were not written.
+_UNWRITTEN_BITS = np.uint64(0x7ff4_0bad_0bad_0bad)
+_UNWRITTEN = _UNWRITTEN_BITS.view(np.float64)
 
 
 def _zero_fcn(t, x, u, params=None):

@@ -122,6 +122,9 @@ def nfn_centres(model, reference, T, m=5, *, margin=0.1, min_margin=1.0,
     tau = np.empty((times.size, n))
     for j, t in enumerate(times):
         y = ref(t)
+        if not np.isfinite(y).all():
+            raise ValueError(f"the reference is not finite (first at t = "
+                             f"{t:g} s)")
         tau[j] = model.inverse_dynamics(y[:n], y[n:2 * n], y[2 * n:])
     if not np.all(np.isfinite(tau)):
         bad = times[np.argmax(~np.all(np.isfinite(tau), axis=1))]

@@ -331,6 +331,16 @@ def check_reference_limits(reference, lower, upper=None, *, T, t0=0.0,
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt must be > 0, got {dt!r}")
 
+    if params is not None:
+        if not isinstance(params, dict):
+            raise TypeError(f"params must be a dict, got {params!r}")
+        known = set(reference.param_specs) if isinstance(reference, Block) \
+            else set(getattr(reference, 'params', {}) or {})
+        unknown = sorted(set(params) - known)
+        if unknown:
+            raise ValueError(
+                f"params {unknown} are not params of the reference "
+                f"{reference.name!r}; it declares {sorted(known)}")
     if isinstance(reference, Block) and _is_kernel(reference.kernels[1],
                                                    _sinusoid_output):
         v = reference.param_values(params)
@@ -486,6 +496,12 @@ def _sampled_check(reference, n, lo, hi, t0, T, dt, params):
         return ref(t)[:n]
     times = _reference_times(reference, t0, T, dt)
     Q = np.array([qd(t) for t in times])           # (len(times), n)
+    bad = ~np.isfinite(Q)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        raise ValueError(
+            f"reference {getattr(reference, 'name', None)!r}: qd[{j}] is not "
+            f"finite ({Q[k, j]}) at t = {times[k]:.6g} s")
     extremes = np.column_stack([Q.min(axis=0), Q.max(axis=0)])
     found = []
     for j in range(n):

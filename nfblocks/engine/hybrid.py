@@ -43,6 +43,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+import control as ct
 
 from ..blocks._events import EventInfo, as_result
 from .limits import _Stopped, _check_budget
@@ -105,7 +106,24 @@ class Hybrid:
         self.graph = _graph.build(sys) if graph is None else graph
         self.ufun = ufun
         g = self.graph
-        self.order = g.schedule(np.ones(g.NY, dtype=bool))
+        self.static = None
+        try:
+            self.order = g.schedule(np.ones(g.NY, dtype=bool))
+        except _graph.AlgebraicLoop as exc:
+            # no order of evaluation: python-control's fixed-point
+            # evaluation of the loop's signals, where its subsystems are the
+            # leaves (their inputs are then the leaves' inputs, in order)
+            flat = isinstance(sys, ct.InterconnectedSystem) and all(
+                not isinstance(s, ct.InterconnectedSystem)
+                for s in sys.syslist) and len(sys.syslist) == len(g.leaves)
+            if not flat:
+                raise ValueError(
+                    f"the events of {sys.name!r} need its signals, which run "
+                    f"through an algebraic loop ({exc}) inside a nested "
+                    f"interconnect: build the loop from its blocks in one "
+                    f"control.interconnect, or break the loop with a block "
+                    f"without direct feedthrough") from None
+            self.order, self.static = None, sys
         self.items = []
         zs = 0
         for leaf in g.leaves:
@@ -149,6 +167,9 @@ class Hybrid:
         flat = g.flat
         u = self.ufun(t) if (self.ufun is not None and g.NU) else \
             np.zeros(g.NU)
+        if self.static is not None:
+            return np.asarray(self.static._compute_static_io(
+                t, np.asarray(x, dtype=float), u)[0], dtype=float)
         Bu = flat.B @ u if g.NU else np.zeros(g.NUL)
         Y = np.zeros(g.NY)
         for index, _ in self.order:

@@ -228,8 +228,22 @@ class LoopJacobian:
         if lf.kind == 'state-space':
             return lf.const
         if lf.kind == 'central-difference':
-            return _numerical_jacobian(lf.sys, t, x, u, self.step)
-        mats = lf.sys.jacobian(t, x, u, lf.sys._current_params)
+            mats = _numerical_jacobian(lf.sys, t, x, u, self.step)
+        else:
+            mats = lf.sys.jacobian(t, x, u, lf.sys._current_params)
+            self._check_shapes(lf, mats)
+        for letter, m in zip('ABCD', mats):
+            if not np.isfinite(m).all():
+                how = 'central differences of its functions give' if \
+                    lf.kind == 'central-difference' else 'its jacobian returned'
+                raise ValueError(
+                    f"block {lf.name!r}: {how} a non-finite {letter} at t = "
+                    f"{t:g} (x = {np.round(x, 6).tolist()}, u = "
+                    f"{np.round(u, 6).tolist()})")
+        return mats
+
+    @staticmethod
+    def _check_shapes(lf, mats):
         if not lf.checked:
             want = ((lf.nx, lf.nx), (lf.nx, lf.ni), (lf.no, lf.nx),
                     (lf.no, lf.ni))
@@ -243,7 +257,6 @@ class LoopJacobian:
                     f"block {lf.name!r}: jacobian(t, x, u) must return "
                     f"(A, B, C, D) of shapes {want}, got {got}")
             lf.checked = True
-        return mats
 
     def jacobian(self, t, x, u, out=None):
         """Loop Jacobian (A, B, C, D) at (t, x, u)."""

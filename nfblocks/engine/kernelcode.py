@@ -487,7 +487,8 @@ def _key(fn, fields, source):
     files = _source_files([fn])
     for path in sorted(files):             # contents only: not the path
         h.update(hashlib.sha256(files[path]).digest())
-    h.update(hashlib.sha256(open(__file__, 'rb').read()).digest())
+    with open(__file__, 'rb') as f:
+        h.update(hashlib.sha256(f.read()).digest())
     return h.hexdigest()[:24]
 
 
@@ -848,7 +849,9 @@ def check(block, role, fn, fields, ent):
     size = block.nstates if role == 'update' else block.noutputs
     ref = np.zeros(size)
     try:
-        fn(t, x.copy(), u.copy(), block.p, ref)
+        # both at the defaults (block.p holds the params of the block's last
+        # python-control or scheduled run)
+        fn(t, x.copy(), u.copy(), block.param_tuple(None), ref)
     except Exception:                        # the Python kernel itself
         return                               # raises: nothing to compare
     vals = dict(block.param_values(None))

@@ -81,8 +81,9 @@ class SimulationError(RuntimeError):
 
 
 class SimulationDiverged(SimulationError):
-    """A state became non-finite or larger than ``max_state``;
-    ``err.signals`` names the offending states."""
+    """A state became non-finite or larger than ``max_state``, or an
+    output non-finite while the states were not; ``err.signals`` names
+    the offending states (outputs)."""
 
     def __init__(self, message, time=None, response=None, signals=()):
         super().__init__(message, time, response)

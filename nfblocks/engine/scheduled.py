@@ -72,8 +72,17 @@ class _Codegen:
         self.Cyd = np.zeros((g.flat.Cy.shape[0], NY + NU + 1))
         self.Cyd[:, :NY] = g.flat.Cy
         self.Cyd[:, NY:NY + NU] = g.flat.Dy
+        # outputs that pick one signal each are gathered, not multiplied
+        # (a NaN of one signal would reach every output through the zeros)
+        rows = self.Cyd != 0
+        pick = rows.sum(axis=1) == 1
+        self.out_expr = '_dot(CYD, SIG)'
+        if pick.all() and np.all(self.Cyd[rows] == 1.0):
+            self.out_expr = 'SIG[CYI]'
         self.ns = {'SIG': self.sig, '_dot': np.dot, '_empty': np.empty,
                    '_flat': _flat1d, 'CYD': self.Cyd,
+                   'CYI': np.argmax(rows, axis=1) if rows.size else
+                   np.zeros(0, dtype=np.intp),
                    '_asc': np.ascontiguousarray,
                    'XE': np.zeros(0), 'CNT': [0]}
         self.uses_ext = bool(g.flat.Dy.any())
@@ -184,7 +193,7 @@ class _Codegen:
         src = []
         for kind, steps, upd in (('rhs', rhs_steps, updates),
                                  ('out', out_steps, None)):
-            ret = 'xd' if kind == 'rhs' else '_dot(CYD, SIG)'
+            ret = 'xd' if kind == 'rhs' else self.out_expr
             safe = self.body(steps, upd, True)
             fast = self.body(steps, upd, False)
             # the blocks' compiled entry points take C-contiguous vectors

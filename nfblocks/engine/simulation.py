@@ -50,6 +50,7 @@ from . import hybrid as _hybrid
 from .limits import (RunInfo, SimulationDiverged, SimulationError,  # noqa
                      SimulationInterrupted, SimulationTimeout, _HUGE,
                      _Stopped, _check_budget, _check_failure, _check_state)
+from .._checks import floats, real
 from ..blocks._block import Block, initial_state, leaves
 
 __all__ = ['simulate', 'solver_hints', 'BackendNotice', 'SimulationError',
@@ -104,17 +105,20 @@ def _check_param_names(sys, params):
     """Refuse a params key that no block declares (a typo would otherwise
     run the defaults without a word), when every nonlinear leaf is a
     :class:`~nfblocks.Block` (other systems may read undeclared params)."""
-    known = set()
+    known, qualified = set(), set()
     for leaf in leaves(sys):
         if isinstance(leaf, Block):
             known.update(leaf.params)
+            qualified.update(f'{leaf.name}.{k}' for k in leaf.params)
         elif isinstance(leaf, ct.NonlinearIOSystem):
             return
-    unknown = sorted(k for k in params if k not in known)
+    unknown = sorted(k for k in params if k not in known | qualified)
     if unknown:
+        example = min(qualified) if qualified else 'block.param'
         raise ValueError(
             f"params {unknown} are not params of any block of {sys.name!r}; "
-            f"its blocks declare {sorted(known)}")
+            f"its blocks declare {sorted(known)} (a name qualified by a "
+            f"block's, such as {example!r}, sets that block's alone)")
 
 
 class BackendNotice(UserWarning):
@@ -205,17 +209,18 @@ def _initial_state(sys, X0):
     n = sys.nstates
     if X0 is None:
         return initial_state(sys)
-    try:
-        if isinstance(X0, (list, tuple)):
-            parts = [np.asarray(v, dtype=float).reshape(-1) for v in X0]
-            X0 = np.concatenate(parts) if parts else np.zeros(0)
-        elif np.ndim(X0) == 0:
-            X0 = np.full(n, float(X0))
-        else:
-            X0 = np.asarray(X0, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise TypeError(f"initial_state must be an array of numbers, got "
-                        f"{X0!r}") from None
+    if isinstance(X0, (list, tuple)):
+        parts = [floats('initial_state', v).reshape(-1) for v in X0]
+        X0 = np.concatenate(parts) if parts else np.zeros(0)
+    elif np.ndim(X0) == 0:
+        X0 = np.full(n, real('initial_state', X0, finite=False))
+    else:
+        X0 = floats('initial_state', X0)
+        if sum(d > 1 for d in X0.shape) > 1:
+            raise ValueError(
+                f"initial_state must be a vector (or a single row or "
+                f"column) of {n} values, got shape {X0.shape}")
+        X0 = X0.reshape(-1)
     if 0 < X0.size < n:
         if X0[-1] != 0:
             warnings.warn(f"X0 too short; padding with zeros (initial_state "
@@ -682,8 +687,10 @@ def _notice(sys, reason, stacklevel=4):
 
 def _select_backend(sys, backend):
     """The backend that runs ``sys``: ``backend`` (one of
-    :data:`BACKENDS`, or ``'discrete'``: python-control's stepping of a
-    discrete-time system), built once per loop object."""
+    :data:`BACKENDS`, ``'discrete'``: python-control's stepping of a
+    discrete-time system, or ``'auto-scheduled'``: ``'auto'`` where it
+    cannot be compiled, the scheduled backend or, through an algebraic
+    loop, python-control's), built once per loop object."""
     cache = sys.__dict__.setdefault(_BACKEND_CACHE_ATTR, {})
     if 'checked' not in cache:
         _check_sizes(sys)
@@ -693,7 +700,8 @@ def _select_backend(sys, backend):
                 f"nfblocks.simulate: blocks {names} of {sys.name!r} declare "
                 f"the param {key!r} with different defaults; python-control "
                 f"gives every block one params dict, so they all see one "
-                f"value (rename the param of one block)",
+                f"value unless each is given its own as "
+                f"params={{'{names[0]}.{key}': ...}}",
                 ParamCollisionWarning, stacklevel=3)
     if backend == 'discrete':
         if backend not in cache:
@@ -703,7 +711,8 @@ def _select_backend(sys, backend):
             _graph.unwrap(sys), ct.InterconnectedSystem) and \
             not isinstance(sys, ct.NonlinearIOSystem):
         return _cached_backend(sys, 'python-control')
-    if backend == 'auto' and not all(
+    auto = backend in ('auto', 'auto-scheduled')
+    if backend == 'auto-scheduled' or backend == 'auto' and not all(
             leaf.compilable for leaf in leaves(sys) if isinstance(leaf, Block)):
         backend = 'scheduled'          # by the block's own declaration
     if backend in ('auto', 'compiled', 'compiled-inline'):
@@ -716,7 +725,7 @@ def _select_backend(sys, backend):
         _notice(sys, f"{be}; running on the scheduled backend")
     be = _cached_backend(sys, 'scheduled')
     if be is None:
-        if backend == 'scheduled':
+        if not auto:
             raise ValueError(
                 "backend='scheduled': the loop has an algebraic loop (a "
                 "cycle through direct feedthrough); use "
@@ -1196,7 +1205,7 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         if events is not None or _hybrid_of(sys) is not None:
             raise ValueError("events are located forward in time only: "
                              "give increasing time points")
-        backend = 'scheduled' if backend == 'auto' else backend
+        backend = 'auto-scheduled' if backend == 'auto' else backend
         timepts, ugrid = -timepts, -ugrid     # increasing in s
         if not (isinstance(t_eval, str) and t_eval == 'T'):
             t_eval = -np.asarray(t_eval, dtype=float)
@@ -1231,9 +1240,9 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                 f"backend={backend!r} does not locate events" + (
                     f" (blocks {hyb.names} declare events)" if hyb is not None
                     else "") + "; pass backend='scheduled' (or 'auto')")
-        backend = 'scheduled'
+        backend = 'auto-scheduled'
     if backend == 'auto' and (options or not _compiled_method(method)):
-        backend = 'scheduled'         # scipy's solvers, scipy's options
+        backend = 'auto-scheduled'    # scipy's solvers, scipy's options
     t_build = _time.perf_counter()
     known = [id(b) for b in sys.__dict__.get(_BACKEND_CACHE_ATTR,
                                              {}).values()]
@@ -1397,7 +1406,29 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                         'max_wall_time', np.empty((sys.nstates, 0)))
     if prog is not None:
         prog.done()
-    return response()
+    resp = response()
+    finite = np.isfinite(resp.y).all(axis=0) if resp.y.size else ()
+    if discrete or all(finite):
+        return resp
+    # finite states, non-finite outputs: a block's output function returned
+    # NaN or inf; the response is cut at the first such time
+    k = int(np.argmin(finite))
+    names = [sys.output_labels[i]
+             for i in np.flatnonzero(~np.isfinite(resp.y[:, k]))]
+    when = grid[skip + k]
+    text = (f"nfblocks.simulate of {sys.name!r}: outputs {names[:8]} are "
+            f"not finite at t = {sign * when:.6g} s although the states "
+            f"are ({be.name} backend): an output function returned NaN or "
+            f"inf there")
+    done = skip + k
+    part = response(f"solve_ivp failed: {text}")
+    if ignore_errors:
+        return part
+    raise SimulationDiverged(
+        text + (f"; err.response holds the run up to t = "
+                f"{sign * grid[done - 1]:.6g} s" if done else
+                "; err.response holds no time point"), sign * when, part,
+        names)
 
 
 _SIGNATURE_DEFAULTS = {'timepts': None, 'inputs': 0.0, 'initial_state': None,
