@@ -201,7 +201,7 @@ BALL_XML = f'''<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="v" valueReference="2" causality="local" variability="continuous" initial="exact"><Real start="0"/></ScalarVariable>
     <ScalarVariable name="der(v)" valueReference="3" causality="local" variability="continuous" initial="calculated"><Real derivative="3"/></ScalarVariable>
     <ScalarVariable name="g" valueReference="4" causality="parameter" variability="fixed" initial="exact"><Real start="9.81"/></ScalarVariable>
-    <ScalarVariable name="e" valueReference="5" causality="parameter" variability="fixed" initial="exact"><Real start="0.7"/></ScalarVariable>
+    <ScalarVariable name="e" valueReference="5" causality="parameter" variability="fixed" initial="exact"><Real start="0.7" min="0" max="1"/></ScalarVariable>
     <ScalarVariable name="h_out" valueReference="6" causality="output" variability="continuous" initial="calculated"><Real/></ScalarVariable>
     <ScalarVariable name="v_out" valueReference="7" causality="output" variability="continuous" initial="calculated"><Real/></ScalarVariable>
     <ScalarVariable name="bounces" valueReference="0" causality="output" variability="discrete" initial="calculated"><Integer/></ScalarVariable>

@@ -323,3 +323,11 @@ def test_model_exchange_calls_need_an_initialized_me_instance(arm_fmu):
         assert inst.f['fmi2EnterEventMode'](inst.c) == 3
     finally:
         inst.free()
+
+
+def test_a_mapping_that_gives_two_signals_one_name_is_refused(arm_fmu):
+    # q1 mapped onto q2's loop name: two outputs (and states) of one label,
+    # which python-control keeps once
+    with pytest.raises(ValueError, match=r"block 'plant': outputs must have "
+                       r"distinct names .* got \['q\[1\]'\] more than once"):
+        nfmu.fmu_plant(arm_fmu, mapping={'q1': 'q[1]'})

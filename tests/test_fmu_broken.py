@@ -852,11 +852,11 @@ def test_two_copies_with_other_names_in_one_loop(arm_fmu):
 # ------------------------------------------------- cosimulate arguments
 @pytest.mark.parametrize('kwargs, exc, phrase', [
     (dict(T=1.0, step=2.0), ValueError, r'step = 2 is longer than the horizon T - t0 = 1'),
-    (dict(T=1.0, step=0.0), ValueError, r'step .* must be a finite number > 0, got 0'),
+    (dict(T=1.0, step=0.0), ValueError, r'step .* must be > 0, got 0'),
     (dict(T=1.0, step=-1e-3), ValueError, r'step .* > 0, got -0.001'),
     (dict(T=1.0, step=float('nan')), ValueError, r'step .* got nan'),
     (dict(T=1.0, step=True), TypeError, r'step .* real number'),
-    (dict(T=float('inf'), step=0.01), ValueError, r'T \(the stop time, s\) must be a finite'),
+    (dict(T=float('inf'), step=0.01), ValueError, r'T \(the stop time, s\) must be finite, got inf'),
     (dict(T='1', step=0.01), TypeError, r'T \(the stop time, s\) must be a real number'),
     (dict(T=1.0, step=0.01, t0=float('nan')), ValueError, r't0 .* finite'),
     (dict(T=1.0, step=0.01, t0=2.0), ValueError, r'T must be a stop time > t0 = 2'),

@@ -170,3 +170,22 @@ def test_event_fmu_copies_and_pickles(ball_fmu):
         assert other.events.n == 1
         a = nfb.simulate(other, 1.2, **TOL)
         assert len(a.block_events) == 2
+
+
+def test_a_parameter_outside_its_declared_range_is_refused(ball_fmu):
+    # the ball declares 0 <= e <= 1: e = 2 bounced higher each time
+    with pytest.raises(nfmu.FMUValueError, match=r"parameters: 'e' of the FMU "
+                       r".* must be within \[0, 1\] \(its declared min and "
+                       r"max\), got 2.0"):
+        nfmu.fmu_plant(ball_fmu, parameters={'e': 2.0})
+    ball = nfmu.fmu_plant(ball_fmu)
+    with pytest.raises(ValueError, match=r"block 'plant': param 'e' must be "
+                       r"within \[0, 1\] \(the FMU's declared min and max\), "
+                       r"got 2.0"):
+        nfb.simulate(ball, 1.0, params={'e': 2.0})
+    with pytest.raises(TypeError, match=r"param 'e' must be a real number, "
+                       r"got '0.5'"):
+        nfb.simulate(ball, 1.0, params={'e': '0.5'})
+    # the bounds themselves are allowed
+    r = nfb.simulate(ball, np.linspace(0, 1, 11), params={'e': 1.0}, **TOL)
+    assert r.success

@@ -143,3 +143,28 @@ def test_params_reach_the_fmu_outside_simulate(arm_fmu):
     lin = nfb.linearize_at(plant, x, u, params={'m1': 1.0, 'm2': 1.0})
     np.testing.assert_allclose(lin.A, nfb.arm_plant(nfb.TwoLinkArm()).jacobian(0.0, x, u)[0],
                                rtol=0, atol=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore:Unused")
+def test_two_instances_of_one_fmu_take_their_own_params(arm_fmu):
+    # one params dict serves every block: a plain 'm2' reaches both arms;
+    # 'arm1.m2' and 'arm2.m2' (block-qualified) give each its own
+    import control as ct
+    loops = []
+    for k in (1, 2):
+        plant = nfmu.fmu_plant(arm_fmu, start_values={'q1': 0.3, 'q2': -0.2},
+                               name=f'arm{k}')
+        loops.append(nfb.closed_loop(
+            plant, nfb.ctpd_controller(nfb.TwoLinkArm(), name=f'ctrl{k}'),
+            name=f'loop{k}'))
+    both = ct.interconnect(loops, inplist=[], outlist=[
+        f'loop{k}.q[{j}]' for k in (1, 2) for j in (0, 1)],
+        outputs=['q1[0]', 'q1[1]', 'q2[0]', 'q2[1]'], name='both')
+    r = nfb.simulate(both, 1.0, params={'m2': 5.0, 'arm1.m2': 0.6,
+                                        'arm2.m2': 1.2},
+                     backend='scheduled', **TOL)
+    for k, m2 in ((1, 0.6), (2, 1.2)):
+        _, native = _pair(nfmu.fmu_plant(arm_fmu), nfb.TwoLinkArm(m2=m2))
+        rn = nfb.simulate(native, 1.0, backend='scheduled', **TOL)
+        got = r.outputs[2 * (k - 1):2 * k]
+        np.testing.assert_allclose(got, rn.outputs[:2], atol=1e-8)

@@ -142,7 +142,10 @@ def build_arm_fmu(out=None):
     if out.is_dir():
         out = out / f'{MODEL_IDENTIFIER}.fmu'
     out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix='nfblocks-fmu-') as tmp:
+    from ._fmi import _TEMP_PREFIX, remove_orphans
+    remove_orphans()
+    with tempfile.TemporaryDirectory(
+            prefix=f'{_TEMP_PREFIX}{os.getpid()}-') as tmp:
         tmp = Path(tmp)
         lib, _ = _compile(tmp)
         from .._files import atomic_write

@@ -36,6 +36,8 @@ from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 
 import numpy as np
 
+from .._process import alive
+
 __all__ = ['FMUError', 'FMULoadError', 'FMUValueError', 'FMUCallError', 'FMUTerminated',
            'load', 'Instance', 'STATUS']
 
@@ -348,6 +350,43 @@ def _remove_tree(folder):
         shutil.rmtree(folder, ignore_errors=True)
 
 
+#: Extraction folders: ``<temp dir>/nfblocks-fmu-<pid>-<random>``.
+_TEMP_PREFIX = 'nfblocks-fmu-'
+_orphans_removed = False
+
+
+def remove_orphans(tmpdir=None):
+    """Remove the extraction folders of processes that no longer run (a
+    process stopped by SIGKILL or SIGTERM runs no clean-up); returns their
+    paths.  Done once per process, before its first extraction."""
+    global _orphans_removed
+    _orphans_removed = True
+    tmpdir = tempfile.gettempdir() if tmpdir is None else tmpdir
+    removed = []
+    try:
+        entries = os.listdir(tmpdir)
+    except OSError:
+        return removed
+    for name in entries:
+        head, _, rest = name[len(_TEMP_PREFIX):].partition('-')
+        if not name.startswith(_TEMP_PREFIX) or not head.isdigit() or \
+                not rest or int(head) == os.getpid() or alive(int(head)):
+            continue
+        path = os.path.join(tmpdir, name)
+        if os.path.isdir(path) and not os.path.islink(path):
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+    return removed
+
+
+def temp_folder():
+    """A new extraction folder named after this process (see
+    :func:`remove_orphans`)."""
+    if not _orphans_removed:
+        remove_orphans()
+    return tempfile.mkdtemp(prefix=f'{_TEMP_PREFIX}{os.getpid()}-')
+
+
 class Library:
     """An FMU in use: its model description, extracted folder and loaded
     shared library (one per file version and process, shared by users).
@@ -377,7 +416,7 @@ class Library:
                         "has it at its top level)")
                 self.unzipdir = src
             else:
-                self._tmp = tempfile.mkdtemp(prefix='nfblocks-fmu-')
+                self._tmp = temp_folder()
                 # removed at the last release, else when the library is
                 # collected, else at exit
                 self._cleanup = weakref.finalize(self, _remove_tree, self._tmp)

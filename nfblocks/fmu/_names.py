@@ -62,6 +62,53 @@ def article(word):
     return 'an' if word[:1].lower() in 'aeiou' else 'a'
 
 
+def bounds(var):
+    """``(min, max)`` a variable declares (``-inf``/``inf`` where it
+    declares none; those of its declared type are not read)."""
+    def number(v, default):
+        try:
+            return default if v is None else float(v)
+        except (TypeError, ValueError):
+            return default
+    return number(var.min, -math.inf), number(var.max, math.inf)
+
+
+def out_of_bounds(var, value):
+    """The message's end when ``value`` is outside ``var``'s declared
+    ``[min, max]``, else None."""
+    lo, hi = bounds(var)
+    if lo <= value <= hi:
+        return None
+    return (f"outside the range [{lo:g}, {hi:g}] its modelDescription.xml "
+            f"declares, got {value!r}")
+
+
+class BoundedParam:
+    """Run-time param conversion of an FMU parameter: a finite real number
+    within its declared ``[min, max]`` (a class, so the block pickles)."""
+
+    __slots__ = ('name', 'lo', 'hi')
+
+    def __init__(self, name, lo, hi):
+        self.name, self.lo, self.hi = name, float(lo), float(hi)
+
+    def __call__(self, value):
+        from .._checks import real
+        v = real(f"param {self.name!r}", value)
+        if not self.lo <= v <= self.hi:
+            raise ValueError(
+                f"param {self.name!r} must be within [{self.lo:g}, "
+                f"{self.hi:g}] (the FMU's declared min and max), got "
+                f"{value!r}")
+        return v
+
+    def __getstate__(self):
+        return (self.name, self.lo, self.hi)
+
+    def __setstate__(self, state):
+        self.name, self.lo, self.hi = state
+
+
 def _checked_value(lib, what, key, var, value):
     """``value`` converted for ``var``'s type, or FMUValueError naming the variable."""
     label = repr(key) if key == var.name else f"{key!r} (FMU variable {var.name!r})"
@@ -80,6 +127,9 @@ def _checked_value(lib, what, key, var, value):
         v = float(value)
         if not math.isfinite(v):
             refuse("finite")
+        if out_of_bounds(var, v):
+            refuse(f"within [{bounds(var)[0]:g}, {bounds(var)[1]:g}] (its "
+                   f"declared min and max)")
         return v
     if var.type in ('Integer', 'Enumeration'):
         if is_bool or not isinstance(value, numbers.Real):

@@ -8,7 +8,8 @@ import ctypes
 import numpy as np
 
 from ._fmi import ME, FMUCallError, FMUError, FMULoadError, FMUValueError, Instance, load
-from ._names import article, loop_name, resolve_mapping, settable
+from ._names import (BoundedParam, article, bounds, loop_name, out_of_bounds,
+                     resolve_mapping, settable)
 from .._checks import real
 from ..blocks._block import Block, Jitted, ParamSpec
 from ..blocks._events import EventResult, Events
@@ -642,8 +643,9 @@ def _make_block(lib, mapping, parameters, start_values, name, inputs, outputs, s
             constants={'fmu': calls}, x0=x0, feedthrough=feedthrough,
             jacobian=_fmu_jacobian, name=name,
             jacobian_kind='directional-derivative' if use_dd else 'central-difference',
-            params={k: ParamSpec(v, doc=(f"{pmap[k].description}; " if pmap[k].description
-                                         else '') + f"{pmap[k].variability} FMU parameter")
+            params={k: ParamSpec(v, BoundedParam(k, *bounds(pmap[k])),
+                                 doc=(f"{pmap[k].description}; " if pmap[k].description
+                                      else '') + f"{pmap[k].variability} FMU parameter")
                     for k, v in current.items()},
             events=Events(_fmu_indicators if nz else None, n=nz, update=_fmu_event,
                           start=_fmu_start, times=[t for t, _ in sched],
@@ -821,6 +823,10 @@ def _schedule(schedule, pmap, spath):
                     f"tunable parameters can; give it in params= of simulate for a whole "
                     f"run)", path=spath)
             checked[key] = _number(f'schedule[{t:g}][{key!r}]', val)
+            outside = out_of_bounds(v, checked[key])
+            if outside:
+                raise FMUValueError(f"fmu_plant: schedule at t = {t:g}: {key!r} is "
+                                    f"{outside}", path=spath)
         out.append((t, checked))
     times = [t for t, _ in out]
     if times != sorted(times) or len(set(times)) != len(times):
