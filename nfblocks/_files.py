@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import secrets
 import stat
 
@@ -59,6 +60,11 @@ def _interrupts_deferred():
     finally:
         if hits:
             raise KeyboardInterrupt
+
+
+#: The names :func:`_create_temp` gives (``suffix``: a file extension).
+_LEFTOVER = re.compile(r'\A\..+\.[0-9a-f]{8}\.tmp(\.[A-Za-z0-9]{1,8})?\Z',
+                       re.S)
 
 
 def _create_temp(folder, name, suffix=''):
@@ -295,7 +301,10 @@ def check_output_folder(path, *, force=False):
     ----------
     path : str or os.PathLike
     force : bool, optional
-        Accept a folder that already holds files (they will be replaced).
+        Accept a folder that already holds files (they will be replaced),
+        and remove the temporary files a writer stopped by SIGKILL or a
+        power cut left behind (hidden ``.<name>.<8 hex digits>.tmp`` files,
+        as only these writers name them).
 
     Returns
     -------
@@ -345,7 +354,12 @@ def check_output_folder(path, *, force=False):
         raise OutputFolderError(f"cannot write into the output folder "
                                 f"{path!r}: {exc.strerror or exc}", path,
                                 'cannot write') from None
-    if not force:
+    if force:
+        for entry in os.listdir(path):
+            if _LEFTOVER.match(entry):
+                with contextlib.suppress(OSError):
+                    os.unlink(os.path.join(path, entry))
+    else:
         entries = sorted(os.listdir(path))
         if entries:
             shown = ', '.join(entries[:3]) + (

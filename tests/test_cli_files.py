@@ -473,3 +473,22 @@ def test_ctrl_c_leaves_each_file_old_or_complete(tmp_path, short_results,
         assert set(state.values()) == {'new'}
     if 'writing results.json' not in err:   # stopped before writing
         assert set(state.values()) == {'old'}
+
+
+def test_force_removes_what_a_killed_writer_left_and_nothing_else(tmp_path):
+    # a SIGKILL between creating a temporary file and renaming it leaves
+    # it behind; --force (check_output_folder(force=True)) removes those,
+    # the folder's other files (hidden ones too) stay
+    from nfblocks._files import _create_temp, check_output_folder
+    out = tmp_path / 'paper'
+    out.mkdir()
+    fd, left = _create_temp(str(out), 'weights1.png', '.png')
+    os.close(fd)
+    fd, left2 = _create_temp(str(out), 'report.md')
+    os.close(fd)
+    keep = ['keep.png', '.hidden', '.notes.tmp', '.x.0a1b2c3.tmp']
+    for name in keep:
+        (out / name).write_text('mine')
+    check_output_folder(out, force=True)
+    assert sorted(os.listdir(out)) == sorted(keep)
+    assert not os.path.exists(left) and not os.path.exists(left2)
