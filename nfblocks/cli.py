@@ -88,6 +88,9 @@ same command again resumes; a line cut short by an interrupt is dropped
 then) and, with --plot, the plot (format from its extension: .png, .svg,
 .pdf, ...), written under a temporary name and renamed into place when
 complete, so an earlier plot is only ever replaced by a complete one.
+The spec, --metric and --plot are checked before the first run: a bad
+spec gives exit code 1, a --metric the runs will not have or a --plot of
+anything but a [grid] of 1 or 2 names exit code 2.
 Ctrl-C: exit code 130; the results file keeps the finished runs."""
 
 

@@ -36,12 +36,14 @@ from __future__ import annotations
 import asyncio
 import collections
 import concurrent.futures as _cf
+from concurrent.futures.process import BrokenProcessPool
 import hashlib
 import itertools
 import json
 import math
 import os
 import pickle
+import re
 import sys as _sys
 import threading
 import time as _time
@@ -50,13 +52,15 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 import control as ct
 
+from ._checks import floats, integer, real
+from ._process import alive
 from .io import plain as _plain, save as _save
 from .io import save, load  # noqa: F401  (exported by nfblocks)
-from .engine.simulation import simulate, _check_param_names
+from .engine.simulation import BACKENDS, simulate, _check_param_names
 
 __all__ = ['sweep', 'grid', 'samples', 'uniform', 'normal', 'loguniform',
            'choice', 'Grid', 'Samples', 'Distribution', 'SweepResult',
-           'SweepTimeout', 'tracking_metrics', 'read_records', 'load_spec',
+           'SweepTimeout', 'SweepWorkersDied', 'tracking_metrics', 'read_records', 'load_spec',
            'run_spec', 'summary', 'plot_sweep', 'save', 'load']
 
 
@@ -167,18 +171,24 @@ class Distribution:
         return f"{kind}({', '.join(repr(a) for a in args)})"
 
 
-def _shape_of(size, *arrays):
+def _shape_of(kind, size, *arrays):
+    """The shape of a draw: ``size`` (an integer >= 1 or a tuple of them),
+    else that of the arrays broadcast together."""
     if size is None:
-        return np.broadcast(*[np.asarray(a) for a in arrays]).shape
-    return (int(size),) if np.ndim(size) == 0 else tuple(size)
+        return np.broadcast(*arrays).shape
+    if isinstance(size, tuple):
+        return tuple(integer(f'{kind}: size entry', k, minimum=1)
+                     for k in size)
+    return (integer(f'{kind}: size', size, minimum=1),)
 
 
 class _Uniform(Distribution):
     def __init__(self, low, high, size=None, log=False):
-        self.low = np.asarray(low, dtype=float)
-        self.high = np.asarray(high, dtype=float)
+        kind = 'loguniform' if log else 'uniform'
+        self.low = floats(f'{kind}: low', low)
+        self.high = floats(f'{kind}: high', high)
         self.size, self.log = size, log
-        self.shape = _shape_of(size, self.low, self.high)
+        self.shape = _shape_of(kind, size, self.low, self.high)
         if not (np.all(np.isfinite(self.low)) and np.all(
                 np.isfinite(self.high)) and np.all(self.high >= self.low)):
             raise ValueError(f"uniform needs finite low <= high, got "
@@ -199,9 +209,9 @@ class _Uniform(Distribution):
 
 class _Normal(Distribution):
     def __init__(self, mean, std, size=None):
-        self.mean = np.asarray(mean, dtype=float)
-        self.std = np.asarray(std, dtype=float)
-        self.shape = _shape_of(size, self.mean, self.std)
+        self.mean = floats('normal: mean', mean)
+        self.std = floats('normal: std', std)
+        self.shape = _shape_of('normal', size, self.mean, self.std)
         if not (np.all(np.isfinite(self.mean)) and np.all(
                 np.isfinite(self.std)) and np.all(self.std >= 0)):
             raise ValueError(f"normal needs a finite mean and std >= 0, got "
@@ -216,6 +226,9 @@ class _Normal(Distribution):
 
 class _Choice(Distribution):
     def __init__(self, values):
+        if isinstance(values, (str, bytes, Mapping)) or not isinstance(
+                values, Iterable):
+            raise TypeError(f"choice needs a list of values, got {values!r}")
         self.values = [_plain(v) for v in values]
         if not self.values:
             raise ValueError("choice needs at least one value")
@@ -228,18 +241,37 @@ class _Choice(Distribution):
 
 
 def uniform(low, high, size=None):
-    """Uniform on ``[low, high)``; ``size`` (or the shape of ``low``/``high``)
-    draws an array param entry by entry (e.g. ``masses``)."""
+    """Uniform on ``[low, high)``.
+
+    Parameters
+    ----------
+    low, high : float or array_like
+        The bounds (finite numbers, ``low <= high``).
+    size : int or tuple of int, optional
+        Draw an array param entry by entry (e.g. ``masses``): ``size``
+        entries (each an integer >= 1); default the shape of ``low`` and
+        ``high``.
+
+    Raises
+    ------
+    TypeError
+        A bound is not a number (a string is refused) or ``size`` is not an
+        integer.
+    ValueError
+        The bounds are not finite with ``low <= high``, or ``size < 1``.
+    """
     return _Uniform(low, high, size)
 
 
 def loguniform(low, high, size=None):
-    """Log-uniform on ``[low, high)`` (``low > 0``): for gains over decades."""
+    """Log-uniform on ``[low, high)`` (``low > 0``): for gains over decades
+    (``size`` as in :func:`uniform`)."""
     return _Uniform(low, high, size, log=True)
 
 
 def normal(mean, std, size=None):
-    """Normal with ``mean`` and standard deviation ``std``."""
+    """Normal with ``mean`` and standard deviation ``std`` (finite numbers,
+    ``std >= 0``; ``size`` as in :func:`uniform`)."""
     return _Normal(mean, std, size)
 
 
@@ -333,8 +365,9 @@ def tracking_metrics(resp, window=None, settle=0.0):
     Parameters
     ----------
     resp : control.TimeResponseData
-    window : (float, float), optional
-        Only the points with ``window[0] <= t <= window[1]``.
+    window : (float, float) or False, optional
+        Only the points with ``window[0] <= t <= window[1]`` (None or
+        False: all).
     settle : float, optional
         Only the points with ``t >= settle`` (default 0: all).
 
@@ -343,6 +376,14 @@ def tracking_metrics(resp, window=None, settle=0.0):
     dict
         ``{'mse': [per joint], 'max_abs_e': [per joint]}``; empty when the
         response has no ``e[i]`` outputs.
+
+    Raises
+    ------
+    TypeError
+        ``settle`` or a bound of ``window`` is not a real number (a string
+        is refused).
+    ValueError
+        ``window`` is not a pair, or no point is left.
 
     Examples
     --------
@@ -353,14 +394,13 @@ def tracking_metrics(resp, window=None, settle=0.0):
     >>> tracking_metrics(resp, settle=0.5)['max_abs_e']
     [1.0, 1.0]
     """
-    labels = list(resp.output_labels)
-    idx = [i for i, s in enumerate(labels) if s.startswith('e[')]
+    idx = _error_outputs(resp.output_labels)
     if not idx:
         return {}
     t = np.asarray(resp.time)
-    sel = t >= float(settle or 0.0) - 1e-12
-    if window is not None:
-        w0, w1 = (float(w) for w in window)
+    sel = t >= real('settle', 0.0 if settle is None else settle) - 1e-12
+    if window is not None and window is not False:
+        w0, w1 = _window(window)
         sel &= (t >= w0 - 1e-12) & (t <= w1 + 1e-12)
     if not np.any(sel):
         raise ValueError(f"no output points after settle={settle} within "
@@ -370,13 +410,77 @@ def tracking_metrics(resp, window=None, settle=0.0):
             'max_abs_e': np.max(np.abs(e), axis=1).tolist()}
 
 
+def _error_outputs(labels):
+    """The indices of the ``e[i]`` outputs (those :func:`tracking_metrics`
+    measures)."""
+    return [i for i, s in enumerate(labels) if s.startswith('e[')]
+
+
+def _window(window):
+    """A metrics window as a pair of floats ``(start, end)``."""
+    try:
+        w0, w1 = window
+    except (TypeError, ValueError):
+        raise ValueError(f"window must be a pair (start, end) or False, got "
+                         f"{window!r}") from None
+    return real('window start', w0), real('window end', w1)
+
+
+#: A metric's name, or a name and an index: ``'mse'``, ``'mse[0]'``.
+_METRIC = re.compile(r'([^\[\]]+)(?:\[([0-9]+)\])?', re.ASCII)
+
+
+def _metric_sizes(records):
+    """``{name: entries}`` of the records' metrics (0: not a list)."""
+    sizes = {}
+    for r in records:
+        for k, v in (r.get('metrics') or {}).items():
+            sizes[k] = max(sizes.get(k, 0),
+                           len(v) if isinstance(v, list) else 0)
+    return sizes
+
+
+def _describe(sizes):
+    """The metrics of ``sizes`` and their entries, for messages: ``'mse'
+    (or 'mse[0]' to 'mse[1]'), 'final'``."""
+    def one(k, n):
+        if not n:
+            return repr(k)
+        return f"'{k}' (or '{k}[0]'" + (f" to '{k}[{n - 1}]')" if n > 1
+                                         else ')')
+    return ', '.join(one(k, n) for k, n in sizes.items()) or 'no metrics'
+
+
+def _metric_parts(name, have=''):
+    """``'mse'`` -> ``('mse', None)``, ``'mse[1]'`` -> ``('mse', 1)``;
+    ``have`` (what metrics there are) ends the message of a malformed
+    name."""
+    if not isinstance(name, str):
+        raise TypeError(f"metric must be a name such as 'mse' or 'mse[0]', "
+                        f"got {name!r}{have}")
+    m = _METRIC.fullmatch(name)
+    if m is None:
+        raise ValueError(
+            f"metric {name!r} is not a metric name: give a metric's name, "
+            f"such as 'mse' (a per-joint metric summed over the joints), or "
+            f"a name and an index, such as 'mse[0]' (joint 0){have}")
+    return m[1], None if m[2] is None else int(m[2])
+
+
+def _check_metric(name, sizes, whose='the records have'):
+    """Refuse a malformed metric name, or one that ``sizes`` (see
+    :func:`_metric_sizes`) does not have when it has any."""
+    have = f'; {whose} {_describe(sizes)}'
+    base, index = _metric_parts(name, have)
+    if sizes and (base not in sizes or index is not None
+                  and index >= sizes[base]):
+        raise ValueError(f"unknown metric {name!r}{have}")
+
+
 def _metric_value(record, name):
     """A scalar of a record's metric: ``'mse[1]'`` indexes, a per-joint
     list is summed; None when missing."""
-    base, index = name, None
-    if name.endswith(']') and '[' in name:
-        base, rest = name.split('[', 1)
-        index = int(rest[:-1])
+    base, index = _metric_parts(name)
     m = record.get('metrics') or {}
     if base not in m:
         return None
@@ -427,6 +531,31 @@ class SweepResult(list):
         self.settings = settings
         self.wall_time = wall_time
 
+    @classmethod
+    def load(cls, path, settings=None):
+        """The sweep written to the JSON-lines file ``path`` (the ``out``
+        of :func:`sweep`, finished or not), as a :class:`SweepResult`.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+        settings : Grid, Samples or list, optional
+            What was swept, for :func:`plot_sweep` (the file holds the
+            settings of each run, not the grid they came from).
+
+        Examples
+        --------
+        >>> import os, tempfile, nfblocks as nfb
+        >>> s = nfb.scenarios.build(2, 'ctpd', T=0.2)
+        >>> g = nfb.grid(Kp=[100.0, 200.0])
+        >>> out = os.path.join(tempfile.mkdtemp(), 'runs.jsonl')
+        >>> _ = nfb.sweep(s, g, out=out, backend='scheduled')
+        >>> res = nfb.SweepResult.load(out, settings=g)
+        >>> len(res), [r['setting']['Kp'] for r in res]
+        (2, [100.0, 200.0])
+        """
+        return cls(read_records(path), settings)
+
     @property
     def records(self):
         """The records, as a plain list."""
@@ -444,16 +573,25 @@ class SweepResult(list):
 
     def values(self, metric):
         """One metric over the runs as an array (NaN where a run failed);
-        ``'mse[0]'`` picks a joint, ``'mse'`` sums the joints."""
+        ``'mse[0]'`` picks a joint, ``'mse'`` sums the joints.
+
+        Raises
+        ------
+        ValueError
+            ``metric`` is not of these forms, or no record has it (when
+            some record has metrics); the message lists those they have.
+        """
+        _check_metric(metric, _metric_sizes(self))
         return np.array([np.nan if (v := _metric_value(r, metric)) is None
                          else v for r in self])
 
     def best(self, metric='mse', mode='min'):
         """The record of the successful run with the smallest (``mode='max'``:
         largest) value of ``metric`` (``'mse[0]'`` picks a joint, ``'mse'``
-        sums the joints)."""
+        sums the joints; ValueError as in :meth:`values`)."""
         if mode not in ('min', 'max'):
             raise ValueError(f"mode must be 'min' or 'max', got {mode!r}")
+        _check_metric(metric, _metric_sizes(self))
         cands = [(v, r['index'], r) for r in self.ok
                  if (v := _metric_value(r, metric)) is not None
                  and not math.isnan(v)]
@@ -648,16 +786,41 @@ def _run_chunk(payload, chunk):
 
 
 _INSTALLED = {}
+_MARKS = {}
 
 
-def _install(payload):
+def _install(payload, marks=None, parent=None):
     """Process-pool initializer: the payload arrives once per worker, with
-    the process, not with every task."""
+    the process, not with every task.  ``marks`` (a shared byte array, one
+    entry per run) records which runs started (1) and ended (2), so that a
+    pool broken by a dead worker loses only the runs in flight; ``parent``
+    (the sweeping process's pid) is watched, the worker exiting when it is
+    gone (a parent killed by SIGKILL leaves no worker behind)."""
     _INSTALLED[payload.digest] = payload
+    if marks is not None:
+        _MARKS[payload.digest] = marks
+    if parent is not None:
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True,
+                         name='nfblocks-sweep-parent').start()
+
+
+def _watch_parent(pid, every=0.5):
+    while alive(pid):
+        _time.sleep(every)
+    os._exit(1)                     # the sweep is gone: nobody reads results
 
 
 def _run_installed(digest, chunk):
-    return _run_chunk(_INSTALLED[digest], chunk)
+    runner = _runner_for(_INSTALLED[digest])
+    marks = _MARKS.get(digest)
+    out = []
+    for i, s in chunk:
+        if marks is not None:
+            marks[i] = 1
+        out.append(runner.run(i, s))
+        if marks is not None:
+            marks[i] = 2
+    return out
 
 
 def _payload(runner):
@@ -956,13 +1119,30 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
         A run that raises is recorded with ``status='failed'`` and the
         error's type and message; the sweep goes on.
 
+    Raises
+    ------
+    TypeError
+        An argument of the wrong kind, such as a string for a number (even
+        a numeric one: ``settle='0.5'``, ``T='30'``); before any run.
+    ValueError
+        A value not allowed (a ``backend`` that is not one of
+        :func:`~nfblocks.simulate`'s, a NaN ``settle``, a window with
+        ``end <= start``, ...); before any run.
+
     Notes
     -----
     With an executor, records come back one task (``chunksize`` runs) at a
-    time; a crash loses at most the tasks in flight.  Runs whose task
-    failed (a worker died) are returned as failed with ``'lost': True``
-    but not written to ``out``, so a rerun retries them.  Run scripts that
-    use process pools under ``if __name__ == '__main__':``.
+    time.  On the pool of ``workers``, a worker that dies (killed, or
+    crashed by a run) costs only the run that killed it: the pool is
+    started again for the runs not yet run, and the runs that were in
+    flight are rerun one at a time at the end, so that the one that kills
+    its worker is found.  With an ``executor`` of yours, a broken pool
+    loses the tasks it had not finished.  Runs whose task failed (a worker
+    died) are returned as failed with ``'lost': True`` but not written to
+    ``out``, so a rerun retries them.  A worker exits when the sweeping
+    process is gone (killed).  Run scripts that use process pools under
+    ``if __name__ == '__main__':`` (:class:`SweepWorkersDied` says so when
+    the workers die before the first run).
 
     Examples
     --------
@@ -980,28 +1160,29 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
     t_start = _time.perf_counter()
     if executor is not None and workers is not None:
         raise TypeError("give executor or workers, not both")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(
-            workers, (int, np.integer)) or workers < 1):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    if chunksize is not None and (not isinstance(
-            chunksize, (int, np.integer)) or chunksize < 1):
-        raise ValueError(f"chunksize must be an integer >= 1, got "
-                         f"{chunksize!r}")
+    if workers is not None:
+        workers = integer('workers', workers, minimum=1)
+    if chunksize is not None:
+        chunksize = integer('chunksize', chunksize, minimum=1)
+    if not (isinstance(backend, str) and backend in BACKENDS):
+        raise ValueError(f"backend must be one of {BACKENDS}, got "
+                         f"{backend!r}")
+    if T is not None:               # time points, or a horizon
+        T = floats('T', T, finite=True) if isinstance(T, Iterable) and \
+            not isinstance(T, (str, bytes)) else real('T', T, positive=True)
+    if timeout is not None:
+        timeout = real('timeout', timeout, nonnegative=True)
     if metrics is not None and not callable(metrics) and not (
             isinstance(metrics, Mapping) and all(
                 callable(f) for f in metrics.values())):
         raise TypeError("metrics must be a function response -> dict or a "
                         "dict {name: function response -> value}")
     if window is not None and window is not False:
-        try:
-            w0, w1 = (float(w) for w in window)
-        except (TypeError, ValueError):
-            raise ValueError(f"window must be a pair (start, end) or False, "
-                             f"got {window!r}") from None
+        w0, w1 = _window(window)
         if not w1 > w0:
             raise ValueError(f"window must have end > start, got {window!r}")
         window = (w0, w1)
-    settle = 0.0 if settle is None else float(settle)
+    settle = 0.0 if settle is None else real('settle', settle)
     if params is not None and not isinstance(params, Mapping):
         raise TypeError(f"params must be a dict, got {params!r}")
     if 'progress' in simulate_kwargs:       # pragma: no cover
@@ -1046,7 +1227,7 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
     records = dict(done)
     todo = [(i, s) for i, s in enumerate(setting_list) if i not in done]
     prog = _Progress(len(setting_list), len(done)) if progress else None
-    deadline = None if timeout is None else t_start + float(timeout)
+    deadline = None if timeout is None else t_start + timeout
 
     def finish(rec):
         records[rec['index']] = rec
@@ -1065,19 +1246,17 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
             + (f" (rerun with out={out!r} to finish them)" if out else ''),
             res)
 
-    own = None
     try:
         if todo and executor is None and workers is None:
             for i, s in todo:
                 if deadline is not None and _time.perf_counter() > deadline:
                     raise timed_out()
                 finish(runner.run(i, s))
+        elif todo and workers is not None:
+            _run_own_pool(int(workers), _payload(runner), todo, chunksize,
+                          len(setting_list), finish, deadline, timed_out)
         elif todo:
             payload = _payload(runner)
-            if workers is not None:
-                own = executor = _cf.ProcessPoolExecutor(
-                    int(workers), mp_context=_process_context(),
-                    initializer=_install, initargs=(payload,))
             size = chunksize or max(1, math.ceil(
                 len(todo) / (4 * _worker_count(executor))))
             chunks = list(_chunks(todo, size))
@@ -1085,37 +1264,115 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
                 _run_dask(executor, payload, chunks, finish, deadline,
                           timed_out)
             else:
-                if own is not None:
-                    task, head = _run_installed, payload.digest
-                else:
-                    task, head = _run_chunk, payload
-                futs = {executor.submit(task, head, c): c for c in chunks}
+                futs = {executor.submit(_run_chunk, payload, c): c
+                        for c in chunks}
                 try:
-                    left = None if deadline is None else max(
-                        0.0, deadline - _time.perf_counter())
-                    for fut in _cf.as_completed(futs, timeout=left):
-                        try:
-                            recs = fut.result()
-                        except Exception as exc:
-                            recs = _lost(futs[fut], exc)
-                        for rec in recs:
-                            finish(rec)
+                    _collect(futs, finish, deadline)
                 except _cf.TimeoutError:
                     for fut in futs:
                         fut.cancel()
-                    if own is not None:
-                        _kill_pool(own)
-                        own = None
                     raise timed_out() from None
     finally:
-        if own is not None:
-            own.shutdown(wait=True, cancel_futures=True)
         if fh is not None:
             fh.close()
         if prog is not None:
             prog.close()
     return SweepResult(records.values(), settings,
                        _time.perf_counter() - t_start)
+
+
+def _collect(futs, finish, deadline, broken=None):
+    """Finish the records of the tasks ``futs`` (``{future: chunk}``) as
+    they come back; a task that raised gives lost records, except that with
+    a list ``broken`` the chunks of a broken process pool go there (the
+    pool's exception is returned).  ``concurrent.futures.TimeoutError``
+    past ``deadline``."""
+    left = None if deadline is None else max(
+        0.0, deadline - _time.perf_counter())
+    exc_broken = None
+    for fut in _cf.as_completed(futs, timeout=left):
+        try:
+            recs = fut.result()
+        except BrokenProcessPool as exc:
+            if broken is None:
+                recs = _lost(futs[fut], exc)
+            else:
+                broken.extend(futs[fut])
+                exc_broken = exc
+                continue
+        except Exception as exc:
+            recs = _lost(futs[fut], exc)
+        for rec in recs:
+            finish(rec)
+    return exc_broken
+
+
+class SweepWorkersDied(RuntimeError):
+    """The worker processes of ``sweep(workers=...)`` died before running
+    a single run (the message says the usual cause)."""
+
+
+def _run_own_pool(workers, payload, todo, chunksize, nruns, finish,
+                  deadline, timed_out):
+    """``todo`` on a process pool of ``workers`` that :func:`sweep` starts
+    and stops.
+
+    A worker that dies (SIGKILL, a crash in a run) breaks the pool, and the
+    pool stops its other workers: the runs not yet started go to a new
+    pool; the runs that had started (at most one per worker) are suspects,
+    rerun at the end one at a time on a pool of one worker, where a death
+    names its run exactly.  Only a run that kills its worker there is lost
+    (recorded with ``'lost': True``, and not written to ``out``)."""
+    ctx = _process_context()
+    marks = ctx.Array('b', nruns, lock=False)   # 1: started, 2: ended
+    size = chunksize or max(1, math.ceil(len(todo) / (4 * workers)))
+    suspects, started_any = [], False
+    while todo or suspects:
+        isolated = not todo                 # one suspect at a time
+        batch = suspects if isolated else todo
+        nproc, nchunk = (1, 1) if isolated else (workers, size)
+        pool = _cf.ProcessPoolExecutor(
+            nproc, mp_context=ctx, initializer=_install,
+            initargs=(payload, marks, os.getpid()))
+        broken = []
+        try:
+            futs = {pool.submit(_run_installed, payload.digest, c): c
+                    for c in _chunks(batch, nchunk)}
+            exc_broken = _collect(futs, finish, deadline, broken)
+        except _cf.TimeoutError:
+            for fut in futs:
+                fut.cancel()
+            _kill_pool(pool)
+            pool = None
+            raise timed_out() from None
+        finally:
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+        started_any = started_any or any(marks[i] for i, _ in batch)
+        if broken and not started_any:
+            raise SweepWorkersDied(
+                f"sweep: the worker processes died before running anything "
+                f"({exc_broken}); in a script, call sweep under "
+                f"`if __name__ == '__main__':` (the workers import the "
+                f"script, which must not start a sweep itself), or pass "
+                f"workers=None to run in this process")
+        in_flight = [(i, s) for i, s in broken if marks[i] == 1]
+        waiting = [(i, s) for i, s in broken if marks[i] != 1]
+        if broken and not in_flight:
+            # a worker died outside any run: no run to blame, no progress
+            for rec in _lost(waiting + (todo if isolated else suspects),
+                             exc_broken):
+                finish(rec)
+            return
+        if isolated:
+            for rec in _lost(in_flight, exc_broken):     # exactly one
+                finish(rec)
+            suspects = waiting
+        else:
+            for i, _ in in_flight:
+                marks[i] = 0
+            suspects = suspects + in_flight
+            todo = waiting
 
 
 def _run_dask(client, payload, chunks, finish, deadline, timed_out):
@@ -1175,13 +1432,16 @@ def _distribution(name, spec):
             f"[mean, std], loguniform = [lo, hi], choice = [values] (and "
             f"optionally size = k), got {dict(spec)}")
     kind = kinds[0]
-    if kind == 'choice':
-        return choice(spec['choice'])
     args = spec[kind]
-    if not isinstance(args, list) or len(args) != 2:
+    if kind != 'choice' and (not isinstance(args, list) or len(args) != 2):
         raise ValueError(f"[samples] {name}: {kind} needs two values, got "
                          f"{args!r}")
-    return _DISTS[kind](args[0], args[1], spec.get('size'))
+    try:
+        if kind == 'choice':
+            return choice(args)
+        return _DISTS[kind](args[0], args[1], spec.get('size'))
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"[samples] {name}: {exc}") from None
 
 
 def load_spec(path):
@@ -1192,22 +1452,30 @@ def load_spec(path):
     if unknown:
         raise ValueError(f"{path}: unknown keys {sorted(unknown)}; allowed: "
                          f"{sorted(_SPEC_KEYS)}")
+
+    def table(key):
+        value = raw.get(key, {})
+        if not isinstance(value, Mapping):
+            raise TypeError(f"{path}: {key} must be a table ([{key}]), got "
+                            f"{value!r}")
+        return dict(value)
+
     for key in ('scenario', 'controller'):
         if key not in raw:
             raise ValueError(f"{path}: missing {key!r}")
     if ('grid' in raw) == ('samples' in raw):
         raise ValueError(f"{path}: give exactly one of [grid] and [samples]")
     if 'grid' in raw:
-        settings = grid(raw['grid'])
+        settings = grid(table('grid'))
     else:
-        s = dict(raw['samples'])
+        s = table('samples')
         n = s.pop('n', None)
         seed = s.pop('seed', 0)
         if n is None:
             raise ValueError(f"{path}: [samples] needs n")
         settings = samples(n, seed=seed, **{k: _distribution(k, v)
                                             for k, v in s.items()})
-    met = dict(raw.get('metrics', {}))
+    met = table('metrics')
     unknown = set(met) - {'window', 'settle'}
     if unknown:
         raise ValueError(f"{path}: [metrics] takes window and settle, got "
@@ -1220,13 +1488,17 @@ def load_spec(path):
             'sweep_kwargs': kwargs}
 
 
+def _spec_scenario(spec):
+    from .paper import scenarios as _sc
+    return _sc.build(spec['scenario'], spec['controller'], T=spec['T'],
+                     dt=spec['dt'])
+
+
 def run_spec(spec, out, *, workers=None, executor=None, progress=True):
     """Run a spec from :func:`load_spec`; returns the :class:`SweepResult`."""
-    from .paper import scenarios as _sc
-    scen = _sc.build(spec['scenario'], spec['controller'], T=spec['T'],
-                     dt=spec['dt'])
-    return sweep(scen, spec['settings'], out=out, workers=workers,
-                 executor=executor, progress=progress, **spec['sweep_kwargs'])
+    return sweep(_spec_scenario(spec), spec['settings'], out=out,
+                 workers=workers, executor=executor, progress=progress,
+                 **spec['sweep_kwargs'])
 
 
 def _fmt(value):
@@ -1239,7 +1511,11 @@ def _fmt(value):
 
 def summary(result, metric='mse', rows=20):
     """A text table of a sweep: counts, the best run, and the runs (the
-    ``rows // 2`` best when there are more than ``rows``)."""
+    ``rows // 2`` best when there are more than ``rows``; a malformed
+    ``metric`` is a ValueError as in :meth:`SweepResult.values`, one the
+    records do not have leaves out the best run)."""
+    _metric_parts(metric, f'; the records have '
+                          f'{_describe(_metric_sizes(result))}')
     ok, failed = result.ok, result.failed
     lines = [f'{len(result)} runs: {len(ok)} ok, {len(failed)} failed; '
              f'{sum(r["wall_time"] or 0 for r in result):.1f} s of runs']
@@ -1289,6 +1565,11 @@ def summary(result, metric='mse', rows=20):
     return '\n'.join(lines)
 
 
+def _plottable(settings):
+    """Whether :func:`plot_sweep` draws a sweep of ``settings``."""
+    return isinstance(settings, Grid) and len(settings.axes) in (1, 2)
+
+
 def plot_sweep(result, metric, path):
     """Plot ``metric`` over a 1-D grid (a line per joint) or a 2-D grid (a
     heat map, joints summed unless ``metric`` picks one like ``'mse[0]'``)
@@ -1296,7 +1577,7 @@ def plot_sweep(result, metric, path):
     a temporary name and renamed, so an existing plot is replaced only by a
     complete one)."""
     settings = result.settings
-    if not isinstance(settings, Grid) or len(settings.axes) not in (1, 2):
+    if not _plottable(settings):
         raise ValueError("plot_sweep plots a 1-D or 2-D grid sweep")
     from matplotlib.figure import Figure
     fig = Figure(figsize=(6.4, 4.8))
@@ -1340,8 +1621,30 @@ def plot_sweep(result, metric, path):
 
 
 def cli(args):
-    """``nfblocks sweep`` (the parsed arguments of :mod:`nfblocks.cli`)."""
+    """``nfblocks sweep`` (the parsed arguments of :mod:`nfblocks.cli`).
+
+    The spec (:func:`load_spec`, then the scenario and the arguments of
+    :func:`sweep`) is checked before the first run, as are ``--metric``
+    (against the metrics the runs will have) and what ``--plot`` needs; a
+    bad spec raises, a ``--metric`` or ``--plot`` the sweep cannot give
+    returns 2.
+    """
     spec = load_spec(args.spec)
+    scen = _spec_scenario(spec)
+    joints = len(_error_outputs(scen.system.output_labels))
+    try:                # against the metrics of tracking_metrics
+        _check_metric(args.metric, dict.fromkeys(('mse', 'max_abs_e'), joints)
+                      if joints else {}, 'the runs will have')
+    except (TypeError, ValueError) as exc:
+        print(f'nfblocks sweep: --metric: {exc}', file=_sys.stderr)
+        return 2
+    settings = spec['settings']
+    if args.plot and not _plottable(settings):
+        what = (f'a [grid] of {len(settings.axes)} names'
+                if isinstance(settings, Grid) else '[samples]')
+        print(f'nfblocks sweep: --plot draws a [grid] of 1 or 2 names; '
+              f'{args.spec} has {what}', file=_sys.stderr)
+        return 2
     executor = client = None
     if args.scheduler:
         try:
@@ -1352,8 +1655,9 @@ def cli(args):
             return 1
         client = executor = Client(args.scheduler)
     try:
-        result = run_spec(spec, args.out, workers=args.workers,
-                          executor=executor, progress=not args.quiet)
+        result = sweep(scen, settings, out=args.out, workers=args.workers,
+                       executor=executor, progress=not args.quiet,
+                       **spec['sweep_kwargs'])
     finally:
         if client is not None:
             client.close()

@@ -374,3 +374,20 @@ def test_cli(tmp_path, capsys):
     assert cli_main(['sweep', str(bad), '--out',
                      str(tmp_path / 'x.jsonl')]) == 1
     assert 'exactly one of [grid] and [samples]' in capsys.readouterr().err
+
+
+def test_a_sweep_file_loads_back_as_a_result(tmp_path):
+    s = sc.build(2, 'ctpd', T=0.2)
+    g = nfb.grid(Kp=[100.0, 200.0, 300.0])
+    out = tmp_path / 'runs.jsonl'
+    res = nfb.sweep(s, g, out=out, backend='scheduled')
+    back = nfb.SweepResult.load(out, settings=g)
+    assert isinstance(back, nfb.SweepResult) and back.settings is g
+    assert _strip(back) == _strip(res)
+    np.testing.assert_array_equal(back.values('mse'), res.values('mse'))
+
+
+def test_import_nfblocks_scenarios_is_the_paper_module():
+    import importlib
+    mod = importlib.import_module('nfblocks.scenarios')
+    assert mod is nfb.scenarios is sc
