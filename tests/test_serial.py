@@ -291,8 +291,12 @@ def test_from_urdf_file_with_locked_fingers_is_the_reduced_panda(pin, erd):
     arm = nfb.SerialArm.from_urdf(path, lock=FINGERS)
     assert arm == _robot(pin, erd, 'panda')[0]
     assert arm.n == 7 and 'panda_finger_joint1' not in arm.joint_names
-    whole = nfb.SerialArm.from_urdf(path.read_text())
-    assert whole.n == 9 and whole.joint_kinds[7:] == ('prismatic',) * 2
+    # panda_finger_joint2 mimics panda_finger_joint1: refused unless locked
+    with pytest.raises(ValueError, match="joint 'panda_finger_joint2' "
+                                         "mimics joint 'panda_finger_joint1'"):
+        nfb.SerialArm.from_urdf(path.read_text())
+    whole = nfb.SerialArm.from_urdf(path.read_text(), lock=FINGERS[1:])
+    assert whole.n == 8 and whole.joint_kinds[7:] == ('prismatic',)
     held = nfb.SerialArm.from_urdf(path, lock={FINGERS[0]: 0.04,
                                                FINGERS[1]: 0.04})
     q = np.full(7, 0.3)

@@ -25,12 +25,13 @@ import math
 import numbers
 import os
 import threading
+import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from .._checks import floats, real
-from .arm import (Friction, _ArmModel, _check_friction, _friction_params,
-                  _frozen)
+from .._checks import floats, real, vector
+from .arm import (_MAX_INERTIA_COND, Friction, _ArmModel, _check_friction,
+                  _friction_params, _frozen)
 from . import serial_kernels as _sk
 
 __all__ = ['SerialArm', 'KERNEL_PARAMS']
@@ -93,6 +94,187 @@ def _gravity_vector(g, default):
         raise ValueError(f"g must be a finite number or a finite 3-vector "
                          f"(m/s^2, base frame), got {g!r}")
     return v
+
+
+# -- checks of a URDF's joints and links -------------------------------------
+#: Joint types of URDF that Pinocchio's parser knows, with their degrees of
+#: freedom; SerialArm takes the 1-DoF ones but ``continuous`` (refused in
+#: :meth:`SerialArm.from_pinocchio`, where it is a 2-coordinate joint).
+_URDF_DOF = {'revolute': 1, 'continuous': 1, 'prismatic': 1, 'fixed': 0,
+             'floating': 6, 'planar': 3}
+_INERTIA_KEYS = ('ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz')
+
+
+def _urdf_numbers(what, text, count):
+    """The numbers of a URDF attribute (``'0 0 1'``), checked as ``count``
+    finite numbers; ``what`` names it in the message."""
+    if text is None:
+        raise ValueError(f"{what} is missing")
+    try:
+        values = [float(s) for s in text.split()]
+    except ValueError:
+        values = None
+    if values is None or len(values) != count:
+        raise ValueError(f"{what} must be {count} number"
+                         f"{'s' if count > 1 else ''}, got {text!r}")
+    if count == 1:
+        return real(what, values[0])
+    return vector(what, values, count)
+
+
+def _psd_tensor(what, tensor, detail):
+    """Refuse a rotational inertia ``tensor`` that is not positive
+    semidefinite (round-off of 1e-9 relative, 1e-12 kg m^2 absolute
+    allowed); ``detail`` is the value for the message."""
+    eig = np.linalg.eigvalsh(tensor)
+    if eig[0] < -(1e-9 * np.abs(eig).max() + 1e-12):
+        raise ValueError(
+            f"{what} must be a positive semidefinite tensor (kg m^2), got "
+            f"{detail} (eigenvalues {[float(f'{e:.6g}') for e in eig]})")
+
+
+def _check_urdf(root, lock):
+    """Check the joints and links of a parsed URDF (``root``, its
+    ``<robot>`` element) that the arm's dynamics use; ``lock`` as for
+    :meth:`SerialArm.from_urdf` (locked joints count as fixed).
+
+    Raises ValueError, naming the joint or link and the value, for a joint
+    type other than 1-DoF revolute or prismatic (continuous ones are left
+    to :meth:`SerialArm.from_pinocchio`), a ``<mimic>`` joint, an axis that
+    is not 3 finite numbers or is zero, and, on a link that moves with a
+    joint, a mass that is not a finite number >= 0 or a rotational inertia
+    that is not finite and positive semidefinite.
+    """
+    if isinstance(lock, str):
+        locked = {lock}
+    elif isinstance(lock, dict):
+        locked = set(lock)
+    else:
+        try:
+            locked = {s for s in (lock or ()) if isinstance(s, str)}
+        except TypeError:
+            locked = set()
+    up = {}                                  # child link: (parent, moves)
+    for joint in root.findall('joint'):
+        name = joint.get('name')
+        kind = joint.get('type')
+        moves = kind != 'fixed' and name not in locked
+        parent, child = joint.find('parent'), joint.find('child')
+        if parent is not None and child is not None:
+            up[child.get('link')] = (parent.get('link'), moves)
+        if kind not in _URDF_DOF:
+            raise ValueError(
+                f"joint {name!r} has type {kind!r}, which URDF (and "
+                f"Pinocchio's parser) does not know; SerialArm takes only "
+                f"1-DoF revolute and prismatic joints (and fixed ones, "
+                f"merged into their parent link)")
+        if kind == 'fixed':
+            continue
+        axis = joint.find('axis')
+        if axis is not None and kind != 'floating':
+            what = f"joint {name!r}: axis xyz"
+            v = _urdf_numbers(what, axis.get('xyz'), 3)
+            if not np.linalg.norm(v) > 0:
+                raise ValueError(f"{what} must be a non-zero vector, got "
+                                 f"{axis.get('xyz')!r}")
+        if not moves:
+            continue
+        if _URDF_DOF[kind] != 1:
+            raise ValueError(
+                f"joint {name!r} is a {kind} joint ({_URDF_DOF[kind]} "
+                f"degrees of freedom); SerialArm takes only 1-DoF revolute "
+                f"and prismatic joints (lock it, or make it fixed)")
+        mimic = joint.find('mimic')
+        if mimic is not None:
+            attrs = ' '.join(f'{k}="{mimic.get(k)}"' for k in
+                             ('joint', 'multiplier', 'offset')
+                             if mimic.get(k) is not None)
+            raise ValueError(
+                f"joint {name!r} mimics joint {mimic.get('joint')!r} "
+                f"(<mimic {attrs}/>); SerialArm has no coupled joints: lock "
+                f"joint {name!r} (lock=[{name!r}, ...]) or remove its "
+                f"<mimic> element to make it an independent joint")
+
+    def moving(link):
+        seen = set()
+        while link in up and link not in seen:
+            seen.add(link)
+            link, moves = up[link]
+            if moves:
+                return True
+        return False
+
+    for link in root.findall('link'):
+        lname = link.get('name')
+        inertial = link.find('inertial')
+        if inertial is None or not moving(lname):
+            continue
+        what = f"link {lname!r}"
+        mass = inertial.find('mass')
+        if mass is None:
+            raise ValueError(f"{what}: <inertial> has no <mass>")
+        real(f"{what}: mass", _urdf_numbers(f"{what}: mass",
+                                            mass.get('value'), 1),
+             nonnegative=True)
+        inertia = inertial.find('inertia')
+        if inertia is None:
+            raise ValueError(f"{what}: <inertial> has no <inertia>")
+        text = ' '.join(f'{k}="{inertia.get(k)}"' for k in _INERTIA_KEYS)
+        values = []
+        for key in _INERTIA_KEYS:
+            values.append(_urdf_numbers(f"{what}: inertia {key}",
+                                        inertia.get(key), 1))
+        xx, xy, xz, yy, yz, zz = values
+        _psd_tensor(f"{what}: inertia",
+                    np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]),
+                    text)
+
+
+def _body_links(pin, model, jid):
+    """Names of the links (body frames) that move with joint ``jid``."""
+    names = []
+    for frame in model.frames:
+        parent = frame.parentJoint if hasattr(frame, 'parentJoint') else \
+            frame.parent                 # Pinocchio < 3
+        if parent == jid and frame.type == pin.FrameType.BODY:
+            names.append(str(frame.name))
+    return names
+
+
+def _check_body(model, jid, jname):
+    """Refuse the body of joint ``jid`` of a Pinocchio ``model`` if its
+    mass is not a finite number >= 0 or its centre of mass and rotational
+    inertia are not finite, the inertia positive semidefinite."""
+    body = model.inertias[jid]
+    what = f"joint {jname!r} of model {model.name!r}: body"
+    real(f"{what} mass", float(body.mass), nonnegative=True)
+    vector(f"{what} centre of mass", np.array(body.lever), 3)
+    tensor = floats(f"{what} inertia", np.array(body.inertia), finite=True)
+    _psd_tensor(f"{what} inertia", tensor, tensor.tolist())
+
+
+def _check_not_singular(pin, model, arm):
+    """Refuse an arm whose inertia matrix ``M(q)`` is singular at ``q = 0``
+    (condition number not below ``PlanarArm``'s bound): a joint that moves
+    nothing with mass or inertia about its axis.  The message names the
+    joint (the largest entry of the null vector) and the links it moves."""
+    M = arm.inertia(np.zeros(arm.n))
+    cond = np.linalg.cond(M)
+    if cond < _MAX_INERTIA_COND:
+        return
+    eig, vec = np.linalg.eigh(M)
+    i = int(np.argmax(np.abs(vec[:, 0])))
+    links = _body_links(pin, model, i + 1)
+    mass = float(model.inertias[i + 1].mass)
+    hint = ' (a URDF link without <inertial> has no mass)' if mass == 0 \
+        else ''
+    raise ValueError(
+        f"joint {arm.joint_names[i]!r} of model {model.name!r} moves "
+        f"nothing with inertia about its axis: the inertia matrix M(q) is "
+        f"singular at q = 0 (smallest eigenvalue {eig[0]:.3g}, condition "
+        f"number {cond:.3g}); its body, links {links}, has mass {mass:g} "
+        f"kg{hint}; give the links it moves a mass > 0 and a rotational "
+        f"inertia about its axis")
 
 
 def _rebuild_serial(kwargs):
@@ -345,8 +527,13 @@ class SerialArm(_ArmModel):
         Raises
         ------
         ValueError
-            For a joint that is not 1-DoF revolute or prismatic (the
-            message names it), or an unknown joint to lock.
+            The message names the joint and the value: a joint that is not
+            1-DoF revolute or prismatic; a body whose mass is not a finite
+            number >= 0, or whose centre of mass or rotational inertia is
+            not finite, the inertia positive semidefinite; an inertia
+            matrix ``M(q)`` singular at ``q = 0`` (a joint that moves
+            nothing with mass or inertia about its axis); an unknown joint
+            to lock.
         """
         pin = _pinocchio()
         if not isinstance(model, pin.Model):
@@ -385,6 +572,7 @@ class SerialArm(_ArmModel):
                 raise ValueError(
                     f"joint {jname!r} of model {model.name!r} does not "
                     f"have the configuration index of its joint index")
+            _check_body(model, j, jname)
             X = model.jointPlacements[j]
             inertia = model.inertias[j]
             rows['parents'].append(model.parents[j] - 1)
@@ -415,11 +603,13 @@ class SerialArm(_ArmModel):
         velocity = _first_attr(model, ('upperVelocityLimit',
                                        'velocityLimit'))
         effort = _first_attr(model, ('upperEffortLimit', 'effortLimit'))
-        return cls(**rows, g=gvec, friction=friction,
-                   joint_names=tuple(names),
-                   position_limits=np.column_stack([lower, upper]),
-                   velocity_limits=velocity, effort_limits=effort,
-                   name=str(model.name) or 'robot')
+        arm = cls(**rows, g=gvec, friction=friction,
+                  joint_names=tuple(names),
+                  position_limits=np.column_stack([lower, upper]),
+                  velocity_limits=velocity, effort_limits=effort,
+                  name=str(model.name) or 'robot')
+        _check_not_singular(pin, model, arm)
+        return arm
 
     @staticmethod
     def _reduced(pin, model, lock):
@@ -455,6 +645,15 @@ class SerialArm(_ArmModel):
         :attr:`position_limits`, :attr:`velocity_limits` and
         :attr:`effort_limits`.
 
+        Before Pinocchio parses it, the URDF's joints and links are checked
+        (see Raises): Pinocchio's parser would accept some of these faults
+        silently (a negative inertia, a ``<mimic>`` joint turned into an
+        independent one, a ``mass="nan"`` read as no mass) or refuse them
+        without saying where.  Links fixed to the base and joints locked
+        with ``lock`` are not part of the arm's dynamics and are not
+        checked, but for a joint type unknown to URDF and a malformed or
+        zero axis.
+
         Parameters
         ----------
         source : str or os.PathLike
@@ -467,6 +666,30 @@ class SerialArm(_ArmModel):
         -------
         SerialArm
 
+        Raises
+        ------
+        FileNotFoundError
+            ``source`` is neither URDF text nor an existing file.
+        ValueError
+            The URDF is not valid XML, or one of the faults below; the
+            message names the joint or link and the value:
+
+            - a joint that is not a 1-DoF revolute or prismatic joint: a
+              ``spherical`` (unknown to URDF), ``floating`` or ``planar``
+              one (lock it, or make it fixed), or a ``continuous`` one
+              (give it limits and ``type="revolute"``);
+            - a ``<mimic>`` joint: SerialArm has no coupled joints (lock
+              the mimic joint, or remove its ``<mimic>`` element);
+            - a joint axis that is not 3 finite numbers, or is ``0 0 0``;
+            - on a link that moves with a joint: a mass that is not a
+              finite number >= 0 (``mass="nan"``, ``"-1"``), or a
+              rotational inertia that is not finite and positive
+              semidefinite (``iyy="-5"``);
+            - an inertia matrix ``M(q)`` singular at ``q = 0``: a joint
+              that moves nothing with mass or inertia about its axis (for
+              instance a last link without ``<inertial>``);
+            - anything else :meth:`from_pinocchio` refuses.
+
         Examples
         --------
         See ``tests/test_serial.py`` (this needs Pinocchio):
@@ -476,15 +699,27 @@ class SerialArm(_ArmModel):
         if isinstance(source, bytes):
             source = source.decode()
         if isinstance(source, str) and '<robot' in source:
-            model = pin.buildModelFromXML(source)
+            path, text, where = None, source, 'the URDF text'
         elif isinstance(source, (str, os.PathLike)):
             path = os.fspath(source)
             if not os.path.isfile(path):
                 raise FileNotFoundError(f"no URDF file {path!r}")
-            model = pin.buildModelFromUrdf(path)
+            with open(path, 'rb') as f:
+                text, where = f.read(), f"URDF file {path!r}"
         else:
             raise TypeError(f"source must be a URDF path or URDF text, got "
                             f"{type(source).__name__}")
+        try:
+            root = ET.fromstring(text)
+        except ET.ParseError as exc:
+            raise ValueError(f"{where} is not valid XML ({exc})") from None
+        if root.tag == 'robot':
+            try:
+                _check_urdf(root, lock)
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+        model = pin.buildModelFromXML(text) if path is None else \
+            pin.buildModelFromUrdf(path)
         return cls.from_pinocchio(model, g=g, friction=friction,
                                   smoothing=smoothing, lock=lock)
 
