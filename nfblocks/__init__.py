@@ -40,3 +40,9 @@ from .sweeps import (sweep, grid, samples, uniform, normal, loguniform, choice,
 from . import plotting
 
 __version__ = '0.2.0'
+
+# ``import nfblocks.scenarios`` is ``nfblocks.paper.scenarios`` (as the
+# attribute ``nfblocks.scenarios`` is)
+import sys as _sys
+_sys.modules[__name__ + '.scenarios'] = scenarios
+del _sys
