@@ -117,3 +117,44 @@ def test_workers_exit_when_the_sweeping_process_is_killed(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+# --------------------------------------- property: an out file cut anywhere
+hypothesis = pytest.importorskip('hypothesis')
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+_GRID = [50.0 * k for k in range(1, 7)]
+
+
+@pytest.fixture(scope='module')
+def complete(tmp_path_factory):
+    """A finished 6-run sweep: its scenario, grid, out file bytes, result."""
+    s = sc.build(2, 'ctpd', T=0.2)
+    g = nfb.grid(Kp=_GRID)
+    out = tmp_path_factory.mktemp('complete') / 'runs.jsonl'
+    res = nfb.sweep(s, g, out=out, backend='scheduled')
+    return s, g, out.read_bytes(), res
+
+
+def _records(result):
+    return [(r['index'], r['setting'], r['metrics']) for r in result]
+
+
+@settings(deadline=None, database=None, max_examples=25)
+@given(cut=st.floats(0.0, 1.0))
+def test_a_resume_after_a_cut_anywhere_equals_the_whole_run(
+        complete, tmp_path_factory, cut):
+    # a process killed while writing leaves any prefix of the file: the
+    # resume keeps every whole record, runs the rest once, and ends with
+    # each run exactly once and the results of the uninterrupted sweep
+    s, g, data, whole = complete
+    k = int(cut * len(data))
+    out = tmp_path_factory.mktemp('cut') / 'runs.jsonl'
+    out.write_bytes(data[:k])
+    kept = data[:k].count(b'\n')
+    res = nfb.sweep(s, g, out=out, backend='scheduled')
+    assert _records(res) == _records(whole)
+    lines = read_records(out)
+    assert sorted(r['index'] for r in lines) == list(range(len(_GRID)))
+    # the whole records before the cut are kept as they were, first
+    assert [r['index'] for r in lines[:kept]] == list(range(kept))
