@@ -289,6 +289,9 @@ CASES = [
     ('own block params nan', ValueError,
      "block 'own': param 'rate' must be finite, got nan",
      lambda: nfb.simulate(_own(), 1.0, params={'rate': nan})),
+    ('own block params numeric str list', TypeError,
+     "block 'own': param 'rate' must be a number or an array of numbers, "
+     "got ['2']", lambda: nfb.simulate(_own(), 1.0, params={'rate': ['2']})),
     ('paper horizon', ValueError, "T must be > 10 s (scenario 4's "
      "disturbance starts at 10 s)",
      lambda: nfb.paper.report.run_all(progress=False, T=5.0)),

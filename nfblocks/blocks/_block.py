@@ -123,7 +123,8 @@ def param(default, convert=None, doc=''):
 class DefaultConvert:
     """The default param conversion: a finite float for a scalar default,
     else a float array of the default's shape (a scalar is broadcast);
-    bools and strings are refused.  A class, so blocks pickle."""
+    bools and strings (numeric ones too, in any entry) are refused.  A
+    class, so blocks pickle."""
 
     __slots__ = ('name', 'shape')
 
@@ -132,14 +133,7 @@ class DefaultConvert:
 
     def __call__(self, value):
         name, shape = self.name, self.shape
-        if isinstance(value, (bool, np.bool_, str, bytes)):
-            raise TypeError(f"param {name!r} must be a number or an array of "
-                            f"numbers, got {value!r}")
-        try:
-            arr = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise TypeError(f"param {name!r} must be a number or an array of "
-                            f"numbers, got {value!r}") from None
+        arr = floats(f"param {name!r}", value)
         if not shape:
             if arr.ndim:
                 raise ValueError(f"param {name!r} must be a scalar, got "
@@ -340,18 +334,17 @@ class Block(ct.NonlinearIOSystem):
             self._outfcn if output is not None else None,
             inputs=inputs, outputs=outputs, states=states, name=name,
             params={k: s.default for k, s in specs.items()})
-        for kind, given, size in ((
-                'inputs', inputs, self.ninputs), ('outputs', outputs,
-                                                  self.noutputs),
-                ('states', states, self.nstates)):
-            given_names = [given] if isinstance(given, str) else \
-                list(given) if isinstance(given, (list, tuple)) else []
-            twice = sorted({s for s in given_names
-                            if given_names.count(s) > 1})
-            if twice or len(getattr(self, kind[:-1] + '_index')) != size:
+        # python-control keeps one label for a name given twice
+        for kind, given in (('inputs', inputs), ('outputs', outputs),
+                            ('states', states)):
+            if len(getattr(self, f'{kind[:-1]}_labels')) != getattr(
+                    self, f'n{kind}'):
+                names = list(given) if isinstance(given, (list, tuple)) \
+                    else [given]
+                twice = sorted({s for s in names if names.count(s) > 1})
                 raise ValueError(
                     f"block {self.name!r}: {kind} must have distinct names "
-                    f"(signals wire by name), got {twice or given_names} more "
+                    f"(signals wire by name), got {twice or names} more "
                     f"than once")
         nx = self.nstates
         if x0 is None:
