@@ -45,6 +45,7 @@ import scipy.integrate
 import scipy.optimize
 import control as ct
 
+from . import fixed_step as _fixed_step
 from . import graph as _graph
 from . import hybrid as _hybrid
 from .limits import (RunInfo, SimulationDiverged, SimulationError,  # noqa
@@ -101,23 +102,35 @@ def param_collisions(sys):
     return out
 
 
+def declared_params(sys):
+    """The params the blocks of ``sys`` declare, each bare and qualified by
+    its block's name (``'rate'``, ``'b2.rate'``); None when a nonlinear
+    leaf is not a :class:`~nfblocks.Block` (it may read any name)."""
+    names = set()
+    for leaf in leaves(sys):
+        if isinstance(leaf, Block):
+            names.update(leaf.params)
+            names.update(f'{leaf.name}.{k}' for k in leaf.params)
+        elif isinstance(leaf, ct.NonlinearIOSystem):
+            return None
+    return names
+
+
 def _check_param_names(sys, params):
     """Refuse a params key that no block declares (a typo would otherwise
     run the defaults without a word), when every nonlinear leaf is a
     :class:`~nfblocks.Block` (other systems may read undeclared params)."""
-    known, qualified = set(), set()
-    for leaf in leaves(sys):
-        if isinstance(leaf, Block):
-            known.update(leaf.params)
-            qualified.update(f'{leaf.name}.{k}' for k in leaf.params)
-        elif isinstance(leaf, ct.NonlinearIOSystem):
-            return
-    unknown = sorted(k for k in params if k not in known | qualified)
+    names = declared_params(sys)
+    if names is None:
+        return
+    unknown = sorted(k for k in params if k not in names)
     if unknown:
-        example = min(qualified) if qualified else 'block.param'
+        qualified = sorted(k for k in names if '.' in k)
+        known = sorted(k for k in names if '.' not in k)
+        example = qualified[0] if qualified else 'block.param'
         raise ValueError(
             f"params {unknown} are not params of any block of {sys.name!r}; "
-            f"its blocks declare {sorted(known)} (a name qualified by a "
+            f"its blocks declare {known} (a name qualified by a "
             f"block's, such as {example!r}, sets that block's alone)")
 
 
@@ -778,7 +791,8 @@ class _DiscreteBackend:
 _IMPLICIT = ('Radau', 'BDF', 'LSODA')
 _SOLVERS = {'RK23': scipy.integrate.RK23, 'RK45': scipy.integrate.RK45,
             'DOP853': scipy.integrate.DOP853, 'Radau': scipy.integrate.Radau,
-            'BDF': scipy.integrate.BDF, 'LSODA': scipy.integrate.LSODA}
+            'BDF': scipy.integrate.BDF, 'LSODA': scipy.integrate.LSODA,
+            **_fixed_step.SOLVERS}
 
 
 #: python-control's keyword aliases of ``input_output_response``: name ->
@@ -996,11 +1010,24 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         it).  A discrete-time system is stepped by python-control's
         evaluation (``'auto'`` or ``'python-control'``).
     solve_ivp_method : str or scipy.integrate.OdeSolver, optional
-        Integration method (default ``'RK45'``: the loops are not stiff at
-        the paper's gains); python-control's keyword.  Implicit methods
-        (``'Radau'``, ``'BDF'``, ``'LSODA'``) get the loop Jacobian
-        assembled from the blocks' Jacobians on the scheduled and
-        python-control backends.  Alias ``method``.
+        Integration method: scipy's ``'RK45'`` (default: the loops are not
+        stiff at the paper's gains), ``'RK23'``, ``'DOP853'``, ``'Radau'``,
+        ``'BDF'``, ``'LSODA'``, the fixed-step ``'Euler'``, ``'Heun'`` and
+        ``'RK4'`` (Simulink's ode1, ode2 and ode4,
+        :mod:`nfblocks.engine.fixed_step`), or an OdeSolver class;
+        python-control's keyword.  Implicit methods (``'Radau'``,
+        ``'BDF'``, ``'LSODA'``) get the loop Jacobian assembled from the
+        blocks' Jacobians on the scheduled and python-control backends.
+        A fixed-step method steps by ``max_step`` exactly (required: given,
+        or declared by a block), ignores ``rtol`` and ``atol``, and runs on
+        the scheduled and python-control backends (``backend='auto'`` runs
+        it on the scheduled one; the compiled backends run CyRK's methods
+        only).  Its steps start afresh at the start of each integration
+        interval: at ``timepts[0]``, at every breakpoint and after every
+        block event, the steps are ``h`` from there, and the last one
+        before the next restart is shortened to end on it (so with
+        breakpoints the steps are not one grid ``timepts[0] + k h``).
+        Alias ``method``.
     rtol, atol : float, optional
         Tolerances, default 1e-7 and 1e-9 (:data:`DEFAULT_RTOL`,
         :data:`DEFAULT_ATOL`): the scenarios' MSE then agree with a run at
@@ -1009,8 +1036,9 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
         answers are closer to the exact ones;
         ``simulate(..., rtol=1e-3, atol=1e-6)`` runs at python-control's.
     max_step : float, optional
-        Step bound; default the smallest ``max_step`` declared by the
-        blocks (none: unbounded).
+        Step bound (the step of a fixed-step method); default the smallest
+        ``max_step`` declared by the blocks (none: unbounded, an error for
+        a fixed-step method).
     breakpoints : sequence of float, optional
         Extra restart times, added to those the blocks declare.
     dt : float, optional
@@ -1229,6 +1257,12 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                              f"is stepped at its sample times, without "
                              f"breakpoints")
         bps = ()
+    fixed = _SOLVERS.get(method) if isinstance(method, str) else method
+    if not discrete and issubclass(fixed, _fixed_step.FixedStep):
+        # its step, checked before anything runs (None: none given and
+        # no block declares one)
+        max_step = fixed.step_of(hint if max_step is None and
+                                 hint < math.inf else max_step)
     if max_step is None:
         max_step = hint
     evs = None if events is None else _Events(events)
@@ -1241,6 +1275,14 @@ def simulate(sys, timepts=None, inputs=0.0, initial_state=None, params=None,
                     f" (blocks {hyb.names} declare events)" if hyb is not None
                     else "") + "; pass backend='scheduled' (or 'auto')")
         backend = 'auto-scheduled'
+    if backend in ('compiled', 'compiled-inline') and \
+            not _compiled_method(method):
+        from .compiled import METHODS
+        what = f"the fixed-step method {fixed.__name__!r}" if issubclass(
+            fixed, _fixed_step.FixedStep) else f"method {method!r}"
+        raise ValueError(f"backend={backend!r} integrates with CyRK's "
+                         f"methods {METHODS} only, not {what}; pass "
+                         f"backend='scheduled' (or 'auto')")
     if backend == 'auto' and (options or not _compiled_method(method)):
         backend = 'auto-scheduled'    # scipy's solvers, scipy's options
     t_build = _time.perf_counter()
