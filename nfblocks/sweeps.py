@@ -56,11 +56,13 @@ from ._checks import floats, integer, real
 from ._process import alive
 from .io import plain as _plain, save as _save
 from .io import save, load  # noqa: F401  (exported by nfblocks)
-from .engine.simulation import BACKENDS, simulate, _check_param_names
+from .engine.simulation import (BACKENDS, declared_params, simulate,
+                                _check_param_names)
 
 __all__ = ['sweep', 'grid', 'samples', 'uniform', 'normal', 'loguniform',
            'choice', 'Grid', 'Samples', 'Distribution', 'SweepResult',
-           'SweepTimeout', 'SweepWorkersDied', 'tracking_metrics', 'read_records', 'load_spec',
+           'SweepTimeout', 'SweepWorkersDied', 'RUN_KEYS', 'tracking_metrics',
+           'read_records', 'load_spec',
            'run_spec', 'summary', 'plot_sweep', 'save', 'load']
 
 
@@ -653,6 +655,11 @@ def _is_scenario(obj):
                                          'window', 'U'))
 
 
+#: Setting entries that set the run rather than params: they go to
+#: :func:`~nfblocks.simulate` as the keywords of the same names.
+RUN_KEYS = ('initial_state', 'method', 'rtol', 'atol', 'max_step')
+
+
 def _numeric(value):
     if isinstance(value, (bool, str, bytes)) or value is None:
         return False
@@ -709,10 +716,14 @@ class _Runner:
             sys, timepts, U, X0, window = self._resolve(setting)
             params = dict(self.params or {})
             params.update(
-                {k: v for k, v in setting.items() if _numeric(v)}
-                if self.factory else setting)
+                {k: v for k, v in setting.items()
+                 if k not in RUN_KEYS and (not self.factory or _numeric(v))})
+            kwargs = dict(self.simulate_kwargs)
+            kwargs.update((k, setting[k]) for k in RUN_KEYS
+                          if k in setting)
+            X0 = kwargs.pop('initial_state', X0)
             resp = simulate(sys, timepts, U, X0, params,
-                            backend=self.backend, **self.simulate_kwargs)
+                            backend=self.backend, **kwargs)
             rec['backend'], rec['nfev'] = resp.backend, int(resp.nfev)
             m = tracking_metrics(resp, window, self.settle)
             if callable(self.metrics):
@@ -1056,7 +1067,17 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
         on the compiled backend, loads) its own loop.
     settings : Grid, Samples or sequence of dict
         One dict of params per run (:func:`grid`, :func:`samples`).  Each
-        run is ``simulate(loop, T, U, X0, params={**params, **setting})``.
+        run is ``simulate(loop, T, U, X0, params={**params, **setting})``,
+        except for the entries named in :data:`RUN_KEYS`
+        (``initial_state``, ``method``, ``rtol``, ``atol``, ``max_step``),
+        which go to :func:`~nfblocks.simulate` as the keywords of those
+        names: ``{'initial_state': [0.5, 0.0, 0.0, 0.0, 0.0]}`` starts the
+        run there, in simulate's meaning (a vector shorter than the state
+        is padded with zeros: here the arm's states come first and the
+        estimator's weights start at zero); ``{'method': 'DOP853',
+        'rtol': 1e-9}`` changes the solver.  Such a key is refused when a
+        block also declares it as a param, or when it is given to sweep
+        as a keyword too.
     T : float or array_like, optional
         Horizon (s) or output time points; default the Scenario's grid.
     metrics : callable or dict of callables, optional
@@ -1213,10 +1234,23 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
     if T is None and not _is_scenario(system) and not runner.factory:
         raise TypeError("sweep needs T (a horizon or time points) for a "
                         "system that is not a Scenario")
+    run_keys = set(RUN_KEYS).intersection(set().union(*setting_list))
+    for k in run_keys:
+        if k in simulate_kwargs or (k == 'initial_state' and
+                                    'X0' in simulate_kwargs):
+            raise TypeError(f"{k} is set by the settings and as a keyword "
+                            f"of sweep; give it in one place")
     loop = system.system if _is_scenario(system) else system
     if isinstance(loop, ct.InputOutputSystem):
+        clash = sorted(run_keys & (declared_params(loop) or set()))
+        if clash:
+            raise ValueError(
+                f"setting entries {clash} are both simulate keywords and "
+                f"params of a block of {loop.name!r}; rename the params "
+                f"(in a setting, {list(RUN_KEYS)} set the run)")
         # a typo in a setting's name fails before any run, not in each
         names = set(params or ()).union(*(s.keys() for s in setting_list))
+        names -= set(RUN_KEYS)
         if names:
             _check_param_names(loop, dict.fromkeys(names))
 

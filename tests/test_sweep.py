@@ -139,6 +139,64 @@ def test_metric_equals_direct_simulate(scen, serial, mc_settings):
         np.mean(e0[np.isin(resp.time, t)] ** 2), rel=1e-12)
 
 
+def test_settings_that_set_the_run(scen):
+    """initial_state, method and tolerances in a setting are the run's
+    simulate keywords, the rest params: each record equals the direct
+    simulate with those keywords."""
+    x0 = np.zeros(scen.system.nstates)
+    x0[:4] = [0.5, -0.2, 0.1, 0.3]
+    settings = [{'initial_state': x0.tolist(), 'Kv': 30.0},
+                {'method': 'DOP853', 'rtol': 1e-9, 'atol': 1e-11}]
+    res = nfb.sweep(scen, settings, backend='scheduled')
+    assert [r['status'] for r in res] == ['ok', 'ok']
+    want = [nfb.simulate(scen.system, scen.timepts, 0.0, x0,
+                         params={'Kv': 30.0}, backend='scheduled'),
+            nfb.simulate(scen.system, scen.timepts, 0.0, scen.X0,
+                         method='DOP853', rtol=1e-9, atol=1e-11,
+                         backend='scheduled')]
+    for rec, resp in zip(res, want):
+        np.testing.assert_allclose(rec['metrics']['mse'],
+                                   tracking_metrics(resp)['mse'],
+                                   rtol=1e-12, atol=0)
+    # the start is the one given: |e1(0)| = |sin 0 - 0.5|, |e2(0)| = |cos 0 + 0.2|
+    assert res[0]['metrics']['max_abs_e'] == pytest.approx([0.5, 1.2])
+    assert res[1]['nfev'] != nfb.simulate(
+        scen.system, scen.timepts, 0.0, scen.X0, backend='scheduled').nfev
+
+
+def test_run_keys_of_a_user_block_loop_and_their_clashes():
+    """A user's Block loop takes the same run keys; a block param of the
+    same name, or the keyword given twice, is refused before any run."""
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..',
+                                    'examples'))
+    try:
+        import own_blocks
+    finally:
+        sys.path.pop(0)
+    loop = nfb.closed_loop(nfb.arm_plant(nfb.TwoLinkArm()), own_blocks.pid(),
+                           name='pid_loop')
+    res = nfb.sweep(loop, [{'initial_state': [0.0, 1.0, 0.0, 0.0], 'Kp': 150.0}],
+                    T=0.5, backend='scheduled')
+    direct = nfb.simulate(loop, 0.5, 0.0, [0.0, 1.0, 0.0, 0.0], params={'Kp': 150.0},
+                          backend='scheduled')
+    np.testing.assert_allclose(res[0]['metrics']['mse'],
+                               tracking_metrics(direct)['mse'], rtol=1e-12)
+    default = nfb.simulate(loop, 0.5, 0.0, params={'Kp': 150.0},
+                           backend='scheduled')    # starts at q = 0: e2(0) = 1
+    assert res[0]['metrics']['mse'][1] < tracking_metrics(default)['mse'][1]
+    clashing = nfb.Block(
+        own_blocks.pid_update, own_blocks.pid_output, name='pid',
+        inputs=['e[0]', 'e[1]', 'de[0]', 'de[1]'],
+        outputs=['tau[0]', 'tau[1]'], states=['ie[0]', 'ie[1]'],
+        params={'Kp': 100.0, 'Ki': 50.0, 'Kd': 20.0, 'rtol': 1.0},
+        feedthrough=True)
+    loop2 = nfb.closed_loop(nfb.arm_plant(nfb.TwoLinkArm()), clashing)
+    with pytest.raises(ValueError, match=r"\['rtol'\] are both simulate"):
+        nfb.sweep(loop2, [{'rtol': 1e-6}], T=0.5)
+    with pytest.raises(TypeError, match='rtol is set by the settings'):
+        nfb.sweep(loop, [{'rtol': 1e-6}], T=0.5, rtol=1e-8)
+
+
 # ------------------------------------------------------------- failures
 
 def _boom(resp):
