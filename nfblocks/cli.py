@@ -1,13 +1,19 @@
 """The ``nfblocks`` command.
 
 ``nfblocks paper [--out DIR] [--force] [--backend NAME] [--T SECONDS]
-[--scenarios LIST] [--animate]``
+[--scenarios LIST] [--animate] [--setting FILE]``
     Run the paper's four scenarios (or those of ``--scenarios``, e.g.
     ``1,3``) and write results.json, report.md, fig3.png ... fig9.png,
     torques4.png and weights1.png
     (with ``--animate`` also anim_scenario<k>.gif) into DIR (default
     ./nfblocks-paper).  DIR is checked before anything is computed: it
     must be creatable and writable, and empty unless ``--force``.
+``nfblocks calibrate --out DIR [--workers N] [--scheduler ADDRESS]
+[--budget-s S]``
+    Search the settings the paper leaves unstated (initial state, solver,
+    the MSE's window and signal) for those that reproduce its four printed
+    MSEs; write calibration.json, calibration.md and two figures into DIR
+    (rerun: resumes from DIR/runs/).
 ``nfblocks fmu build [--out PATH]``
     Build the bundled two-link-arm FMU (needs fmpy and a C compiler).
 ``nfblocks cache info|clear``
@@ -92,6 +98,21 @@ The spec, --metric and --plot are checked before the first run: a bad
 spec gives exit code 1, a --metric the runs will not have or a --plot of
 anything but a [grid] of 1 or 2 names exit code 2.
 Ctrl-C: exit code 130; the results file keeps the finished runs."""
+
+
+_CALIBRATE = """\
+Search the settings section 6 leaves unstated (the arm's initial state,
+the solver and its step, the window, signal and sampling of the MSE) for
+those that reproduce the paper's four printed MSEs of scenario 1, and
+write into DIR: calibration.json (the best setting, the 20 best, how many
+fit within 10, 20 and 50 %, the sensitivity around the best, the paper's
+claims under it), calibration.md (the same in words: how far the fit can
+be trusted), landscape.png (the fit over the two most influential
+settings) and errors.png (scenario 1's errors under our reading and the
+best). The runs go through nfblocks.sweep into DIR/runs/, so running the
+same command again resumes. By default the whole study takes under 10
+minutes on 2 cores. 'nfblocks paper --setting DIR/calibration.json'
+reruns the paper under the best setting."""
 
 
 def _stderr(message, interrupted=False):
@@ -225,6 +246,35 @@ def main(argv=None):
                         "seconds, 101 frames for a 30 s run; 345 x 345 "
                         "pixels); adds about {anim} s for all four "
                         "scenarios".format(**_TIMES))
+    p.add_argument('--setting', metavar='FILE', default=None,
+                   help="run every scenario under another reading of the "
+                        "settings the paper leaves unstated: FILE is the "
+                        "calibration.json of 'nfblocks calibrate' (its best "
+                        "setting) or a JSON object with the fields "
+                        "initial_state [q1, q2, dq1, dq2], solver (RK45, "
+                        "ode45, Euler, Heun, RK4), step, mse_window [t0, t1], "
+                        "measure (e or r), sampling (grid or steps); "
+                        "report.md says which setting was used (default: "
+                        "our documented reading)")
+    k = sub.add_parser(
+        'calibrate', help="search the paper's unstated settings for those "
+                          "that reproduce its printed MSEs: writes "
+                          "calibration.json, calibration.md and figures "
+                          "into --out DIR", description=_CALIBRATE)
+    k.add_argument('--out', metavar='DIR', required=True,
+                   help='output folder (created); a rerun with the same DIR '
+                        'resumes from the runs in DIR/runs/')
+    k.add_argument('--workers', metavar='N', type=int, default=None,
+                   help='run on N local worker processes (default: in this '
+                        'process)')
+    k.add_argument('--scheduler', metavar='ADDRESS', default=None,
+                   help='run on the Dask cluster of this scheduler (needs '
+                        'nfblocks[dask])')
+    k.add_argument('--budget-s', metavar='S', type=float, default=420.0,
+                   help='seconds for the search (default 420); the '
+                        'sensitivity, the claims under the best setting and '
+                        'the figures take about a minute or two more')
+    k.add_argument('--quiet', action='store_true', help='no progress output')
     w = sub.add_parser(
         'sweep', help='run a parameter sweep or Monte Carlo study from a '
                       'TOML spec (docs/sweeps.md): writes the results file '
@@ -282,6 +332,14 @@ def main(argv=None):
         return _paper(args)
     if args.command == 'cache':
         return _cache(args)
+    if args.command == 'calibrate':
+        if args.workers is not None and args.scheduler is not None:
+            parser.error('give --workers or --scheduler, not both')
+        if args.workers is not None and args.workers < 1:
+            parser.error('--workers must be >= 1')
+        if not args.budget_s > 0:
+            parser.error('--budget-s must be > 0')
+        return _calibrate(args)
     if args.command == 'sweep':
         if args.workers is not None and args.scheduler is not None:
             parser.error('give --workers or --scheduler, not both')
@@ -307,7 +365,7 @@ def _cache(args):
               f"files, {d['bytes'] / 1e6:7.1f} MB  ({what})")
     ents = info['kernels']['entries']
     if ents:
-        print(f"  kernels compiled here (last compile time):")
+        print("  kernels compiled here (last compile time):")
         for name, sec in sorted(ents.items()):
             print(f"    {name}  {sec:.1f} s")
     return 0
@@ -316,6 +374,14 @@ def _cache(args):
 def _paper(args):
     from ._files import OutputFolderError, check_output_folder
     from .paper import main as paper_main
+    reading = None
+    if args.setting is not None:
+        from .paper.calibrate import load_reading
+        try:
+            reading = load_reading(args.setting)
+        except (OSError, ValueError) as exc:
+            _stderr(f'nfblocks paper: --setting: {exc}')
+            return 2
     try:
         with _ctrl_c_kept():
             try:                     # before anything is computed
@@ -329,7 +395,8 @@ def _paper(args):
             paper_main(args.out, progress=not args.quiet,
                        backend=args.backend,
                        save_trajectories=args.save_trajectories, T=args.T,
-                       scenarios=args.scenarios, animate=args.animate)
+                       scenarios=args.scenarios, animate=args.animate,
+                       reading=reading)
     except KeyboardInterrupt:
         _stderr(f'nfblocks paper: interrupted; each file in {args.out} is '
                 f'either as it was before or complete', interrupted=True)
@@ -337,6 +404,42 @@ def _paper(args):
     except OSError as exc:
         _stderr(f'nfblocks paper: cannot write the outputs: {exc}')
         return 1
+    return 0
+
+
+def _calibrate(args):
+    from ._files import OutputFolderError, check_output_folder
+    try:
+        check_output_folder(args.out, force=True)
+    except OutputFolderError as exc:
+        _stderr(f'nfblocks calibrate: {exc}')
+        return 2
+    from .paper.calibrate import calibrate
+    client = None
+    try:
+        with _ctrl_c_kept():
+            if args.scheduler is not None:
+                try:
+                    from distributed import Client
+                except ImportError:
+                    _stderr("nfblocks calibrate: --scheduler needs dask: "
+                            "pip install 'nfblocks[dask]'")
+                    return 1
+                client = Client(args.scheduler)
+            calibrate(args.out, workers=args.workers, executor=client,
+                      budget_s=args.budget_s, progress=not args.quiet)
+    except KeyboardInterrupt:
+        _stderr(f'nfblocks calibrate: interrupted; {args.out}/runs keeps '
+                f'the runs that finished (run the same command again to '
+                f'resume)', interrupted=True)
+        return 130
+    except (ValueError, TypeError, ImportError, OSError,
+            RuntimeError) as exc:
+        _stderr(f'nfblocks calibrate: {exc}')
+        return 1
+    finally:
+        if client is not None:
+            client.close()
     return 0
 
 

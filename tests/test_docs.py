@@ -31,8 +31,9 @@ GENERATED = {'_build', 'generated', 'auto_examples', '_gallery_src',
 API_MODULES = ['nfblocks', 'nfblocks.plotting', 'nfblocks.analysis',
                'nfblocks.models', 'nfblocks.fmu', 'nfblocks.sweeps',
                'nfblocks.paper.scenarios', 'nfblocks.paper.report',
-               'nfblocks.engine.plan', 'nfblocks.engine.compiled',
-               'nfblocks.engine.hybrid']
+               'nfblocks.paper.calibrate', 'nfblocks.engine.plan',
+               'nfblocks.engine.compiled', 'nfblocks.engine.hybrid',
+               'nfblocks.engine.fixed_step']
 
 
 def _public(module):

@@ -4,6 +4,7 @@ the MSE tables and a verdict on each claim (``nfblocks paper``).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -36,8 +37,9 @@ JUDGED, NOT_RUN = 'judged', 'not run'
 ANIMATION = {'fps': 10.0, 'speed': 3.0, 'trail': 2.0, 'dpi': 72}
 
 
-def _window_mse(resp, window):
-    return sc.metrics(resp, window)['mse_window']
+def _window_mse(run, window):
+    return sc.metrics(run['response'], window,
+                      run['scenario'].reading)['mse_window']
 
 
 #: Extra runs beside the paper's: key -> (scenario, controllers, build
@@ -162,7 +164,7 @@ def check_horizon(T, scenarios=None):
 
 
 def run_all(progress=True, stream=None, alternatives=True, backend='auto',
-            T=None, scenarios=None):
+            T=None, scenarios=None, reading=None):
     """Run every controller of the chosen scenarios, and the extra runs of
     :data:`ALTERNATIVES` made with them.
 
@@ -186,6 +188,10 @@ def run_all(progress=True, stream=None, alternatives=True, backend='auto',
         The scenarios to run (default all four, 1-4; :func:`check_scenarios`).
         The claims and checks that need a run of another scenario are then
         reported as not run (:data:`NOT_RUN`).
+    reading : nfblocks.paper.scenarios.Reading, optional
+        The unstated settings every run uses (default ours); the
+        ``1-on-reference`` run takes its solver and measure with the
+        reference's initial state.
 
     Returns
     -------
@@ -201,13 +207,20 @@ def run_all(progress=True, stream=None, alternatives=True, backend='auto',
     for k in chosen:
         if progress:
             print(f'scenario {k}: {sc._DESCRIPTIONS[k]}', file=stream)
-        out[k] = sc.run(k, progress=progress, backend=backend, T=T)
+        out[k] = sc.run(k, progress=progress, backend=backend, T=T,
+                        reading=reading)
     if alternatives:
         for key, (k, ctrls, kw, text) in ALTERNATIVES.items():
             if k not in chosen:
                 continue
             if progress:
                 print(f'{key}: {text}', file=stream)
+            kw = dict(kw)
+            if reading is not None and kw.pop('start_on_reference', False):
+                kw['reading'] = dataclasses.replace(
+                    reading, initial_state=(0.0, 1.0, 1.0, 0.0))
+            elif reading is not None:
+                kw['reading'] = reading
             out[key] = sc.run(k, ctrls, progress=progress, backend=backend,
                               T=T, **kw)
     return out
@@ -250,8 +263,8 @@ def _fmt(values):
 def _delta(runs, ref_runs, ctrl, ref_ctrl, window):
     """Window-MSE increase of a run over its event-free reference."""
     with_ = runs[ctrl]['metrics']['mse_window'] if window is None else \
-        _window_mse(runs[ctrl]['response'], window)
-    without = _window_mse(ref_runs[ref_ctrl]['response'], window)
+        _window_mse(runs[ctrl], window)
+    without = _window_mse(ref_runs[ref_ctrl], window)
     return [a - b for a, b in zip(with_, without)], with_, without
 
 
@@ -476,6 +489,12 @@ def _horizon(results):
     return next(iter(next(iter(results.values())).values()))['scenario'].T
 
 
+def _reading(results):
+    """The reading of the paper's runs in ``results``."""
+    k = min(k for k in results if isinstance(k, int))
+    return next(iter(results[k].values()))['scenario'].reading
+
+
 def _results_json(results, claims, checks, seconds):
     scen, alts = {}, {}
     for k, runs in results.items():
@@ -497,6 +516,7 @@ def _results_json(results, claims, checks, seconds):
     settings['T'] = _horizon(results)
     settings['mse_grid'] = (f"uniform, dt = {sc.SETTINGS['dt']} s, "
                             f"0..{settings['T']} s")
+    settings['reading'] = _reading(results).to_dict()
     settings['versions'] = _versions()
     return {'settings': settings, 'scenarios_run': _scenarios_run(results),
             'scenarios': scen, 'alternatives': alts,
@@ -683,6 +703,15 @@ def _report(results, claims, checks, seconds, animations=()):
               f"paper's {sc.SETTINGS['T']:g} s runs, the event windows end "
               f"at {T:g} s at the latest, and the verdicts below are those "
               f"of the short runs.", '']
+    reading = _reading(results)
+    if not reading.is_default():
+        L += [f"**Reading of the unstated settings: not ours.** Every run "
+              f"uses {reading.describe()} (`--setting`). The MSE columns "
+              f"below are measured that way (the window columns over the "
+              f"event windows, with the same signal and sampling); our "
+              f"documented reading (the arm at rest at zero, RK45 at rtol "
+              f"1e-7, e over the whole run on the 0.01-s grid) is the "
+              f"default of `nfblocks paper`.", '']
     L += ['## MSE (rad^2), per joint', '',
           f'Whole run: mean of e_i(t)^2 over the uniform grid 0, 0.01, ..., '
           f'{T:g} s. Window: the same over the event window (scenario 2 and '
@@ -863,7 +892,8 @@ def _count(n, word):
 
 
 def main(out='nfblocks-paper', progress=True, stream=None, backend='auto',
-         save_trajectories=False, T=None, scenarios=None, animate=False):
+         save_trajectories=False, T=None, scenarios=None, animate=False,
+         reading=None):
     """Run the paper's scenarios and write the outputs (the CLI's job).
 
     Parameters
@@ -887,6 +917,9 @@ def main(out='nfblocks-paper', progress=True, stream=None, backend='auto',
     animate : bool, optional
         Also ``anim_scenario<k>.gif``, the NFN run of each scenario run
         (:func:`write_animations`).
+    reading : nfblocks.paper.scenarios.Reading, optional
+        The unstated settings of every run (default ours; see
+        :func:`run_all`); results.json and report.md say which was used.
 
     Returns
     -------
@@ -900,7 +933,7 @@ def main(out='nfblocks-paper', progress=True, stream=None, backend='auto',
     stream = stream or _sys.stderr
     t0 = _time.perf_counter()
     results = run_all(progress=progress, stream=stream, backend=backend, T=T,
-                      scenarios=scenarios)
+                      scenarios=scenarios, reading=reading)
     seconds = _time.perf_counter() - t0
     nfig, nanim = len(_figures_of(results)), len(_animations_of(results))
     if progress:

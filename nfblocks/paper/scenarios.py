@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._checks import real
+from .._checks import floats, real
 from ..models.arm import TwoLinkArm
 from ..blocks.ctpd import ctpd_controller
 from ..blocks.disturbances import Constant, Sinusoid, Window, disturbance
@@ -65,8 +65,8 @@ from ..blocks.plant import arm_plant
 from ..blocks.robust import robust_term
 from ..engine.simulation import simulate
 
-__all__ = ['CONTROLLERS', 'PAPER_MSE', 'SETTINGS', 'Scenario', 'build',
-           'run', 'metrics']
+__all__ = ['CONTROLLERS', 'PAPER_MSE', 'SETTINGS', 'SOLVERS', 'Reading',
+           'Scenario', 'build', 'run', 'metrics']
 
 #: The controller runs of each scenario (section 6), in report order.
 CONTROLLERS = {
@@ -118,6 +118,166 @@ _DESCRIPTIONS = {
 }
 
 
+#: The integration methods a :class:`Reading` names, as keywords of
+#: :func:`nfblocks.simulate`: ``'RK45'`` is ours (tight tolerances);
+#: ``'ode45'`` is the same Dormand-Prince pair at Simulink's default
+#: tolerances (relative 1e-3, absolute 1e-6) and its default largest step
+#: (a fiftieth of the horizon); ``'Euler'``, ``'Heun'`` and ``'RK4'`` are
+#: fixed-step methods (Simulink's ode1, ode2 and ode4) at the reading's
+#: ``step``.
+SOLVERS = {
+    'RK45': {'method': 'RK45', 'rtol': 1e-7, 'atol': 1e-9},
+    'ode45': {'method': 'RK45', 'rtol': 1e-3, 'atol': 1e-6},
+    'Euler': {'method': 'Euler'},
+    'Heun': {'method': 'Heun'},
+    'RK4': {'method': 'RK4'},
+}
+_FIXED = ('Euler', 'Heun', 'RK4')
+_MEASURES = ('e', 'r')
+_SAMPLINGS = ('grid', 'steps')
+
+
+@dataclass(frozen=True)
+class Reading:
+    """The settings section 6 leaves unstated: how a run starts, how it is
+    integrated and what its MSE measures.
+
+    The default is our reading: the arm at rest at zero, our RK45, the MSE
+    of the position error ``e`` over the whole run on the output grid.
+
+    Parameters
+    ----------
+    initial_state : (4,) sequence of float
+        ``[q1, q2, dq1, dq2]`` at t = 0 (rad, rad/s); the estimator's
+        weights start at zero either way.
+    solver : str
+        A key of :data:`SOLVERS`.
+    step : float or None
+        The step (s) of a fixed-step solver (required for those, None for
+        the adaptive ones).
+    mse_window : (float, float) or None
+        The MSE's window ``[t_start, t_end]`` (s), cut at the horizon;
+        None: the whole run.  The event windows of scenarios 2-4 are
+        separate and kept.
+    measure : {'e', 'r'}
+        The signal whose mean square is taken: the position error
+        ``e = q_d - q`` or the filtered error ``r = de + Lambda e``.
+    sampling : {'grid', 'steps'}
+        The error sampled on the output grid (every ``dt``), or, for a
+        fixed-step solver, at its steps only (every ``step``, as
+        Simulink logs a fixed-step run; ``step`` must then be a multiple
+        of ``dt``).
+
+    Examples
+    --------
+    >>> r = Reading(initial_state=[0.5, 0, 0, 0], solver='RK4', step=0.02,
+    ...             mse_window=[0, 10], sampling='steps')
+    >>> r.simulate_kwargs()
+    {'method': 'RK4', 'max_step': 0.02}
+    >>> Reading.from_dict(r.to_dict()) == r
+    True
+    >>> Reading().is_default()
+    True
+    """
+
+    initial_state: tuple = (0.0, 0.0, 0.0, 0.0)
+    solver: str = 'RK45'
+    step: float | None = None
+    mse_window: tuple | None = None
+    measure: str = 'e'
+    sampling: str = 'grid'
+
+    def __post_init__(self):
+        x0 = floats('initial_state', self.initial_state, finite=True)
+        if x0.shape != (4,):
+            raise ValueError(f"initial_state must be [q1, q2, dq1, dq2], "
+                             f"got {self.initial_state!r}")
+        object.__setattr__(self, 'initial_state', tuple(x0.tolist()))
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {sorted(SOLVERS)}, got "
+                             f"{self.solver!r}")
+        if self.solver in _FIXED:
+            if self.step is None:
+                raise ValueError(f"solver {self.solver!r} is a fixed-step "
+                                 f"method: give its step")
+            object.__setattr__(self, 'step',
+                               real('step', self.step, positive=True))
+        elif self.step is not None:
+            raise ValueError(f"solver {self.solver!r} is adaptive: step "
+                             f"must be None, got {self.step!r}")
+        if self.mse_window is not None:
+            w = floats('mse_window', self.mse_window, finite=True)
+            if w.shape != (2,) or not w[1] > w[0] or w[0] < 0:
+                raise ValueError(f"mse_window must be [t_start, t_end] with "
+                                 f"0 <= t_start < t_end, got "
+                                 f"{self.mse_window!r}")
+            object.__setattr__(self, 'mse_window', tuple(w.tolist()))
+        if self.measure not in _MEASURES:
+            raise ValueError(f"measure must be one of {list(_MEASURES)}, got "
+                             f"{self.measure!r}")
+        if self.sampling not in _SAMPLINGS:
+            raise ValueError(f"sampling must be one of {list(_SAMPLINGS)}, "
+                             f"got {self.sampling!r}")
+        if self.sampling == 'steps' and self.solver not in _FIXED:
+            raise ValueError("sampling='steps' needs a fixed-step solver "
+                             "(the adaptive ones' steps are not returned)")
+
+    def simulate_kwargs(self, T=None):
+        """The keywords of :func:`nfblocks.simulate` for this reading's
+        solver (``T``: the horizon, for ode45's largest step)."""
+        kw = dict(SOLVERS[self.solver])
+        if self.step is not None:
+            kw['max_step'] = self.step
+        elif self.solver == 'ode45':
+            kw['max_step'] = (SETTINGS['T'] if T is None else T) / 50.0
+        return kw
+
+    def stride(self, dt):
+        """Output-grid points per sample of the MSE (1 on the grid)."""
+        if self.sampling == 'grid':
+            return 1
+        k = round(self.step / dt)
+        if k < 1 or abs(k * dt - self.step) > 1e-9 * self.step:
+            raise ValueError(f"sampling='steps' needs a step that is a "
+                             f"multiple of the output grid's {dt:g} s, got "
+                             f"{self.step:g}")
+        return k
+
+    def is_default(self):
+        """True for our reading (the package's default)."""
+        return self == Reading()
+
+    def to_dict(self):
+        """The reading as JSON data (lists for the tuples)."""
+        return {'initial_state': list(self.initial_state),
+                'solver': self.solver, 'step': self.step,
+                'mse_window': None if self.mse_window is None
+                else list(self.mse_window),
+                'measure': self.measure, 'sampling': self.sampling}
+
+    @classmethod
+    def from_dict(cls, data):
+        """A reading from :meth:`to_dict`'s data (missing keys: ours)."""
+        if not isinstance(data, dict):
+            raise TypeError(f"a reading must be a dict, got {data!r}")
+        unknown = sorted(set(data) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"a reading has no settings {unknown}; it has "
+                             f"{sorted(cls.__dataclass_fields__)}")
+        return cls(**data)
+
+    def describe(self):
+        """One line in words."""
+        q1, q2, dq1, dq2 = self.initial_state
+        solver = self.solver + (f' at step {self.step:g} s' if self.step
+                                else '')
+        window = ('the whole run' if self.mse_window is None else
+                  f'{self.mse_window[0]:g} <= t <= {self.mse_window[1]:g} s')
+        return (f"q(0) = [{q1:.4g}, {q2:.4g}] rad, dq(0) = [{dq1:.4g}, "
+                f"{dq2:.4g}] rad/s; {solver}; MSE of {self.measure} over "
+                f"{window}, sampled on the {'output grid' if self.sampling == 'grid' else 'steps'}")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One controller run of one scenario, ready to simulate.
@@ -141,6 +301,11 @@ class Scenario:
         The event window of the window MSE, cut at the horizon T; None for
         scenario 1 and for a run that ends before its event starts.
     description : str
+    extra : dict
+        The build's other arguments, for the record.
+    reading : Reading
+        How the run starts (already in ``X0``), is integrated and measured
+        (:meth:`simulate` and :func:`run` use it).
     """
 
     scenario: int
@@ -153,10 +318,14 @@ class Scenario:
     window: tuple | None = None
     description: str = ''
     extra: dict = field(default_factory=dict)
+    reading: Reading = field(default_factory=Reading)
 
     def simulate(self, **kwargs):
-        """Run :func:`nfblocks.simulate` on this scenario."""
-        return simulate(self.system, self.timepts, self.U, self.X0, **kwargs)
+        """Run :func:`nfblocks.simulate` on this scenario, with its
+        reading's solver (``kwargs`` win)."""
+        kw = self.reading.simulate_kwargs(self.T)
+        kw.update(kwargs)
+        return simulate(self.system, self.timepts, self.U, self.X0, **kw)
 
 
 def _nfn(name='nfn', bound=None):
@@ -173,7 +342,7 @@ def _nn(name='nn'):
 
 
 def build(scenario, controller, *, T=None, dt=None, tau_d=None,
-          arm=None, bound=None, start_on_reference=False):
+          arm=None, bound=None, start_on_reference=False, reading=None):
     """Build one controller run of one of the paper's scenarios.
 
     Parameters
@@ -200,6 +369,11 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
         dqd(0)``, instead of at rest at zero (our reading of the paper's
         unstated initial state): the check
         that the comparisons do not hinge on the start-up transient.
+    reading : Reading, optional
+        The unstated settings (initial state, solver, what the MSE
+        measures); default ours, ``Reading()``.  Not together with
+        ``start_on_reference`` (which is ``Reading(initial_state=[0, 1, 1,
+        0])``).
 
     Returns
     -------
@@ -236,9 +410,21 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
             f"two-link runs), got {arm!r}")
     nominal = TwoLinkArm(**SETTINGS['arm'])
     schedule = [(5.0, arm.replace(m2=0.8))] if scenario == 3 else None
-    q0 = dq0 = None
+    if reading is None:
+        reading = Reading()
+    elif not isinstance(reading, Reading):
+        raise TypeError(f"reading must be a Reading, got {reading!r}")
     if start_on_reference:              # qd(0) = [sin 0, cos 0], dqd(0)
-        q0, dq0 = [0.0, 1.0], [1.0, 0.0]
+        if not reading.is_default():
+            raise ValueError("give start_on_reference or a reading, not "
+                             "both")
+        reading = Reading(initial_state=[0.0, 1.0, 1.0, 0.0])
+    q0 = dq0 = None
+    if any(reading.initial_state):
+        q0, dq0 = list(reading.initial_state[:2]), \
+            list(reading.initial_state[2:])
+    if reading.sampling == 'steps':
+        reading.stride(dt)          # the steps must fall on the grid
     plant = arm_plant(arm, schedule=schedule, q0=q0, dq0=dq0)
 
     dist = None
@@ -278,7 +464,8 @@ def build(scenario, controller, *, T=None, dt=None, tau_d=None,
     return Scenario(scenario, controller, system, T, system.x0.copy(),
                     timepts, 0.0, window, _DESCRIPTIONS[scenario],
                     {'tau_d': tau_d, 'bound': bound,
-                     'start_on_reference': bool(start_on_reference)})
+                     'start_on_reference': bool(start_on_reference)},
+                    reading)
 
 
 def _signal(resp, base):
@@ -287,21 +474,25 @@ def _signal(resp, base):
     return resp.outputs[idx]
 
 
-def metrics(resp, window=None):
+def metrics(resp, window=None, reading=None):
     """MSE and other figures of a run.
 
     Parameters
     ----------
     resp : control.TimeResponseData
-        With outputs ``e[i]`` and ``tau[i]`` (and optionally states
-        ``W[...]`` of an NFN, for the largest ``|Xf_i W_il|``).
+        With outputs ``e[i]`` and ``tau[i]`` (and ``r[i]`` for a reading
+        that measures ``r``).
     window : (float, float), optional
         Event window for ``mse_window``.
+    reading : Reading, optional
+        What the MSE measures (signal, window of ``mse``, sampling); default
+        ours: ``e`` over the whole run, on the output grid.
 
     Returns
     -------
     dict
-        ``mse`` (per joint, over the whole grid), ``mse_window`` (or None),
+        ``mse`` (per joint, over the reading's window: the whole grid by
+        default), ``mse_window`` (over the event window, or None),
         ``max_abs_e`` (whole run: for joint 2 of the paper's runs this is
         the initial error e2(0) = 1), ``max_abs_e_window`` (or None),
         ``rms_tau``.
@@ -315,34 +506,57 @@ def metrics(resp, window=None):
     >>> m = metrics(resp, (0.5, 1.0))    # e[0] = t at t = 0.5, 0.75, 1
     >>> m['mse_window'] == [(0.25 + 0.5625 + 1) / 3, 4 * (0.25 + 0.5625 + 1) / 3]
     True
+    >>> late = Reading(mse_window=(0.5, 1))     # the same points
+    >>> metrics(resp, reading=late)['mse'] == m['mse_window']
+    True
     """
-    if window is not None:
-        try:
-            w0, w1 = (float(w) for w in window)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"window must be a pair (start, end) of times, got "
-                f"{window!r}") from None
-        if not w1 > w0:
-            raise ValueError(f"window must have end > start, got {window!r}")
-        window = (w0, w1)
+    window = _pair('window', window)
+    reading = Reading() if reading is None else reading
     e = _signal(resp, 'e')
     tau = _signal(resp, 'tau')
     if e.shape[0] == 0:
         raise ValueError("resp has no outputs named e[i]")
     t = resp.time
+    y = e if reading.measure == 'e' else _signal(resp, reading.measure)
+    if y.shape[0] == 0:
+        raise ValueError(f"resp has no outputs named {reading.measure}[i]")
+    sampled = np.zeros(t.size, dtype=bool)
+    sampled[::reading.stride(t[1] - t[0]) if t.size > 1 else 1] = True
+
+    def within(w):
+        return sampled if w is None else sampled & (
+            t >= w[0] - 1e-12) & (t <= w[1] + 1e-12)
+
+    whole = within(reading.mse_window)
+    if not whole.any():
+        raise ValueError(f"the reading's mse_window {reading.mse_window} "
+                         f"holds no sample of the run (0 to {t[-1]:g} s)")
     out = {
-        'mse': np.mean(e ** 2, axis=1).tolist(),
+        'mse': np.mean(y[:, whole] ** 2, axis=1).tolist(),
         'mse_window': None,
         'max_abs_e': np.max(np.abs(e), axis=1).tolist(),
         'max_abs_e_window': None,
         'rms_tau': np.sqrt(np.mean(tau ** 2, axis=1)).tolist(),
     }
     if window is not None:
-        sel = (t >= window[0] - 1e-12) & (t <= window[1] + 1e-12)
-        out['mse_window'] = np.mean(e[:, sel] ** 2, axis=1).tolist()
+        sel = within(window)
+        out['mse_window'] = np.mean(y[:, sel] ** 2, axis=1).tolist()
         out['max_abs_e_window'] = np.max(np.abs(e[:, sel]), axis=1).tolist()
     return out
+
+
+def _pair(name, window):
+    if window is None:
+        return None
+    try:
+        w0, w1 = (float(w) for w in window)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name} must be a pair (start, end) of times, got "
+            f"{window!r}") from None
+    if not w1 > w0:
+        raise ValueError(f"{name} must have end > start, got {window!r}")
+    return (w0, w1)
 
 
 def run(scenario, controllers=None, *, progress=True, backend='auto',
@@ -361,7 +575,8 @@ def run(scenario, controllers=None, *, progress=True, backend='auto',
         when numba compiles every block, else scheduled; the same MSE to
         round-off on every backend).
     **build_kwargs
-        Passed to :func:`build` (``T``, ``dt``, ``tau_d``, ``arm``).
+        Passed to :func:`build` (``T``, ``dt``, ``tau_d``, ``arm``,
+        ``reading``, ...).
 
     Returns
     -------
@@ -383,7 +598,7 @@ def run(scenario, controllers=None, *, progress=True, backend='auto',
             progress=f'scenario {scenario} {c:<20}' if progress else False,
             backend=backend)
         seconds = _time.perf_counter() - t0
-        m = metrics(resp, sc.window)
+        m = metrics(resp, sc.window, sc.reading)
         est = [s for s in sc.system.syslist if s.name == 'nfn']
         if est:
             model = nfn_model(est[0])
