@@ -265,8 +265,8 @@ def main(argv=None):
                    help='output folder (created); a rerun with the same DIR '
                         'resumes from the runs in DIR/runs/')
     k.add_argument('--workers', metavar='N', type=int, default=None,
-                   help='run on N local worker processes (default: in this '
-                        'process)')
+                   help='run on N local worker processes (default: one per '
+                        'core this process may use; 1: in this process)')
     k.add_argument('--scheduler', metavar='ADDRESS', default=None,
                    help='run on the Dask cluster of this scheduler (needs '
                         'nfblocks[dask])')
@@ -407,6 +407,14 @@ def _paper(args):
     return 0
 
 
+def _cores():
+    """The cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:             # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
 def _calibrate(args):
     from ._files import OutputFolderError, check_output_folder
     try:
@@ -426,7 +434,9 @@ def _calibrate(args):
                             "pip install 'nfblocks[dask]'")
                     return 1
                 client = Client(args.scheduler)
-            calibrate(args.out, workers=args.workers, executor=client,
+            workers = None if client is not None else (
+                args.workers or _cores())
+            calibrate(args.out, workers=workers, executor=client,
                       budget_s=args.budget_s, progress=not args.quiet)
     except KeyboardInterrupt:
         _stderr(f'nfblocks calibrate: interrupted; {args.out}/runs keeps '
