@@ -68,12 +68,14 @@ import numpy as np
 from . import scenarios as sc
 from .._checks import floats, integer, real
 from .._files import atomic_write, savefig
+from ._calibration_report import markdown
+from ._calibration_scores import (MIN_WINDOW, PAPER, WINDOW_GRID,
+                                  _CONTROLLERS, _Sums, _best_of, _better,
+                                  _measurements, _score_at, _stride, score,
+                                  window_scores)
 
 __all__ = ['PAPER', 'SOLVER_CHOICES', 'Space', 'score', 'window_scores',
            'calibrate', 'load_reading']
-
-#: The four numbers section 6.1 prints: MSE per joint, scenario 1.
-PAPER = {c: list(v) for c, v in sc.PAPER_MSE[1].items()}
 
 #: The solvers of the coarse grid: ``(solver, step)``, a key of
 #: :data:`nfblocks.paper.scenarios.SOLVERS` and the fixed step (s) or None.
@@ -84,40 +86,9 @@ PAPER = {c: list(v) for c, v in sc.PAPER_MSE[1].items()}
 SOLVER_CHOICES = (('RK45', None), ('ode45', None), ('Euler', 0.002),
                   ('Heun', 0.005), ('RK4', 0.01))
 
-#: Resolution (s) of the MSE windows' ends, and their shortest length.
-WINDOW_GRID = 0.1
-MIN_WINDOW = 1.0
-
-_CONTROLLERS = ('nfn', 'nn')
 _BOUNDS = np.array([[-math.pi, math.pi], [-math.pi, math.pi],
                     [-3.0, 3.0], [-3.0, 3.0]])
 _AXES = ('q1(0)', 'q2(0)', 'dq1(0)', 'dq2(0)')
-
-
-def score(mse, target=None):
-    """How well four MSEs reproduce the paper's.
-
-    Parameters
-    ----------
-    mse : dict
-        ``{'nfn': [j1, j2], 'nn': [j1, j2]}``.
-    target : dict, optional
-        The numbers to reproduce (default :data:`PAPER`).
-
-    Returns
-    -------
-    dict
-        ``max_rel_error``: ``max |mse / target - 1|``; ``rms_log_ratio``:
-        ``sqrt(mean(log(mse / target)^2))`` (inf for an MSE of zero).
-    """
-    target = PAPER if target is None else target
-    pred = np.array([mse[c] for c in _CONTROLLERS], dtype=float).ravel()
-    want = np.array([target[c] for c in _CONTROLLERS], dtype=float).ravel()
-    ratio = pred / want
-    with np.errstate(divide='ignore', invalid='ignore'):
-        logs = np.log(ratio) if np.all(ratio > 0) else np.inf
-    return {'max_rel_error': float(np.max(np.abs(ratio - 1.0))),
-            'rms_log_ratio': float(np.sqrt(np.mean(np.square(logs))))}
 
 
 @dataclasses.dataclass
@@ -196,30 +167,6 @@ class Space:
 # Runs and their running sums
 # ---------------------------------------------------------------------------
 
-class _Sums:
-    """Sweep metric: the running sums of e_i^2 and r_i^2 (inclusive) at
-    every WINDOW_GRID, on the output grid and at every ``stride``-th point,
-    and the squares there, from which any window's MSE follows."""
-
-    def __init__(self, strides):
-        self.strides = tuple(sorted(set(strides)))
-
-    def __call__(self, resp):
-        t = resp.time
-        dt = t[1] - t[0]
-        per = round(WINDOW_GRID / dt)
-        out = {}
-        for m in ('e', 'r'):
-            idx = [resp.output_labels.index(f'{m}[{i}]') for i in (0, 1)]
-            y2 = resp.outputs[idx] ** 2
-            entry = {'sq': y2[:, ::per].tolist()}
-            for s in self.strides:
-                z = np.where(np.arange(t.size) % s == 0, y2, 0.0)
-                entry[f'sum{s}'] = np.cumsum(z, axis=1)[:, ::per].tolist()
-            out[m] = entry
-        return {'sums': out, 'dt': float(dt)}
-
-
 def _run_setting(state, solver, step, T):
     reading = sc.Reading(initial_state=state, solver=solver, step=step)
     # the arm's four states come first; the estimator's weights start at
@@ -290,138 +237,6 @@ class _Runs:
                         self.records.setdefault(k, {})[c] = rec
         return [k for k in dict.fromkeys(keys)
                 if len(self.records.get(k, {})) == 2]
-
-
-# ---------------------------------------------------------------------------
-# Scoring every window
-# ---------------------------------------------------------------------------
-
-def window_scores(recs, measure, stride, target=None):
-    """The score of every MSE window of one run setting.
-
-    Parameters
-    ----------
-    recs : dict
-        ``{'nfn': record, 'nn': record}``, sweep records whose metrics hold
-        the running sums :func:`calibrate` records.
-    measure : {'e', 'r'}
-    stride : int
-        Output-grid points per sample (1: the grid).
-    target : dict, optional
-        Default :data:`PAPER`.
-
-    Returns
-    -------
-    max_rel, rms_log : ndarray, shape (n, n)
-        Indexed ``[a, b]`` for the window ``[a, b] * WINDOW_GRID``; NaN
-        where ``b - a`` is below ``MIN_WINDOW``.
-    mse : dict
-        ``{'nfn': (2, n, n), 'nn': (2, n, n)}`` arrays of the windows' MSEs.
-    """
-    target = PAPER if target is None else target
-    mse = {}
-    for c in _CONTROLLERS:
-        m = recs[c]['metrics']
-        sums = m['sums'][measure]
-        P = np.asarray(sums[f'sum{stride}'])
-        sq = np.asarray(sums['sq'])
-        per = round(WINDOW_GRID / m['dt'])
-        n = P.shape[1]
-        a, b = np.meshgrid(np.arange(n), np.arange(n), indexing='ij')
-        count = (b - a) * per // stride + 1
-        total = P[:, None, :] - P[:, :, None] + sq[:, :, None]
-        with np.errstate(invalid='ignore', divide='ignore'):
-            mse[c] = np.where(b - a >= round(MIN_WINDOW / WINDOW_GRID),
-                              total / count, np.nan)
-    ratios = [mse[c][j] / target[c][j] for c in _CONTROLLERS for j in (0, 1)]
-    R = np.stack(ratios)
-    with np.errstate(invalid='ignore', divide='ignore'):
-        max_rel = np.max(np.abs(R - 1.0), axis=0)
-        rms_log = np.sqrt(np.mean(np.log(np.where(R > 0, R, np.nan)) ** 2,
-                                  axis=0))
-    return max_rel, rms_log, mse
-
-
-def _stride(step):
-    """Output-grid points per step of a fixed-step solver whose steps
-    fall on the grid at fewer points than it has; else None."""
-    if step is None:
-        return None
-    k = round(step / sc.SETTINGS['dt'])
-    return k if k > 1 and abs(k * sc.SETTINGS['dt'] - step) < 1e-9 * step \
-        else None
-
-
-def _measurements(space, key):
-    """(measure, sampling, stride) choices of a run setting: on the
-    grid, and at the steps where they are coarser than the grid."""
-    k = _stride(key[2])
-    out = []
-    for m in space.measures:
-        out.append((m, 'grid', 1))
-        if k is not None:
-            out.append((m, 'steps', k))
-    return out
-
-
-def _better(a, b):
-    """Entry ``a`` ranks before ``b`` (None: ranks last)."""
-    return b is None or (a['max_rel_error'], a['rms_log_ratio']) < \
-        (b['max_rel_error'], b['rms_log_ratio'])
-
-
-def _best_of(space, key, recs):
-    """The best measurement of one run setting over every window, and the
-    best with the whole run as the window: (best, whole, settings scored,
-    fits {0.1: n, 0.2: n, 0.5: n})."""
-    best = whole = None
-    tried = 0
-    fits = {0.1: 0, 0.2: 0, 0.5: 0}
-    for measure, sampling, stride in _measurements(space, key):
-        max_rel, rms_log, mse = window_scores(recs, measure, stride,
-                                              space.target)
-        ok = np.isfinite(max_rel)
-        tried += int(ok.sum())
-        for f in fits:
-            fits[f] += int((max_rel[ok] <= f).sum())
-        order = np.lexsort((np.where(ok, rms_log, np.inf).ravel(),
-                            np.where(ok, max_rel, np.inf).ravel()))
-        ab = np.unravel_index(order[0], max_rel.shape)
-        entry = _entry(key, measure, sampling, ab, max_rel, rms_log, mse)
-        if _better(entry, best):
-            best = entry
-        n = max_rel.shape[0] - 1
-        entry = _entry(key, measure, sampling, (0, n), max_rel, rms_log, mse)
-        if _better(entry, whole):
-            whole = entry
-    return best, whole, tried, fits
-
-
-def _entry(key, measure, sampling, ab, max_rel, rms_log, mse):
-    a, b = ab
-    setting = {'initial_state': list(key[0]), 'solver': key[1],
-               'step': key[2],
-               'mse_window': [round(a * WINDOW_GRID, 6),
-                              round(b * WINDOW_GRID, 6)],
-               'measure': measure, 'sampling': sampling}
-    return {'setting': setting,
-            'mse': {c: [float(mse[c][j][a, b]) for j in (0, 1)]
-                    for c in _CONTROLLERS},
-            'max_rel_error': float(max_rel[a, b]),
-            'rms_log_ratio': float(rms_log[a, b])}
-
-
-def _score_at(space, recs, setting):
-    """The entry of one run setting measured as ``setting`` says."""
-    stride = 1 if setting['sampling'] == 'grid' else \
-        _stride(setting['step'])
-    max_rel, rms_log, mse = window_scores(recs, setting['measure'], stride,
-                                          space.target)
-    a, b = (round(w / WINDOW_GRID) for w in setting['mse_window'])
-    key = (tuple(setting['initial_state']), setting['solver'],
-           setting['step'])
-    return _entry(key, setting['measure'], setting['sampling'], (a, b),
-                  max_rel, rms_log, mse)
 
 
 # ---------------------------------------------------------------------------
@@ -529,7 +344,7 @@ def calibrate(out, *, workers=None, executor=None, budget_s=420.0,
         with atomic_write(os.path.join(out, 'calibration.json')) as fh:
             fh.write(json.dumps(result, indent=1) + '\n')
         with atomic_write(os.path.join(out, 'calibration.md')) as fh:
-            fh.write(_markdown(space, result))
+            fh.write(markdown(result, two_axes(result), MIN_WINDOW))
     finally:
         if own is not None:
             own.shutdown(cancel_futures=True)
@@ -580,7 +395,7 @@ def _study(space, runs, progress, stream):
             if any(r['status'] != 'ok' for r in runs.records[k].values()):
                 scored[k] = wholes[k] = None    # diverged: counted as failed
                 continue
-            best, whole, n, f = _best_of(space, k, runs.records[k])
+            best, whole, n, f = _best_of(space.measures, space.target, k, runs.records[k])
             scored[k], wholes[k] = best, whole
             tried += n
             for x in fits:
@@ -663,7 +478,7 @@ def _default_score(space, runs):
                'mse_window': [0.0, round(space.T / WINDOW_GRID) *
                               WINDOW_GRID],
                'measure': 'e', 'sampling': 'grid'}
-    return _score_at(space, runs.records[key], setting)
+    return _score_at(space.target, runs.records[key], setting)
 
 
 def _sensitivity(space, runs, key, setting):
@@ -693,7 +508,7 @@ def _sensitivity(space, runs, key, setting):
                      step=k[2])
             if _stride(s['step']) is None:
                 s['sampling'] = 'grid'
-            e = _score_at(space, runs.records[k], s)
+            e = _score_at(space.target, runs.records[k], s)
             entry = {'value': value, 'max_rel_error': e['max_rel_error'],
                      'rms_log_ratio': e['rms_log_ratio']}
         out.setdefault(axis, []).append(entry)
@@ -707,12 +522,12 @@ def _sensitivity(space, runs, key, setting):
             w[j] = round(float(v), 6)
             if w[1] - w[0] < MIN_WINDOW - 1e-9:
                 continue
-            e = _score_at(space, recs, dict(setting, mse_window=w))
+            e = _score_at(space.target, recs, dict(setting, mse_window=w))
             out.setdefault(axis, []).append(
                 {'value': w[j], 'max_rel_error': e['max_rel_error'],
                  'rms_log_ratio': e['rms_log_ratio']})
-    for measure, sampling, _ in _measurements(space, key):
-        e = _score_at(space, recs, dict(setting, measure=measure,
+    for measure, sampling, _ in _measurements(space.measures, key):
+        e = _score_at(space.target, recs, dict(setting, measure=measure,
                                         sampling=sampling))
         out.setdefault('measure', []).append(
             {'value': f'{measure} on the {sampling}',
@@ -741,38 +556,45 @@ def _claims(setting, progress, stream):
 
 
 # ---------------------------------------------------------------------------
-# Figures and the report
+# What the figures show
 # ---------------------------------------------------------------------------
 
 def _figures(space, runs, result, out):
-    import matplotlib
-    matplotlib.use('Agg', force=False)
-    import matplotlib.pyplot as plt
+    from ._calibration_report import plot_errors, plot_landscape
     paths = []
-    fig = _landscape(space, runs, result, plt)
-    if fig is not None:
-        p = os.path.join(out, 'landscape.png')
-        savefig(fig, p)
-        plt.close(fig)
-        paths.append(p)
-    fig = _error_curves(space, result, plt)
-    p = os.path.join(out, 'errors.png')
-    savefig(fig, p)
-    plt.close(fig)
-    paths.append(p)
+    land = _landscape_data(space, runs, result)
+    if land is not None:
+        paths.append(os.path.join(out, 'landscape.png'))
+        _save(plot_landscape(**land), paths[-1])
+    paths.append(os.path.join(out, 'errors.png'))
+    _save(plot_errors(_error_data(space, result), space.T), paths[-1])
     return paths
 
 
-def _two_axes(result):
+def _save(fig, path):
+    import matplotlib.pyplot as plt
+    savefig(fig, path)
+    plt.close(fig)
+
+
+def two_axes(result):
+    """The two continuous axes along which the fit changes most around the
+    best setting (from ``result['sensitivity']``)."""
     sens = result['sensitivity']
     cont = [a for a in _AXES + ('t_start', 't_end') if a in sens]
     return sorted(cont, key=lambda a: -_influence(sens[a]))[:2]
 
 
-def _landscape(space, runs, result, plt):
+def _axis_value(setting, axis):
+    if axis in _AXES:
+        return setting['initial_state'][_AXES.index(axis)]
+    return setting['mse_window'][0 if axis == 't_start' else 1]
+
+
+def _landscape_data(space, runs, result):
     """max_rel_error over the two most influential continuous axes, the
-    others at the best setting."""
-    axes = _two_axes(result)
+    others at the best setting (None with fewer than two axes)."""
+    axes = two_axes(result)
     if len(axes) < 2:
         return None
     best = result['best']['setting']
@@ -812,174 +634,20 @@ def _landscape(space, runs, result, plt):
         if w[1] - w[0] < MIN_WINDOW - 1e-9:
             continue
         s = dict(best, initial_state=list(k[0]), mse_window=w)
-        Z[j, i] = _score_at(space, runs.records[k], s)['max_rel_error']
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
-    im = ax.pcolormesh(va, vb, np.log10(np.maximum(Z, 1e-6)),
-                       shading='nearest', cmap='viridis')
-    bx = _axis_value(best, axes[0])
-    by = _axis_value(best, axes[1])
-    ax.plot([bx], [by], 'r*', ms=14, label='best setting')
-    ax.set_xlabel(_label(axes[0]))
-    ax.set_ylabel(_label(axes[1]))
-    ax.set_title("Fit to the paper's four MSEs: log10 of the largest "
-                 "relative error", fontsize=10)
-    fig.colorbar(im, ax=ax, label='log10 max |mse / paper - 1|')
-    ax.legend(loc='best', fontsize=8)
-    fig.tight_layout()
-    return fig
+        Z[j, i] = _score_at(space.target, runs.records[k], s)['max_rel_error']
+    return {'axes': axes, 'x': va, 'y': vb, 'max_rel_error': Z,
+            'best': (_axis_value(best, axes[0]), _axis_value(best, axes[1]))}
 
 
-def _axis_value(setting, axis):
-    if axis in _AXES:
-        return setting['initial_state'][_AXES.index(axis)]
-    return setting['mse_window'][0 if axis == 't_start' else 1]
-
-
-def _label(axis):
-    return {'t_start': 'MSE window start (s)',
-            't_end': 'MSE window end (s)'}.get(
-        axis, axis + (' (rad)' if axis.startswith('q') else ' (rad/s)'))
-
-
-def _error_curves(space, result, plt):
-    """e(t) of scenario 1, NFN and NN, under our reading and the best."""
+def _error_data(space, result):
+    """Scenario 1's responses, NFN and NN, under our reading and the best:
+    ``[(title, reading, {controller: response}), ...]``."""
     best = sc.Reading.from_dict(result['best']['setting'])
-    fig, axs = plt.subplots(2, 2, figsize=(10, 6), sharex=True,
-                            squeeze=False)
-    for col, (title, reading) in enumerate(
-            (('our reading', sc.Reading()), ('best calibrated', best))):
-        for c, style in (('nfn', '-'), ('nn', '--')):
-            s = sc.build(1, c, T=space.T, reading=reading)
-            resp = s.simulate()
-            for j in (0, 1):
-                y = resp.outputs[resp.output_labels.index(
-                    f'{reading.measure}[{j}]')]
-                axs[j][col].plot(resp.time, y, style, lw=1,
-                                 label=c.upper())
-        w = reading.mse_window
-        for j in (0, 1):
-            ax = axs[j][col]
-            if w is not None:
-                ax.axvspan(w[0], min(w[1], space.T), color='0.9',
-                           label='MSE window')
-            ax.set_ylabel(f'{reading.measure}{j + 1} (rad'
-                          + ('/s)' if reading.measure == 'r' else ')'))
-            ax.grid(alpha=0.3)
-        axs[0][col].set_title(title, fontsize=10)
-        axs[1][col].set_xlabel('t (s)')
-        axs[0][col].legend(fontsize=8, loc='upper right')
-    fig.suptitle('Scenario 1 tracking errors under our reading and under '
-                 'the best calibrated setting', fontsize=11)
-    fig.tight_layout()
-    return fig
-
-
-def _fmt4(mse):
-    return ', '.join(f'{v:.4g}' for c in _CONTROLLERS for v in mse[c])
-
-
-def _markdown(space, result):
-    b, d = result['best'], result['default']
-    reading = sc.Reading.from_dict(b['setting'])
-    fits = result['fits']
-    n_settings, n_runs = result['tried'], result['runs']
-    L = ["# What the paper's table measures: a calibration", '',
-         "Section 6.1 prints the MSE of scenario 1: NFN 0.0843 (joint 1) "
-         "and 0.0274 (joint 2), NN 0.1526 and 0.0443. The paper does not "
-         "say how they were measured. Generated by `nfblocks calibrate`: "
-         "a search over the initial state, the solver and its step, the "
-         "MSE's window, signal and sampling.", '',
-         f"Settings scored: {n_settings} ({n_runs} run settings, i.e. "
-         f"initial state and solver, each with every measurement: signal, "
-         f"sampling and window); {2 * n_runs} runs of {space.T:g} s; "
-         f"{result['seconds']:.0f} s"
-         + (f"; {result['failed_runs']} more run settings did not finish "
-            f"(diverged, or cut by the budget)"
-            if result['failed_runs'] else '') + '.'
-         + ('' if result['complete'] else
-            ' **The budget cut the search short**: the results below are '
-            'those of the runs that finished.'), '',
-         '## Best setting', '',
-         f"{reading.describe()}.", '',
-         '| | NFN joint 1 | NFN joint 2 | NN joint 1 | NN joint 2 | '
-         'largest relative error | RMS log ratio |',
-         '|---|---|---|---|---|---|---|',
-         '| paper | ' + ' | '.join(f'{v:g}' for c in _CONTROLLERS
-                                  for v in result['target'][c]) + ' | | |',
-         f"| best setting | {' | '.join(_fmt4(b['mse']).split(', '))} | "
-         f"{b['max_rel_error']:.3g} | {b['rms_log_ratio']:.3g} |"]
-    w = result['best_whole_run']
-    L.append(f"| best over the whole run | "
-             f"{' | '.join(_fmt4(w['mse']).split(', '))} | "
-             f"{w['max_rel_error']:.3g} | {w['rms_log_ratio']:.3g} |")
-    if d is not None:
-        L.append(f"| our reading | {' | '.join(_fmt4(d['mse']).split(', '))}"
-                 f" | {d['max_rel_error']:.3g} | {d['rms_log_ratio']:.3g} |")
-    L += ['', f"Best with the whole run ({space.T:g} s) as the MSE's window: "
-          f"{sc.Reading.from_dict(w['setting']).describe()}."]
-    win = b['setting']['mse_window']
-    if win[1] - win[0] < MIN_WINDOW + 1e-9:
-        L += ['', f"**The best window is the shortest the search allows "
-              f"({MIN_WINDOW:g} s)**: the fit sits on the edge of the "
-              f"search space, decided by a few points of the start-up "
-              f"transient."]
-    L += ['', '## How much the fit can be trusted', '',
-          '| within | settings | run settings |', '|---|---|---|']
-    for k, v in fits.items():
-        L.append(f"| {k} | {v['settings']} | {v['run_settings']} |")
-    within20 = b['max_rel_error'] <= 0.2
-    L += ['', ("Four numbers against at least seven free choices (four "
-               "initial-state numbers, the window's two ends, the solver "
-               "and its step, the signal and its sampling): a setting "
-               "that fits is one reading consistent with the table, not "
-               "the paper's own. The table above says how many other "
-               "settings fit about as well.")
-          + (' **No setting reproduces all four numbers within 20 %.**'
-             if not within20 else ''), '']
-    L += ['## Sensitivity around the best setting', '',
-          'Each axis varied alone, the others at the best setting '
-          '(largest relative error for each value; a run that failed is '
-          '"failed").', '']
-    for axis, entries in result['sensitivity'].items():
-        vals = '; '.join(
-            f"{_v(e['value'])}: " + ('failed' if e.get('failed') else
-                                     f"{e['max_rel_error']:.3g}")
-            for e in entries)
-        L.append(f"- **{axis}**: {vals}")
-    L += ['', '## The paper\'s claims under the best setting', '']
-    if result['claims'] is None:
-        L.append('Not rerun (`claims=False`).')
-    else:
-        for c in result['claims']:
-            mark = 'holds' if c['holds'] else (
-                'not run' if c['holds'] is None else 'DOES NOT HOLD')
-            L.append(f"- scenario {c['scenario']}: **{mark}**: {c['claim']}")
-    L += ['', '## The 20 best run settings', '',
-          '| q(0) | dq(0) | solver | window (s) | signal, sampling | '
-          'largest rel. error |', '|---|---|---|---|---|---|']
-    for e in result['top']:
-        s = e['setting']
-        q = s['initial_state']
-        L.append(f"| {q[0]:.3g}, {q[1]:.3g} | {q[2]:.3g}, {q[3]:.3g} | "
-                 f"{s['solver']}{'' if s['step'] is None else ' ' + format(s['step'], 'g')} | "
-                 f"{s['mse_window'][0]:g}-{s['mse_window'][1]:g} | "
-                 f"{s['measure']}, {s['sampling']} | "
-                 f"{e['max_rel_error']:.3g} |")
-    if result['figures']:
-        L += ['', '## Figures', '']
-        if 'landscape.png' in result['figures']:
-            L += [f"![landscape](landscape.png) The fit over the two most "
-                  f"influential axes ({', '.join(_two_axes(result))}), "
-                  f"the others at the best setting.", '']
-        L += ["![errors](errors.png) Scenario 1's errors under our reading "
-              "and under the best setting (shaded: the MSE window).", '']
-    L += ['Rerun the paper under the best setting with '
-          '`nfblocks paper --setting calibration.json`.', '']
-    return '\n'.join(L)
-
-
-def _v(value):
-    return f'{value:.3g}' if isinstance(value, float) else str(value)
+    return [(title, reading,
+             {c: sc.build(1, c, T=space.T, reading=reading).simulate()
+              for c in _CONTROLLERS})
+            for title, reading in (('our reading', sc.Reading()),
+                                   ('best calibrated', best))]
 
 
 def load_reading(path):
