@@ -54,6 +54,7 @@ import control as ct
 
 from ._checks import floats, integer, real
 from ._process import alive
+from ._progress import ProgressLine
 from .io import plain as _plain, save as _save
 from .io import save, load  # noqa: F401  (exported by nfblocks)
 from .engine.simulation import (BACKENDS, declared_params, simulate,
@@ -928,20 +929,17 @@ def _open_out(path, settings):
 # Progress
 # ---------------------------------------------------------------------------
 
-class _Progress:
-    """``sweep: done/total runs, failures, time left`` on stderr: in place on
-    a terminal, one line per 10 % otherwise."""
+class _Progress(ProgressLine):
+    """``sweep: done/total runs, failures, time left``: in place on a
+    terminal, one line per 10 % otherwise."""
 
     def __init__(self, total, before, label='sweep', stream=None):
         self.total, self.before, self.label = total, before, label
-        self.stream = stream or _sys.stderr
-        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
-        self.start = _time.perf_counter()
         self.done = self.failed = 0
-        self.next = 0.1
-        self.last = 0.0
+        super().__init__(self._text, stream, tty_interval=0.1, log_step=0.1)
+        self.frac = before / max(total, 1)
 
-    def _text(self):
+    def _text(self, frac):
         n = self.before + self.done
         el = _time.perf_counter() - self.start
         todo = self.total - n
@@ -950,26 +948,11 @@ class _Progress:
         return (f'{self.label}: {n}/{self.total} runs, {self.failed} failed, '
                 f'{el:.1f} s{left}')
 
-    def update(self, record):
+    def record(self, record):
+        """Count one finished run."""
         self.done += 1
         self.failed += record['status'] != 'ok'
-        frac = (self.before + self.done) / max(self.total, 1)
-        now = _time.perf_counter()
-        if self.tty:
-            if now - self.last > 0.1 or frac >= 1:
-                self.last = now
-                print('\r' + self._text(), end='', file=self.stream,
-                      flush=True)
-        elif frac >= self.next - 1e-12:
-            while self.next <= frac + 1e-12:
-                self.next += 0.1
-            print(self._text(), file=self.stream, flush=True)
-
-    def close(self):
-        if self.tty:
-            print('\r' + self._text(), file=self.stream, flush=True)
-        elif self.done == 0:
-            print(self._text(), file=self.stream, flush=True)
+        self.update((self.before + self.done) / max(self.total, 1))
 
 
 # ---------------------------------------------------------------------------
@@ -1269,7 +1252,7 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
             fh.write(json.dumps(rec) + '\n')
             fh.flush()
         if prog is not None:
-            prog.update(rec)
+            prog.record(rec)
 
     def timed_out():
         res = SweepResult(records.values(), settings,

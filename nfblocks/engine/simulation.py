@@ -45,6 +45,7 @@ import scipy.integrate
 import scipy.optimize
 import control as ct
 
+from .._progress import ProgressLine
 from . import fixed_step as _fixed_step
 from . import graph as _graph
 from . import hybrid as _hybrid
@@ -382,44 +383,29 @@ def _segments(timepts, breakpoints):
         yield a, b, sel, teval, last
 
 
-class _Progress:
-    """``label: NN%`` on stderr.  On a terminal the line is updated in
-    place every 10 %; otherwise (a log, a pipe) a run prints one line when
-    it ends, and, when it runs long, one line every :attr:`HEARTBEAT`
-    seconds in between, so a log shows that a long run is alive without
-    filling up."""
+class _Progress(ProgressLine):
+    """``label: NN%`` of a run: on a terminal the line is updated in place
+    every 10 %; otherwise (a log, a pipe) a run prints one line when it
+    ends, and, when it runs long, one line every :attr:`HEARTBEAT` seconds
+    in between."""
 
     #: seconds between the in-between lines when not on a terminal
     HEARTBEAT = 30.0
 
     def __init__(self, label, t0, t1, stream=None):
         self.label, self.t0, self.span = label, t0, max(t1 - t0, 1e-300)
-        self.stream = stream or _sys.stderr
-        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
-        self.next = 0.1
-        self.start = self.last = _time.perf_counter()
+        super().__init__(self._text, stream, tty_step=0.1,
+                         heartbeat=self.HEARTBEAT)
 
     def _text(self, frac):
         return (f'{self.label}: {min(frac, 1):4.0%} '
                 f'({_time.perf_counter() - self.start:.1f} s)')
 
     def __call__(self, t):
-        frac = (t - self.t0) / self.span
-        if frac >= 1:                        # done() prints the last line
-            return
-        if self.tty:
-            if frac >= self.next:
-                while self.next <= frac:
-                    self.next += 0.1
-                print('\r' + self._text(frac), end='', file=self.stream,
-                      flush=True)
-        elif _time.perf_counter() - self.last >= self.HEARTBEAT:
-            self.last = _time.perf_counter()
-            print(self._text(frac), file=self.stream, flush=True)
+        self.update((t - self.t0) / self.span)
 
     def done(self):
-        print(('\r' if self.tty else '') + self._text(1.0),
-              file=self.stream, flush=True)
+        self.close(1.0)
 
 
 class _Events:
