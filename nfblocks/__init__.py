@@ -39,7 +39,7 @@ from .sweeps import (sweep, grid, samples, uniform, normal, loguniform, choice,
                     SweepResult, save, load)
 from . import plotting
 
-__version__ = '0.2.0'
+from ._version import __version__  # noqa: F401
 
 # ``import nfblocks.scenarios`` is ``nfblocks.paper.scenarios`` (as the
 # attribute ``nfblocks.scenarios`` is)

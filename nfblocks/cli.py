@@ -320,7 +320,7 @@ def main(argv=None):
         return fmu_main(argv[1:])
     args = parser.parse_args(argv)
     if args.version:
-        from . import __version__
+        from ._version import __version__
         print(__version__)
         return 0
     if args.command == 'paper':

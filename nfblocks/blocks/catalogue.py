@@ -124,7 +124,21 @@ def describe(block, title=None):
 
 
 def _bundled():
-    import nfblocks as nfb
+    from types import SimpleNamespace
+    from ..models.arm import TwoLinkArm
+    from . import (ctpd, disturbances, error, loops, nfn, nn, plant,
+                   reference, robust, saturation)
+    nfb = SimpleNamespace(                  # the bundled blocks' factories
+        TwoLinkArm=TwoLinkArm, arm_plant=plant.arm_plant,
+        sinusoid_reference=reference.sinusoid_reference,
+        quintic_reference=reference.quintic_reference,
+        filtered_error=error.filtered_error, nfn_estimator=nfn.nfn_estimator,
+        nn_estimator=nn.nn_estimator, robust_term=robust.robust_term,
+        torque_sum=loops.torque_sum,
+        torque_saturation=saturation.torque_saturation,
+        ctpd_controller=ctpd.ctpd_controller,
+        disturbance=disturbances.disturbance,
+        Constant=disturbances.Constant)
     arm = nfb.TwoLinkArm()
     xf = [[-35, -15, 30, 75, 100], [10, 20, 75, 110, 170]]
     return [

@@ -991,7 +991,7 @@ def compile_loop(loop):
         kernel_files = _source_files(list(gen.kernels.values()))
         kernel_files[__file__] = _file_bytes(__file__)
         h = hashlib.sha256(source.encode())
-        from .. import __version__ as nfb_version
+        from .._version import __version__ as nfb_version
         h.update(f"{numba.__version__}|{nfb_version}|{sys.version}".encode())
         for path_ in sorted(kernel_files):
             h.update(path_.encode())

@@ -480,7 +480,7 @@ def _why_not_cacheable(fn):
 
 
 def _key(fn, fields, source):
-    from .. import __version__
+    from .._version import __version__
     h = hashlib.sha256(source.encode())
     h.update(f"{TEMPLATE_VERSION}|{numba.__version__}|{__version__}|"
              f"{sys.version}|{fn.__module__}|{fn.__qualname__}".encode())

@@ -87,7 +87,7 @@ def driver():
         with open(here, 'rb') as fh:
             src = fh.read()
         import numba
-        from .. import __version__
+        from .._version import __version__
         h = hashlib.sha256(src)
         h.update(f"{numba.__version__}|{__version__}|{sys.version}".encode())
         kc = os.path.join(os.path.dirname(__file__), 'kernelcode.py')

@@ -527,7 +527,7 @@ def _results_json(results, claims, checks, seconds):
 def _versions():
     import control
     import scipy
-    from .. import __version__
+    from .._version import __version__
     return {'nfblocks': __version__, 'python': platform.python_version(),
             'control': control.__version__, 'numpy': np.__version__,
             'scipy': scipy.__version__}
