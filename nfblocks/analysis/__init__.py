@@ -7,7 +7,8 @@ from .linearize import (FD_STEP, TrajectoryLinearization, linearize_along,
                         block_trajectory)
 from .lyapunov import (robot_function, ReferenceWeights,
                        fit_reference_weights, LyapunovMonitor,
-                       lyapunov_monitor, plot_lyapunov)
+                       lyapunov_monitor)
+from ..plotting import plot_lyapunov
 
 __all__ = ['FD_STEP', 'TrajectoryLinearization', 'linearize_along',
            'linearize_at', 'plot_frozen_poles', 'BlockTrajectory',

@@ -29,7 +29,7 @@ from .linearize import (_Assembly, _check_params, _find_leaf,
                         _operating_points, block_trajectory)
 
 __all__ = ['robot_function', 'ReferenceWeights', 'fit_reference_weights',
-           'LyapunovMonitor', 'lyapunov_monitor', 'plot_lyapunov']
+           'LyapunovMonitor', 'lyapunov_monitor']
 
 
 def robot_function(model, x):
@@ -243,7 +243,8 @@ class LyapunovMonitor:
     name: str = ''
 
     def plot(self, **kwargs):
-        """:func:`plot_lyapunov` of this monitor."""
+        """:func:`nfblocks.plotting.plot_lyapunov` of this monitor."""
+        from ..plotting import plot_lyapunov
         return plot_lyapunov(self, **kwargs)
 
     def time_above_bound(self):
@@ -396,47 +397,3 @@ def _error_signals(lf, n, U, Y):
                          f"and x[0..{5 * n - 1}]; pass error= (the "
                          f"filtered-error block's name)") from None
     return y[ir], y[ix]
-
-
-def plot_lyapunov(mon, *, axes=None, title=None):
-    """Plot ``V(t)`` with its terms, and ``||r(t)||`` against the bound.
-
-    Parameters
-    ----------
-    mon : LyapunovMonitor
-    axes : sequence of two matplotlib Axes, optional
-    title : str, optional
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    from ..plotting import _figure, _finish     # the plotting module's style
-    if axes is None:
-        fig, axes = _figure(2)
-    else:
-        fig = axes[0].figure
-    a0, a1 = axes[0], axes[1]
-    tiny = 1e-300
-    a0.semilogy(mon.time, np.maximum(mon.V, tiny), 'k', lw=1.4, label='V')
-    a0.semilogy(mon.time, np.maximum(mon.V_r, tiny), 'tab:blue', lw=1,
-                label=r'$\frac{1}{2} r^T M(q) r$')
-    if np.any(mon.V_w > 0):
-        a0.semilogy(mon.time, np.maximum(mon.V_w, tiny), 'tab:orange', lw=1,
-                    label=r'$\frac{1}{2}\sum_i \|\tilde W_i\|^2/d_{fi}$')
-    a0.set_xlabel('time (s)')
-    a0.set_ylabel('V (J)')
-    a0.grid(True, which='both', alpha=0.3)
-    a1.semilogy(mon.time, np.maximum(mon.r_norm, tiny), 'tab:blue', lw=1,
-                label='||r(t)||')
-    if mon.bound is not None:
-        a1.axhline(mon.bound, color='tab:red', ls='--', lw=1.2,
-                   label=f'Theorem 2 bound (tau_B + mu_N)/lambda_min(Kv) '
-                         f'= {mon.bound:.3g}')
-    a1.set_xlabel('time (s)')
-    a1.set_ylabel('||r|| (rad/s)')
-    a1.grid(True, which='both', alpha=0.3)
-    fig.suptitle(title or f'Lyapunov monitor (eq. 25) of {mon.name}',
-                 fontsize=10)
-    _finish(fig, (a0, a1))
-    return fig
