@@ -34,8 +34,9 @@ from docutils.parsers.rst import Directive
 API_MODULES = ('nfblocks', 'nfblocks.plotting', 'nfblocks.analysis',
                'nfblocks.models', 'nfblocks.fmu', 'nfblocks.sweeps',
                'nfblocks.paper.scenarios', 'nfblocks.paper.report',
-               'nfblocks.engine.plan', 'nfblocks.engine.compiled',
-               'nfblocks.engine.hybrid')
+               'nfblocks.paper.calibrate', 'nfblocks.engine.plan',
+               'nfblocks.engine.compiled', 'nfblocks.engine.hybrid',
+               'nfblocks.engine.fixed_step')
 
 #: The sections of a module page: (key, title).
 SECTIONS = (('functions', 'Functions'), ('classes', 'Classes'),
