@@ -56,7 +56,7 @@ from scipy.integrate import DenseOutput, OdeSolver
 from .._checks import real
 
 __all__ = ['FixedStep', 'Euler', 'Heun', 'RK4', 'HermiteDenseOutput',
-           'SOLVERS', 'MERGE']
+           'integrate', 'SOLVERS', 'MERGE']
 
 #: A last step shorter than this fraction of ``h`` is merged into the step
 #: before it (it is rounding in ``(t_bound - t0) / h``, not a step).
@@ -141,8 +141,22 @@ class FixedStep(OdeSolver):
                              f"0), got {max_step!r}")
         return real(f"method {name!r}: max_step", max_step, positive=True)
 
+    @classmethod
+    def stages(cls, fun, t, y, f, t_new, K):
+        """One step of the method: ``y`` at ``t_new`` from ``y`` at ``t``
+        and ``f = fun(t, y)`` (``K``: room for the stages, shape
+        (stages, n)).  The one place the tableau is applied: the solver's
+        steps and :func:`integrate` both take it."""
+        A, B, C = cls.A, cls.B, cls.C
+        h = t_new - t
+        K[0] = f
+        for s in range(1, len(B)):
+            ts = t_new if C[s] == 1 else t + C[s] * h
+            K[s] = fun(ts, y + h * (A[s, :s] @ K[:s]))
+        return y + h * (B @ K)
+
     def _step_impl(self):
-        t, y, K = self.t, self.y, self.K
+        t, y = self.t, self.y
         k = self._k + 1
         t_new = self.t0 + self.direction * k * self.h
         if k >= self.n_steps or self.direction * (t_new - self.t_bound) >= 0:
@@ -150,11 +164,7 @@ class FixedStep(OdeSolver):
         h = t_new - t
         if h == 0:
             return False, self.TOO_SMALL_STEP
-        K[0] = self.f
-        for s in range(1, len(self.B)):
-            ts = t_new if self.C[s] == 1 else t + self.C[s] * h
-            K[s] = self.fun(ts, y + h * (self.A[s, :s] @ K[:s]))
-        y_new = y + h * (self.B @ K)
+        y_new = self.stages(self.fun, t, y, self.f, t_new, self.K)
         f_new = self.fun(t_new, y_new)
         self.y_old, self.f_old = y, self.f
         self.t, self.y, self.f = t_new, y_new, f_new
@@ -250,6 +260,42 @@ class RK4(FixedStep):
     B = np.array([1 / 6, 1 / 3, 1 / 3, 1 / 6])
     C = np.array([0.0, 0.5, 0.5, 1.0])
     order = 4
+
+
+def integrate(method, fun, t0, y0, t1, steps):
+    """The state at ``t1`` after ``steps`` equal steps of a fixed-step
+    method from ``y0`` at ``t0``, outside :func:`scipy.integrate.solve_ivp`
+    (no dense output; ``stages`` evaluations of ``fun`` per step, none
+    more), for a caller that steps a system itself, such as a
+    co-simulation master between communication points.
+
+    Parameters
+    ----------
+    method : str or FixedStep subclass
+        ``'Euler'``, ``'Heun'``, ``'RK4'`` or the class.
+    fun : callable
+        ``fun(t, y)``.
+    t0, t1 : float
+    y0 : array_like
+    steps : int
+        Steps of ``(t1 - t0) / steps``; the step times are ``t0 + k h``.
+
+    Examples
+    --------
+    >>> y = integrate('RK4', lambda t, y: -y, 0.0, [1.0], 1.0, 10)
+    >>> z = -0.1
+    >>> bool(abs(y[0] - (1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)**10) < 1e-15)
+    True
+    """
+    cls = SOLVERS[method] if isinstance(method, str) else method
+    y = np.array(y0, dtype=float)
+    h = (t1 - t0) / steps
+    K = np.empty((len(cls.B), y.size))
+    for k in range(steps):
+        t = t0 + k * h
+        y = cls.stages(fun, t, y, fun(t, y), t1 if k == steps - 1 else
+                       t0 + (k + 1) * h, K)
+    return y
 
 
 #: The methods by name (``nfblocks.simulate(..., method='RK4')``).

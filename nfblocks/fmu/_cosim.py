@@ -18,6 +18,7 @@ from ._fmi import (CS, FMUError, FMULoadError, FMUTerminated, FMUValueError, Ins
 from ._names import loop_name, resolve_mapping, settable
 from .._checks import real
 from ..blocks._block import initial_state
+from ..engine import fixed_step as _fixed_step
 from ..engine.graph import check_wired_by_name
 
 __all__ = ['cosimulate', 'Cosimulation', 'CouplingErrorWarning', 'CouplingLoopWarning',
@@ -1092,18 +1093,9 @@ class _Run:
             uf = lambda tt: ur0 + (tt - t) * slope  # noqa: E731
         else:
             uf = lambda tt: ur0  # noqa: E731
-        if self.rk4:
-            hs = h / m
-            x = self.xr
-            for i in range(m):
-                ts = t + i * hs
-                um = uf(ts + hs / 2)
-                k1 = dyn(ts, x, uf(ts))
-                k2 = dyn(ts + hs / 2, x + hs / 2 * k1, um)
-                k3 = dyn(ts + hs / 2, x + hs / 2 * k2, um)
-                k4 = dyn(ts + hs, x + hs * k3, uf(ts + hs))
-                x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            self.xr = x
+        if self.rk4:                 # the engine's RK4, m steps
+            self.xr = _fixed_step.integrate(
+                'RK4', lambda tt, x: dyn(tt, x, uf(tt)), t, self.xr, t + h, m)
         else:
             from scipy.integrate import solve_ivp
             sol = solve_ivp(lambda tt, x: dyn(tt, x, uf(tt)), (t, t + h), self.xr,
