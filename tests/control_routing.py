@@ -37,6 +37,20 @@ PYTHON_CONTROL_TOLERANCES = {
         "at nfblocks' defaults",
 }
 
+#: Tests with parameters routed at python-control's tolerances (full test
+#: id -> the reason, measured): expected failures whose check holds at
+#: either tolerance, and costs far more time at nfblocks'.
+PYTHON_CONTROL_TOLERANCES_FOR = {
+    f'optimal_test.py::test_optimal_doc[shooting-3-{guess}-xfail]':
+        "python-control expects this 3-point shooting problem not to "
+        "converge and asserts that it does not (then xfails); it does not "
+        "at either tolerance, but at nfblocks' rtol 1e-7 SLSQP takes 44 s "
+        "(of 180 s for the four design files) to give up, at "
+        "python-control's 0.2 s (both: the xfail's reason, 'optimization "
+        "fails to converge', after its assert not result.success)"
+    for guess in ('None', 'zero')
+}
+
 #: Modules of python-control that import input_output_response by name.
 _IMPORTERS = ('control.nlsys', 'control.phaseplot')
 
@@ -77,7 +91,10 @@ def _key(nodeid):
 
 @pytest.fixture(autouse=True)
 def _python_control_tolerances(request):
-    if _routed() and _key(request.node.nodeid) in PYTHON_CONTROL_TOLERANCES:
+    nodeid = request.node.nodeid
+    full = _key(nodeid) + re.sub(r'^[^\[]*', '', nodeid)
+    if _routed() and (_key(nodeid) in PYTHON_CONTROL_TOLERANCES
+                      or full in PYTHON_CONTROL_TOLERANCES_FOR):
         _route(_counted(functools.partial(nfb.simulate, rtol=1e-3,
                                           atol=1e-6)))
         yield
