@@ -29,7 +29,7 @@ import control as ct
 
 import nfblocks as nfb
 import nfblocks.paper.scenarios as sc
-from nfblocks.sweeps import _process_context
+from nfblocks.sweeps._run import _process_context
 from backends import table                      # noqa: E402  (same folder)
 
 

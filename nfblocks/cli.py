@@ -466,7 +466,7 @@ def _sweep(args):
         except OutputFolderError as exc:
             _stderr(f'nfblocks sweep: --plot: {exc}')
             return 2
-    from .sweeps import cli as sweep_cli
+    from .sweeps._spec import cli as sweep_cli
     try:
         with _ctrl_c_kept():
             return sweep_cli(args)

@@ -362,14 +362,14 @@ def _pool(workers):
     would start its workers again for each round of the refinement); its
     workers exit when this process is gone, as sweep's own do."""
     import concurrent.futures as cf
-    from ..sweeps import _process_context
+    from ..sweeps._run import _process_context
     return cf.ProcessPoolExecutor(workers, mp_context=_process_context(),
                                   initializer=_watch, initargs=(os.getpid(),))
 
 
 def _watch(pid):
     import threading
-    from ..sweeps import _watch_parent
+    from ..sweeps._run import _watch_parent
     threading.Thread(target=_watch_parent, args=(pid,), daemon=True,
                      name='nfblocks-calibrate-parent').start()
 
