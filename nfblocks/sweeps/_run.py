@@ -3,7 +3,6 @@ pools, :func:`sweep`."""
 
 from __future__ import annotations
 
-import asyncio
 import collections
 import concurrent.futures as _cf
 from concurrent.futures.process import BrokenProcessPool
@@ -586,18 +585,22 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
             size = chunksize or max(1, math.ceil(
                 len(todo) / (4 * _worker_count(executor))))
             chunks = list(_chunks(todo, size))
-            if _is_dask_client(executor):
-                _run_dask(executor, payload, chunks, finish, deadline,
-                          timed_out)
-            else:
-                futs = {executor.submit(_run_chunk, payload, c): c
-                        for c in chunks}
-                try:
-                    _collect(futs, finish, deadline)
-                except _cf.TimeoutError:
-                    for fut in futs:
-                        fut.cancel()
-                    raise timed_out() from None
+            task, dask = payload, _is_dask_client(executor)
+            if dask:
+                # the loop goes to every worker once; the tasks go through
+                # the client's concurrent.futures executor, collected as
+                # any executor's
+                task = executor.scatter(payload, broadcast=True)
+                executor = executor.get_executor(pure=False)
+            futs = {executor.submit(_run_chunk, task, c): c for c in chunks}
+            try:
+                _collect(futs, finish, deadline)
+            except _cf.TimeoutError:
+                for fut in futs:
+                    fut.cancel()
+                if dask:                    # and the running ones too
+                    executor.shutdown(wait=False)
+                raise timed_out() from None
     finally:
         if fh is not None:
             fh.close()
@@ -699,26 +702,3 @@ def _run_own_pool(workers, payload, todo, chunksize, nruns, finish,
                 marks[i] = 0
             suspects = suspects + in_flight
             todo = waiting
-
-
-def _run_dask(client, payload, chunks, finish, deadline, timed_out):
-    from distributed import as_completed
-    remote = client.scatter(payload, broadcast=True)
-    futs = {}
-    for c in chunks:
-        fut = client.submit(_run_chunk, remote, c, pure=False)
-        futs[fut.key] = (fut, c)
-    left = None if deadline is None else max(
-        0.0, deadline - _time.perf_counter())
-    try:
-        for fut in as_completed([f for f, _ in futs.values()],
-                                timeout=left):
-            try:
-                recs = fut.result()
-            except Exception as exc:
-                recs = _lost(futs[fut.key][1], exc)
-            for rec in recs:
-                finish(rec)
-    except (TimeoutError, _cf.TimeoutError, asyncio.TimeoutError):
-        client.cancel([f for f, _ in futs.values()])
-        raise timed_out() from None
