@@ -367,3 +367,29 @@ def test_ctrl_c_in_an_update_keeps_the_run_so_far():
     t1 = impacts(1)[0]
     assert resp.time[-1] <= t1 < resp.time[-1] + 0.01 + 1e-12
     np.testing.assert_allclose(resp.outputs[0], ball_height(resp.time), atol=1e-8)
+
+
+def test_a_loop_that_cannot_be_read_for_its_events_says_so(monkeypatch):
+    """Where the engine cannot build a loop's graph, a loop with a block
+    that declares events is an error naming that block, not a run without
+    its events; a loop without events still runs (python-control's way)."""
+    import nfblocks.engine.graph as graph
+    import nfblocks.engine.simulation as simulation
+    ball = ball_block()
+    loop = ct.interconnect([ball], inputs=[], outputs=['h'], name='held')
+    plain = ct.interconnect(
+        [ct.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]], inputs=['u'],
+               outputs=['y'], name='lag')],
+        inputs=['u'], outputs=['y'], name='plain')
+
+    def unreadable(sys):
+        raise graph._AlgebraicLoop('a structure the graph cannot read')
+
+    monkeypatch.setattr(graph, 'build', unreadable)
+    for sys in (loop, plain):
+        sys.__dict__.pop(simulation._BACKEND_CACHE_ATTR, None)
+    with pytest.raises(ValueError, match=r"blocks \['ball'\] of 'held' "
+                                         r"declare events.*cannot read"):
+        nfb.simulate(loop, 1.0, backend='python-control')
+    resp = nfb.simulate(plain, 1.0, 1.0, backend='python-control')
+    assert resp.outputs[-1] == pytest.approx(1 - np.exp(-1.0), rel=1e-5)

@@ -45,7 +45,9 @@ from typing import NamedTuple
 import numpy as np
 import control as ct
 
+from ..blocks._block import Block
 from ..blocks._events import EventInfo, as_result
+from . import graph as _graph
 from .limits import _Stopped, _check_budget
 
 __all__ = ['Hybrid', 'BlockEvent', 'integrate', 'MAX_EVENTS_AT_ONE_TIME']
@@ -79,6 +81,23 @@ class _EventLeaf:
     __slots__ = ('leaf', 'ev', 'zs', 'next_time')
 
 
+def events_of(sys):
+    """The :class:`~nfblocks.Events` a system declares: a
+    :class:`~nfblocks.Block`'s ``events`` (None when it declares none, and
+    for any other system: only Blocks declare events), read through the
+    engine's registered wrappers as the loop's graph reads its leaves."""
+    sys = _graph.unwrap(sys)
+    return sys.events if isinstance(sys, Block) else None
+
+
+def _subsystems(sys):
+    """``sys`` and every system inside it (through nested interconnects)."""
+    sys = _graph.unwrap(sys)
+    yield sys
+    for sub in getattr(sys, 'syslist', ()) or ():
+        yield from _subsystems(sub)
+
+
 class Hybrid:
     """The events of a loop's blocks, evaluated on the loop's state.
 
@@ -102,7 +121,6 @@ class Hybrid:
     """
 
     def __init__(self, sys, ufun=None, graph=None):
-        from . import graph as _graph
         self.graph = _graph.build(sys) if graph is None else graph
         self.ufun = ufun
         g = self.graph
@@ -127,7 +145,7 @@ class Hybrid:
         self.items = []
         zs = 0
         for leaf in g.leaves:
-            ev = getattr(leaf.sys, 'events', None)
+            ev = events_of(leaf.sys)
             if ev is None:
                 continue
             it = _EventLeaf()
@@ -150,13 +168,21 @@ class Hybrid:
     @staticmethod
     def of(sys):
         """The :class:`Hybrid` of ``sys``, or None when no block declares
-        events (or ``sys`` is not a loop the engine reads)."""
-        from . import graph as _graph
+        events.  A loop the engine cannot read is None too, unless one of
+        its blocks declares events: then the reason it cannot be read is
+        raised (as a ValueError naming them), rather than running the loop
+        without its events."""
         try:
             g = _graph.build(sys)
-        except Exception:
+        except Exception as exc:
+            owners = [b.name for b in _subsystems(sys)
+                      if events_of(b) is not None]
+            if owners:
+                raise ValueError(
+                    f"blocks {owners} of {sys.name!r} declare events, but "
+                    f"the loop cannot be read to locate them: {exc}") from exc
             return None
-        if all(getattr(lf.sys, 'events', None) is None for lf in g.leaves):
+        if all(events_of(lf.sys) is None for lf in g.leaves):
             return None
         return Hybrid(sys, graph=g)
 

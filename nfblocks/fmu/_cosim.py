@@ -462,8 +462,9 @@ class Cosimulation:
     def _connect(self, system, specs):
         blocks, self.loop = _blocks_of(system, set(specs))
         from ..engine.graph import flatten
+        from ..engine.hybrid import events_of
         evented = [name for b in blocks for blk, name in flatten(b).leaves
-                   if getattr(blk, 'events', None) is not None]
+                   if events_of(blk) is not None]
         if evented:
             raise ValueError(
                 f"cosimulate: the blocks {evented} of the rest of the loop declare events "
