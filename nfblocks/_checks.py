@@ -36,7 +36,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ['real', 'integer', 'floats', 'vector']
+__all__ = ['real', 'integer', 'floats', 'vector', 'window']
 
 
 def _is_real(value):
@@ -173,3 +173,31 @@ def vector(name, value, n, *, positive=False, nonnegative=False,
     if nonnegative and not (arr >= 0).all():
         raise ValueError(f"{name} must be >= 0, got {value!r}")
     return arr
+
+
+def window(name, value, alternatives=''):
+    """``value`` as a time window ``(start, end)`` of two finite numbers
+    with ``end > start``.
+
+    ``alternatives`` is added to the message of a value that is not a pair
+    (``' or False'`` where False is also taken).
+
+    Examples
+    --------
+    >>> window('window', [0, 2.5])
+    (0.0, 2.5)
+    >>> window('window', (3, 1))
+    Traceback (most recent call last):
+    ...
+    ValueError: window must have end > start, got (3, 1)
+    """
+    try:
+        w0, w1 = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (start, end){alternatives}, "
+                         f"got {value!r}") from None
+    w0, w1 = real(f'{name} start', w0), real(f'{name} end', w1)
+    if not w1 > w0:
+        raise ValueError(f"{name} must have end > start, got {value!r}")
+    return (w0, w1)
+

@@ -120,8 +120,12 @@ def test_reading_checks_and_round_trip():
         sc.Reading(initial_state=[0.0, 0.0])
     with pytest.raises(ValueError, match='needs a fixed-step solver'):
         sc.Reading(sampling='steps')
-    with pytest.raises(ValueError, match='mse_window must be'):
+    with pytest.raises(ValueError, match='mse_window must have end > start'):
         sc.Reading(mse_window=[5, 5])
+    with pytest.raises(ValueError, match='mse_window must start at t >= 0'):
+        sc.Reading(mse_window=[-1, 5])
+    with pytest.raises(TypeError, match='mse_window start must be a real number'):
+        sc.Reading(mse_window=['0', 5])
     with pytest.raises(ValueError, match="has no settings \\['horizon'\\]"):
         sc.Reading.from_dict({'horizon': 3})
     with pytest.raises(ValueError, match='multiple of the output grid'):

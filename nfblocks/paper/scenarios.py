@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._checks import floats, real
+from .._checks import floats, real, window as checked_window
 from ..models.arm import TwoLinkArm
 from ..blocks.ctpd import ctpd_controller
 from ..blocks.disturbances import Constant, Sinusoid, Window, disturbance
@@ -206,12 +206,11 @@ class Reading:
             raise ValueError(f"solver {self.solver!r} is adaptive: step "
                              f"must be None, got {self.step!r}")
         if self.mse_window is not None:
-            w = floats('mse_window', self.mse_window, finite=True)
-            if w.shape != (2,) or not w[1] > w[0] or w[0] < 0:
-                raise ValueError(f"mse_window must be [t_start, t_end] with "
-                                 f"0 <= t_start < t_end, got "
+            w = checked_window('mse_window', self.mse_window)
+            if w[0] < 0:
+                raise ValueError(f"mse_window must start at t >= 0, got "
                                  f"{self.mse_window!r}")
-            object.__setattr__(self, 'mse_window', tuple(w.tolist()))
+            object.__setattr__(self, 'mse_window', w)
         if self.measure not in _MEASURES:
             raise ValueError(f"measure must be one of {list(_MEASURES)}, got "
                              f"{self.measure!r}")
@@ -510,7 +509,7 @@ def metrics(resp, window=None, reading=None):
     >>> metrics(resp, reading=late)['mse'] == m['mse_window']
     True
     """
-    window = _pair('window', window)
+    window = None if window is None else checked_window('window', window)
     reading = Reading() if reading is None else reading
     e = _signal(resp, 'e')
     tau = _signal(resp, 'tau')
@@ -543,20 +542,6 @@ def metrics(resp, window=None, reading=None):
         out['mse_window'] = np.mean(y[:, sel] ** 2, axis=1).tolist()
         out['max_abs_e_window'] = np.max(np.abs(e[:, sel]), axis=1).tolist()
     return out
-
-
-def _pair(name, window):
-    if window is None:
-        return None
-    try:
-        w0, w1 = (float(w) for w in window)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"{name} must be a pair (start, end) of times, got "
-            f"{window!r}") from None
-    if not w1 > w0:
-        raise ValueError(f"{name} must have end > start, got {window!r}")
-    return (w0, w1)
 
 
 def run(scenario, controllers=None, *, progress=True, backend='auto',

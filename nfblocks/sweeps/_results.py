@@ -10,7 +10,7 @@ import re
 
 import numpy as np
 
-from .._checks import real
+from .._checks import real, window as checked_window
 
 
 # ---------------------------------------------------------------------------
@@ -58,7 +58,7 @@ def tracking_metrics(resp, window=None, settle=0.0):
     t = np.asarray(resp.time)
     sel = t >= real('settle', 0.0 if settle is None else settle) - 1e-12
     if window is not None and window is not False:
-        w0, w1 = _window(window)
+        w0, w1 = checked_window('window', window, ' or False')
         sel &= (t >= w0 - 1e-12) & (t <= w1 + 1e-12)
     if not np.any(sel):
         raise ValueError(f"no output points after settle={settle} within "
@@ -72,16 +72,6 @@ def _error_outputs(labels):
     """The indices of the ``e[i]`` outputs (those :func:`tracking_metrics`
     measures)."""
     return [i for i, s in enumerate(labels) if s.startswith('e[')]
-
-
-def _window(window):
-    """A metrics window as a pair of floats ``(start, end)``."""
-    try:
-        w0, w1 = window
-    except (TypeError, ValueError):
-        raise ValueError(f"window must be a pair (start, end) or False, got "
-                         f"{window!r}") from None
-    return real('window start', w0), real('window end', w1)
 
 
 #: A metric's name, or a name and an index: ``'mse'``, ``'mse[0]'``.

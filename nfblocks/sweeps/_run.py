@@ -19,13 +19,13 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 import control as ct
 
-from .._checks import floats, integer, real
+from .._checks import floats, integer, real, window as checked_window
 from .._process import alive
 from .._progress import ProgressLine
 from ..io import plain as _plain, save as _save
 from ..engine.simulation import (BACKENDS, declared_params, simulate,
                                  _check_param_names)
-from ._results import SweepResult, _open_out, _window, tracking_metrics
+from ._results import SweepResult, _open_out, tracking_metrics
 from ._settings import _check_name
 
 
@@ -490,10 +490,7 @@ def sweep(system, settings, T=None, *, metrics=None, executor=None,
         raise TypeError("metrics must be a function response -> dict or a "
                         "dict {name: function response -> value}")
     if window is not None and window is not False:
-        w0, w1 = _window(window)
-        if not w1 > w0:
-            raise ValueError(f"window must have end > start, got {window!r}")
-        window = (w0, w1)
+        window = checked_window('window', window, ' or False')
     settle = 0.0 if settle is None else real('settle', settle)
     if params is not None and not isinstance(params, Mapping):
         raise TypeError(f"params must be a dict, got {params!r}")
