@@ -145,7 +145,8 @@ def markdown(result, axes, min_window=1.0):
     if d is not None:
         L.append(f"| our reading | {' | '.join(_fmt4(d['mse']).split(', '))}"
                  f" | {d['max_rel_error']:.3g} | {d['rms_log_ratio']:.3g} |")
-    L += ['', f"Best with the whole run ({result['T']:g} s) as the MSE's window: "
+    L += ['', f"Best with the whole run ({result['T']:g} s) as the MSE's "
+          f"window: "
           f"{sc.Reading.from_dict(w['setting']).describe()}."]
     win = b['setting']['mse_window']
     if win[1] - win[0] < min_window + 1e-9:
@@ -191,7 +192,7 @@ def markdown(result, axes, min_window=1.0):
         s = e['setting']
         q = s['initial_state']
         L.append(f"| {q[0]:.3g}, {q[1]:.3g} | {q[2]:.3g}, {q[3]:.3g} | "
-                 f"{s['solver']}{'' if s['step'] is None else ' ' + format(s['step'], 'g')} | "
+                 f"{s['solver']}{_step(s['step'])} | "
                  f"{s['mse_window'][0]:g}-{s['mse_window'][1]:g} | "
                  f"{s['measure']}, {s['sampling']} | "
                  f"{e['max_rel_error']:.3g} |")
@@ -206,6 +207,10 @@ def markdown(result, axes, min_window=1.0):
     L += ['Rerun the paper under the best setting with '
           '`nfblocks paper --setting calibration.json`.', '']
     return '\n'.join(L)
+
+
+def _step(step):
+    return '' if step is None else f' {step:g}'
 
 
 def _v(value):

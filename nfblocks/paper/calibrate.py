@@ -351,7 +351,8 @@ def calibrate(out, *, workers=None, executor=None, budget_s=420.0,
     if progress:
         b = result['best']
         print(f"calibrate: best max relative error "
-              f"{b['max_rel_error']:.3g} ({sc.Reading.from_dict(b['setting']).describe()}); "
+              f"{b['max_rel_error']:.3g} "
+              f"({sc.Reading.from_dict(b['setting']).describe()}); "
               f"wrote {os.path.join(out, 'calibration.json')} and "
               f"calibration.md in {result['seconds']:.0f} s", file=stream)
     return result
@@ -395,7 +396,8 @@ def _study(space, runs, progress, stream):
             if any(r['status'] != 'ok' for r in runs.records[k].values()):
                 scored[k] = wholes[k] = None    # diverged: counted as failed
                 continue
-            best, whole, n, f = _best_of(space.measures, space.target, k, runs.records[k])
+            best, whole, n, f = _best_of(space.measures, space.target, k,
+                                         runs.records[k])
             scored[k], wholes[k] = best, whole
             tried += n
             for x in fits:
@@ -447,9 +449,11 @@ def _study(space, runs, progress, stream):
                 delta /= 2
     complete = complete and not runs.out_of_time
     failed = len(set(failed) | {k for k in scored if scored[k] is None})
-    ranked = sorted((k for k in scored if scored[k] is not None),
-                    key=lambda k: (scored[k]['max_rel_error'],
-                                   scored[k]['rms_log_ratio']))
+    ranked = rank(scored)
+    if not ranked:
+        raise RuntimeError("calibrate: every run setting that finished "
+                           "failed (diverged); see the records in the "
+                           "runs folder")
     best_key = ranked[0]
     best = scored[best_key]
     default = _default_score(space, runs)

@@ -274,7 +274,8 @@ class Reading:
                   f'{self.mse_window[0]:g} <= t <= {self.mse_window[1]:g} s')
         return (f"q(0) = [{q1:.4g}, {q2:.4g}] rad, dq(0) = [{dq1:.4g}, "
                 f"{dq2:.4g}] rad/s; {solver}; MSE of {self.measure} over "
-                f"{window}, sampled on the {'output grid' if self.sampling == 'grid' else 'steps'}")
+                f"{window}, sampled on the "
+                f"{'output grid' if self.sampling == 'grid' else 'steps'}")
 
 
 @dataclass(frozen=True)
