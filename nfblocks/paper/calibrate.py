@@ -79,10 +79,11 @@ __all__ = ['PAPER', 'SOLVER_CHOICES', 'Space', 'score', 'window_scores',
 
 #: The solvers of the coarse grid: ``(solver, step)``, a key of
 #: :data:`nfblocks.paper.scenarios.SOLVERS` and the fixed step (s) or None.
-#: The fixed steps are near the largest at which each method keeps these
-#: loops stable (their fastest modes are about 250 1/s: Euler diverges at
-#: 0.01 s, Heun at 0.01 s, RK4 at 0.02 s); no step coarser than the 0.01-s
-#: output grid is stable, so sampling at the steps is sampling the grid.
+#: The fixed steps are near the largest at which each method keeps the
+#: NFN loop stable (its fastest modes are about 250 1/s: scenario 1
+#: diverges with Euler and Heun at 0.01 s, RK4 at 0.015 s); no step coarser
+#: than the 0.01-s output grid is stable, so sampling at the steps is
+#: sampling the grid.
 SOLVER_CHOICES = (('RK45', None), ('ode45', None), ('Euler', 0.002),
                   ('Heun', 0.005), ('RK4', 0.01))
 
