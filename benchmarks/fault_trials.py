@@ -248,6 +248,22 @@ class Job:
                 pass
 
 
+def _await_end(job, res, timeout, since, hung):
+    """Wait for ``job`` to end within ``timeout`` of its start; a job that
+    does not fails 'exit codes' with the message ``hung`` and is killed.
+    Returns its exit code (None: hung) and the members of its process
+    family still alive 20 s after ``since`` (a monotonic time; None: when
+    the wait ended)."""
+    rc = job.wait(timeout - job.elapsed())
+    since = time.monotonic() if since is None else since
+    if rc is None:
+        res.fail('exit codes', hung)
+    left = family_left(job.family.values(), since + 20)
+    if rc is None:
+        job.kill_all()
+    return rc, left
+
+
 def family_left(family, until):
     """The members of ``family`` (psutil.Process) still alive at the
     monotonic time ``until`` (zombies count as ended)."""
@@ -511,14 +527,10 @@ def interrupted_run(ctx, job, sig, moment, res, finished):
                 ctx.args.sigint_to == 'group')
     res.check('delivered', running, f'finished after {job.elapsed():.2f} s, '
               f'before the signal at {moment:.2f} s')
-    rc = job.wait(timeout - job.elapsed())
-    if rc is None:
-        res.fail('exit codes', f'did not end within the timeout of '
-                 f'{timeout:.0f} s after the signal (killed)')
-        left = family_left(job.family.values(), t_sig + 20)
-        job.kill_all()
-    else:
-        left = family_left(job.family.values(), t_sig + 20)
+    rc, left = _await_end(job, res, timeout, t_sig,
+                          f'did not end within the timeout of {timeout:.0f} '
+                          f's after the signal (killed)')
+    if rc is not None:
         ok = rc == 0 or (rc == 130 if sig == signal.SIGINT else rc == -sig)
         why = f'exit code {rc}'
         if rc == -signal.SIGINT and sig == signal.SIGINT:
@@ -670,17 +682,12 @@ def trial_worker_kill(ctx, kind, folder, rng, res):
     while job.proc.poll() is None and job.elapsed() < timeout:
         job.snapshot()
         time.sleep(0.2)
-    rc = job.wait(timeout - job.elapsed())
-    t_end = time.monotonic()
-    if rc is None:
-        res.fail('exit codes', f'the sweep did not finish within '
-                 f'{timeout:.0f} s after a worker was killed (killed)')
-        left = family_left(job.family.values(), t_end + 20)
-        job.kill_all()
-    else:
+    rc, left = _await_end(job, res, timeout, None,
+                          f'the sweep did not finish within {timeout:.0f} s '
+                          f'after a worker was killed (killed)')
+    if rc is not None:
         res.check('exit codes', rc == 0, f'the sweep exited with {rc}: '
                   f'{job.stderr_tail()}')
-        left = family_left(job.family.values(), t_end + 20)
     res.check('procs left', not left,
               f'alive 20 s after the sweep ended: {left}')
     lost = []
