@@ -119,9 +119,8 @@ def _stride(step):
     fall on the grid at fewer points than it has; else None."""
     if step is None:
         return None
-    k = round(step / sc.SETTINGS['dt'])
-    return k if k > 1 and abs(k * sc.SETTINGS['dt'] - step) < 1e-9 * step \
-        else None
+    k = sc.grid_points_per_step(step, sc.SETTINGS['dt'])
+    return k if k is not None and k > 1 else None
 
 
 def _measurements(measures, key):

@@ -63,10 +63,11 @@ from ..blocks.nfn import nfn_estimator, nfn_model
 from ..blocks.nn import nn_estimator
 from ..blocks.plant import arm_plant
 from ..blocks.robust import robust_term
-from ..engine.simulation import simulate
+from ..engine.fixed_step import SOLVERS as FIXED_STEP
+from ..engine.simulation import DEFAULT_ATOL, DEFAULT_RTOL, simulate
 
 __all__ = ['CONTROLLERS', 'PAPER_MSE', 'SETTINGS', 'SOLVERS', 'Reading',
-           'Scenario', 'build', 'run', 'metrics']
+           'Scenario', 'build', 'run', 'metrics', 'grid_points_per_step']
 
 #: The controller runs of each scenario (section 6), in report order.
 CONTROLLERS = {
@@ -126,15 +127,27 @@ _DESCRIPTIONS = {
 #: fixed-step methods (Simulink's ode1, ode2 and ode4) at the reading's
 #: ``step``.
 SOLVERS = {
-    'RK45': {'method': 'RK45', 'rtol': 1e-7, 'atol': 1e-9},
+    'RK45': {'method': 'RK45', 'rtol': DEFAULT_RTOL, 'atol': DEFAULT_ATOL},
     'ode45': {'method': 'RK45', 'rtol': 1e-3, 'atol': 1e-6},
-    'Euler': {'method': 'Euler'},
-    'Heun': {'method': 'Heun'},
-    'RK4': {'method': 'RK4'},
+    **{name: {'method': name} for name in FIXED_STEP},
 }
-_FIXED = ('Euler', 'Heun', 'RK4')
+_FIXED = tuple(FIXED_STEP)
 _MEASURES = ('e', 'r')
 _SAMPLINGS = ('grid', 'steps')
+
+
+def grid_points_per_step(step, dt):
+    """How many points of an output grid of spacing ``dt`` one ``step``
+    spans (a whole number >= 1), or None when the step is not a multiple
+    of ``dt``.
+
+    Examples
+    --------
+    >>> grid_points_per_step(0.05, 0.01), grid_points_per_step(0.015, 0.01)
+    (5, None)
+    """
+    k = round(step / dt)
+    return k if k >= 1 and abs(k * dt - step) <= 1e-9 * step else None
 
 
 @dataclass(frozen=True)
@@ -235,8 +248,8 @@ class Reading:
         """Output-grid points per sample of the MSE (1 on the grid)."""
         if self.sampling == 'grid':
             return 1
-        k = round(self.step / dt)
-        if k < 1 or abs(k * dt - self.step) > 1e-9 * self.step:
+        k = grid_points_per_step(self.step, dt)
+        if k is None:
             raise ValueError(f"sampling='steps' needs a step that is a "
                              f"multiple of the output grid's {dt:g} s, got "
                              f"{self.step:g}")
