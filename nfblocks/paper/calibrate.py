@@ -184,10 +184,9 @@ class _Runs:
     """The runs made so far (NFN and NN per run setting), through sweeps
     whose results files under ``folder`` make the study resumable."""
 
-    def __init__(self, space, folder, executor, workers, progress, stream,
+    def __init__(self, space, folder, executor, progress, stream,
                  deadline):
-        self.space, self.folder = space, folder
-        self.executor, self.workers = executor, workers
+        self.space, self.folder, self.executor = space, folder, executor
         self.progress, self.stream, self.deadline = progress, stream, deadline
         self.records = {}
         self.scen = {c: sc.build(1, c, T=space.T) for c in _CONTROLLERS}
@@ -204,38 +203,29 @@ class _Runs:
             if self.progress:
                 print(f'calibrate: {label}: {2 * len(todo)} runs',
                       file=self.stream, flush=True)
-            fixed = [k for k in todo if k[2] is not None]
-            adaptive = [k for k in todo if k[2] is None]
-            for family, group, backend in (('adaptive', adaptive, 'auto'),
-                                           ('fixed', fixed, 'scheduled')):
-                for c in _CONTROLLERS:
-                    if not group:
-                        continue
-                    left = None if self.deadline is None else \
-                        self.deadline - _time.perf_counter()
-                    if left is not None and left <= 0:
-                        self.out_of_time = True
-                        break
-                    settings = [_run_setting(*k, self.space.T)
-                                for k in group]
-                    # named by content: the same batch resumes, another
-                    # (a changed space) gets its own file
-                    digest = hashlib.blake2b(
-                        json.dumps([self.space.T, settings]).encode(),
-                        digest_size=6).hexdigest()
-                    out = os.path.join(self.folder,
-                                       f'{family}-{c}-{digest}.jsonl')
-                    try:
-                        res = sweep(self.scen[c], settings,
-                                    metrics=self.metric, backend=backend,
-                                    out=out, executor=self.executor,
-                                    workers=self.workers,
-                                    progress=self.progress, timeout=left)
-                    except SweepTimeout as exc:
-                        res, self.out_of_time = exc.result, True
-                    for rec in res:
-                        k = group[rec['index']]
-                        self.records.setdefault(k, {})[c] = rec
+            # 'auto' runs the adaptive solvers compiled and the fixed-step
+            # ones on the scheduled backend
+            settings = [_run_setting(*k, self.space.T) for k in todo]
+            # named by content: the same batch resumes, another (a changed
+            # space) gets its own file
+            digest = hashlib.blake2b(
+                json.dumps([self.space.T, settings]).encode(),
+                digest_size=6).hexdigest()
+            for c in _CONTROLLERS:
+                left = None if self.deadline is None else \
+                    self.deadline - _time.perf_counter()
+                if left is not None and left <= 0:
+                    self.out_of_time = True
+                    break
+                out = os.path.join(self.folder, f'{c}-{digest}.jsonl')
+                try:
+                    res = sweep(self.scen[c], settings, metrics=self.metric,
+                                out=out, executor=self.executor,
+                                progress=self.progress, timeout=left)
+                except SweepTimeout as exc:
+                    res, self.out_of_time = exc.result, True
+                for rec in res:
+                    self.records.setdefault(todo[rec['index']], {})[c] = rec
         return [k for k in dict.fromkeys(keys)
                 if len(self.records.get(k, {})) == 2]
 
@@ -323,12 +313,9 @@ def calibrate(out, *, workers=None, executor=None, budget_s=420.0,
     os.makedirs(folder, exist_ok=True)
     own = None
     if workers is not None and workers > 1:
-        own = _pool(workers)
-        executor, workers = own, None
-    elif workers == 1:
-        workers = None
+        executor = own = _pool(workers)
     try:
-        runs = _Runs(space, folder, executor, workers, progress, stream,
+        runs = _Runs(space, folder, executor, progress, stream,
                      t0 + budget_s)
         result = _study(space, runs, progress, stream)
         result['budget_s'] = budget_s
