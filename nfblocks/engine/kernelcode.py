@@ -51,13 +51,19 @@ per process.
 Before compiling, one line on stderr says which kernels and about how
 long (from the compile times recorded in the cache, else a default); the
 times are recorded for the next estimate.
+
+The driver (``_driver.py``, :func:`driver`), compiled with the
+intrinsics of this module, is loaded from the same folder.  What an entry
+is made of (:class:`Fields`, :class:`Data`, the entry's source) is in
+``_entry_source.py``; the estimates, the status line and the helper
+process of a batch of compiles in ``_kernel_jobs.py``; the cache folders
+and :func:`cache_info`, :func:`cache_clear` in ``_codecache.py``.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
-import math
+import importlib.util
 import os
 import sys
 import threading
@@ -66,8 +72,11 @@ import types as _pytypes
 
 import numpy as np
 
-from .compiled import (_importable, _quiet_ssa_check, _source_files, _write,
-                       reachable)
+from ._codecache import (_estimates, _record_time, _source_files, _write,
+                         cache_clear, cache_info, kernels_dir)
+from ._entry_source import Data, Fields, KernelError, _source
+from ._kernel_jobs import _Helper, _estimate, _kernel_name, _status
+from .compiled import _importable, _quiet_ssa_check
 
 try:                                       # numba is a default dependency
     import numba
@@ -85,18 +94,6 @@ TEMPLATE_VERSION = 1
 #: Number of entries compiled (not loaded from the disk cache) in this
 #: process.
 COMPILED = 0
-
-
-class KernelError(Exception):
-    """A kernel cannot be compiled into an entry (the message says why)."""
-
-
-def kernels_dir():
-    """The folder of the entry modules: ``kernels/`` in the nfblocks cache
-    (``$NFBLOCKS_CACHE_DIR``, else ``$XDG_CACHE_HOME/nfblocks``, else
-    ``~/.cache/nfblocks``)."""
-    from .._cache import cache_root
-    return str(cache_root() / 'kernels')
 
 
 # ---------------------------------------------------------------------------
@@ -198,206 +195,6 @@ else:                                      # pragma: no cover - no numba
 
 
 # ---------------------------------------------------------------------------
-# Fields: where each param and constant of a block lives
-# ---------------------------------------------------------------------------
-
-_FLOAT, _FARRAY, _INT, _BOOL, _IARRAY, _BAKED = 'f', 'F', 'i', 'b', 'I', 'c'
-
-
-def _kind(value, where):
-    """``(kind, ndim)`` of one field value (see the module docstring)."""
-    if isinstance(value, (bool, np.bool_)):
-        return _BOOL, 0
-    if isinstance(value, (int, np.integer)):
-        return _INT, 0
-    if isinstance(value, (float, np.floating)):
-        return _FLOAT, 0
-    if isinstance(value, np.ndarray):
-        if value.ndim == 0:
-            return _kind(value.item(), where)
-        if value.dtype == np.float64:
-            return _FARRAY, value.ndim
-        if value.dtype.kind in 'iu' and value.dtype.itemsize <= 8 and (
-                value.dtype.kind == 'i' or value.dtype.itemsize < 8):
-            return _IARRAY, value.ndim
-        if value.dtype.kind in 'biuf':
-            return _BAKED, value.ndim
-        raise KernelError(f"{where} is an array of dtype {value.dtype}")
-    _literal(value, where)                 # raises for what cannot be baked
-    return _BAKED, 0
-
-
-def _literal(value, where):
-    """Source of a constant value written into an entry."""
-    if isinstance(value, np.generic):
-        value = value.item()
-    if value is None or isinstance(value, (bool, str, int)):
-        return repr(value)
-    if isinstance(value, float):
-        return repr(value) if math.isfinite(value) else \
-            f"float({repr(value)!r})"
-    if isinstance(value, tuple):
-        inner = ', '.join(_literal(v, where) for v in value)
-        return f"({inner},)" if value else '()'
-    if isinstance(value, np.ndarray):
-        arr = np.ascontiguousarray(value)
-        dt = arr.dtype.newbyteorder('<').str
-        arr = arr.astype(dt)
-        return (f"_const_array({arr.tobytes().hex()!r}, {dt!r}, "
-                f"{tuple(arr.shape)!r})")
-    raise KernelError(f"{where} is a {type(value).__name__}, which compiled "
-                      f"code cannot hold")
-
-
-class Fields:
-    """The layout of one block's kernel tuple ``p``: each field's kind
-    (module docstring), and the values written into the entry.
-
-    Parameters
-    ----------
-    block : nfblocks.Block
-
-    Attributes
-    ----------
-    names : tuple of str
-        The fields (params, then constants).
-    kinds : tuple of (str, int)
-        ``(kind, ndim)`` per field.
-    baked : dict
-        ``{name: source}`` of the values written into the entry.
-    signature : tuple
-        What an entry is compiled for (with the kernel).
-    """
-
-    def __init__(self, block):
-        self.names = tuple(block._fields)
-        p = block.p
-        kinds, baked = [], {}
-        for name in self.names:
-            value = getattr(p, name)
-            where = f"field {name!r} of block {block.name!r}"
-            kind = _kind(value, where)
-            if kind[0] == _BAKED:
-                baked[name] = _literal(value, where)
-            kinds.append(kind)
-        self.kinds = tuple(kinds)
-        self.baked = baked
-        self.signature = (self.names, self.kinds,
-                          tuple(sorted(baked.items())))
-
-    def expressions(self):
-        """The source of each field's value in the entry (``d`` the
-        descriptor offset, the field descriptors after the three sizes)."""
-        out, k = [], 3
-        for name, (kind, ndim) in zip(self.names, self.kinds):
-            if kind == _BAKED:
-                out.append(f"B_{name}")
-                continue
-            if kind == _FLOAT:
-                out.append(f"ap[ip[d + {k}]]")
-                k += 1
-            elif kind == _INT:
-                out.append(f"ip[d + {k}]")
-                k += 1
-            elif kind == _BOOL:
-                out.append(f"ip[d + {k}] != 0")
-                k += 1
-            else:
-                base = 'ap' if kind == _FARRAY else 'ip'
-                shape = ', '.join(f"ip[d + {k + 1 + j}]" for j in range(ndim))
-                out.append(f"_pview({base}, ip[d + {k}], ({shape},))")
-                k += 1 + ndim
-        return out
-
-    def pack(self, values, data):
-        """Append the block's field descriptors to ``data`` (a
-        :class:`Data`): floats (params and float constants) to its float
-        area, integers and integer arrays to its integer area."""
-        for name, (kind, ndim) in zip(self.names, self.kinds):
-            v = values[name]
-            if kind == _BAKED:
-                continue
-            if kind == _FLOAT:
-                data.ints.append(data.float_slot(float(v)))
-            elif kind == _INT:
-                data.ints.append(int(v))
-            elif kind == _BOOL:
-                data.ints.append(1 if v else 0)
-            elif kind == _FARRAY:
-                arr = np.asarray(v, dtype=float)
-                data.ints.append(data.float_slot(arr.reshape(-1)))
-                data.ints.extend(int(s) for s in arr.shape)
-            else:
-                arr = np.asarray(v)
-                data.int_array(arr)
-                data.ints.extend(int(s) for s in arr.shape)
-
-
-class Data:
-    """The float and integer data of a plan while it is laid out.
-
-    Parameters
-    ----------
-    fbase : int
-        Where the float area starts in the final ``a``.
-    """
-
-    def __init__(self, fbase=0):
-        self.fbase = fbase
-        self.floats = []                   # chunks (float or 1-D array)
-        self.nfloat = 0
-        self.ints = []
-        self._arrays = []                  # (index in ints, int64 array)
-
-    def float_slot(self, value):
-        """Append a float or a 1-D float array; its offset in ``a``."""
-        off = self.fbase + self.nfloat
-        self.floats.append(value)
-        self.nfloat += 1 if np.ndim(value) == 0 else np.size(value)
-        return off
-
-    def int_array(self, arr):
-        """Append a reference to an integer array (laid out after the
-        descriptors by :meth:`finish`)."""
-        self._arrays.append((len(self.ints),
-                             np.asarray(arr).astype(np.int64).reshape(-1)))
-        self.ints.append(-1)
-
-    def descriptor(self, block, fields, values):
-        """Append the descriptor of ``block`` (``nx, ni, no`` then its
-        fields); its offset in ``I``."""
-        d = len(self.ints)
-        self.ints.extend((block.nstates, block.ninputs, block.noutputs))
-        fields.pack(values, self)
-        return d
-
-    def float_array(self):
-        """The float area as one array."""
-        out = np.empty(self.nfloat)
-        k = 0
-        for chunk in self.floats:
-            if np.ndim(chunk) == 0:
-                out[k] = chunk
-                k += 1
-            else:
-                out[k:k + chunk.size] = chunk
-                k += chunk.size
-        return out
-
-    def finish(self):
-        """The integer data ``I`` (int64): the integers, then the integer
-        arrays, the references patched."""
-        ints = list(self.ints)
-        pos = len(ints)
-        for idx, arr in self._arrays:
-            ints[idx] = pos
-            pos += arr.size
-        parts = [np.array(ints, dtype=np.int64)] + [a for _, a in
-                                                    self._arrays]
-        return np.concatenate(parts) if len(parts) > 1 else parts[0]
-
-
-# ---------------------------------------------------------------------------
 # Entry modules
 # ---------------------------------------------------------------------------
 
@@ -426,42 +223,6 @@ class Entry:
     def __init__(self, cfunc, cache, seconds):
         self.cfunc, self.cache, self.seconds = cfunc, cache, seconds
         self.address = cfunc.address
-
-
-def _source(fields, role):
-    """The entry module's source (``K`` the kernel, injected)."""
-    exprs = fields.expressions()
-    ptuple = f"_P({', '.join(exprs)}{',' if len(exprs) == 1 else ''})"
-    baked = [f"B_{name} = {src}" for name, src in fields.baked.items()]
-    return '\n'.join([
-        '"""Generated by nfblocks.engine.kernelcode (do not edit)."""',
-        "import numba as _numba",
-        "from numba import carray as _carray",
-        "from nfblocks.engine.kernelcode import ENTRY_SIG as _SIG, "
-        "pview as _pview",
-        "from nfblocks.engine.compiled import _const_array",
-        "from nfblocks.blocks._block import _tuple_type",
-        "",
-        "K = _INJECTED_K           # the kernel, set before this module runs",
-        "CACHE = _INJECTED_CACHE   # numba's disk cache, set likewise",
-        f"_P = _tuple_type({fields.names!r})",
-        *baked,
-        "_K = _numba.njit(nogil=True, cache=False)(K)",
-        "",
-        "",
-        "@_numba.cfunc(_SIG, cache=CACHE)",
-        "def entry(t, xp, up, yp, ap, ip, d):",
-        "    x = _carray(xp, (ip[d],))",
-        "    u = _carray(up, (ip[d + 1],))",
-        f"    y = _carray(yp, (ip[d + {0 if role == 'update' else 2}],))",
-        f"    p = {ptuple}",
-        "    try:",
-        "        _K(t, x, u, p, y)",
-        "    except Exception:",
-        "        return 1",
-        "    return 0",
-        "",
-    ])
 
 
 def _why_not_cacheable(fn):
@@ -508,73 +269,6 @@ def _load_module(modname, path, source, inject, cache):
         sys.modules.pop(modname, None)
         raise
     return mod
-
-
-_TIMES_FILE = 'compile_times.json'
-
-
-def _estimates():
-    try:
-        with open(os.path.join(kernels_dir(), _TIMES_FILE)) as fh:
-            data = json.load(fh)
-        return data if isinstance(data, dict) else {}
-    except (OSError, ValueError):
-        return {}
-
-
-def _record_time(name, seconds):
-    folder = kernels_dir()
-    path = os.path.join(folder, _TIMES_FILE)
-    data = _estimates()
-    data[name] = round(float(seconds), 3)
-    try:
-        tmp = f"{path}.{os.getpid()}.tmp"
-        with open(tmp, 'w') as fh:
-            json.dump(data, fh, indent=0, sort_keys=True)
-        os.replace(tmp, path)
-    except OSError:
-        pass
-
-
-def _code_size(fn):
-    """Lines of source of ``fn`` and of the functions it calls
-    (:func:`~nfblocks.engine.compiled.reachable`): what numba will
-    type."""
-    import inspect
-    lines = 0
-    for obj in reachable([fn], modules=False):
-        try:
-            lines += len(inspect.getsourcelines(obj)[0])
-        except (OSError, TypeError):
-            lines += 20
-    return lines
-
-
-def _estimate(est, fn):
-    """Seconds to compile ``fn``: as last recorded, else from the size of
-    its code (about 0.4 s plus 0.03 s a line, measured on the bundled
-    kernels)."""
-    name = _kernel_name(fn)
-    if name in est:
-        return est[name]
-    return 0.4 + 0.03 * _code_size(fn)
-
-
-def _kernel_name(fn):
-    return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', fn)}"
-
-
-def _status(todo, seconds, stream=None):
-    """The one line before compiling the kernels ``todo`` (``[(block,
-    role, kernel, lookup)]``), about ``seconds`` in all."""
-    stream = sys.stderr if stream is None else stream
-    names = sorted({getattr(fn, '__name__', str(fn)) for _, _, fn, _ in todo})
-    blocks = sorted({b.name for b, _, _, _ in todo})
-    print(f"nfblocks: compiling {len(todo)} block kernel"
-          f"{'s' if len(todo) != 1 else ''} "
-          f"({', '.join(names)}) of blocks {', '.join(blocks)}, about "
-          f"{seconds:.0f} s; once per kind and install, cached in "
-          f"{kernels_dir()}", file=stream, flush=True)
 
 
 def _lookup(fn, fields, role):
@@ -693,51 +387,6 @@ def _jobs():
 HELPER_START, HELPER_GAIN = 3.5, 1.5
 
 
-class _Helper:
-    """A process that compiles a share of the kernels into the disk
-    cache (``python -c`` with the blocks pickled on its stdin: it imports
-    nothing of the user's script)."""
-
-    def __init__(self, proc):
-        self.proc = proc
-
-    @classmethod
-    def start(cls, share):
-        """``(helper or None, {(id(block), role)} it compiles)``."""
-        if not share:
-            return None, set()
-        import pickle
-        import subprocess
-        try:
-            payload = pickle.dumps([(b, r) for b, r in share])
-        except Exception:                  # a block that does not pickle
-            return None, set()
-        try:
-            proc = subprocess.Popen(
-                [sys.executable, '-c',
-                 'from nfblocks.engine.kernelcode import _helper_main; '
-                 '_helper_main()'],
-                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL)
-            proc.stdin.write(payload)
-            proc.stdin.close()
-        except OSError:
-            return None, set()
-        return cls(proc), {(id(b), r) for b, r in share}
-
-    def wait(self):
-        try:
-            self.proc.wait()
-        except KeyboardInterrupt:
-            self.stop()
-            raise
-
-    def stop(self):
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
-
-
 def _partition(todo, driver_pending):
     """``(share, seconds)``: the ``[(block, role)]`` a helper compiles
     (largest first to the less loaded side; only kernels importable by
@@ -767,8 +416,7 @@ def _partition(todo, driver_pending):
 
 
 def _driver_warm():
-    from . import plan
-    return bool(plan._DRIVER)
+    return bool(_DRIVER)
 
 
 def _helper_main():
@@ -872,67 +520,42 @@ def check(block, role, fn, fields, ent):
 
 
 # ---------------------------------------------------------------------------
-# The cache folder as a whole
+# The driver
 # ---------------------------------------------------------------------------
 
-def _folder_stats(path):
-    files = size = 0
-    for root, _, names in os.walk(path):
-        for name in names:
-            try:
-                size += os.path.getsize(os.path.join(root, name))
-                files += 1
-            except OSError:
-                pass
-    return files, size
+_DRIVER = []
+_DRIVER_LOCK = threading.RLock()
 
 
-def cache_info():
-    """What the compiled-code cache holds.
-
-    Returns
-    -------
-    dict
-        ``root`` (the folder), and for ``kernels`` (the block kernel
-        entries and the driver, :mod:`nfblocks.engine.kernelcode`) and
-        ``compiled`` (the per-loop modules of ``backend='compiled-inline'``):
-        ``path``, ``modules`` (generated modules marked good), ``files``
-        and ``bytes`` (everything in the folder, numba's machine code
-        included); ``kernels`` also lists ``entries``: ``{kernel: compile
-        seconds}`` as last recorded.
-
-    Examples
-    --------
-    >>> import nfblocks.engine.kernelcode as kc
-    >>> sorted(kc.cache_info())
-    ['compiled', 'kernels', 'root']
-    """
-    from .._cache import cache_root
-    root = cache_root()
-    out = {'root': str(root)}
-    for key in ('kernels', 'compiled'):
-        path = root / key
-        files, size = _folder_stats(path)
+def driver():
+    """The driver module (compiled once per install and version; loaded
+    from the cache folder, where numba keeps its machine code)."""
+    if _DRIVER:
+        return _DRIVER[0]
+    with _DRIVER_LOCK:
+        if _DRIVER:
+            return _DRIVER[0]
+        here = os.path.join(os.path.dirname(__file__), '_driver.py')
+        with open(here, 'rb') as fh:
+            src = fh.read()
+        import numba
+        from .._version import __version__
+        h = hashlib.sha256(src)
+        h.update(f"{numba.__version__}|{__version__}|{sys.version}".encode())
+        kc = os.path.join(os.path.dirname(__file__), 'kernelcode.py')
+        with open(kc, 'rb') as fh:
+            h.update(fh.read())
+        key = h.hexdigest()[:24]
+        modname = f"_nfblocks_driver_{key}"
+        path = os.path.join(kernels_dir(), f"{modname}.py")
         try:
-            mods = sum(1 for n in os.listdir(path) if n.endswith('.ok'))
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            _write(path, src.decode())
         except OSError:
-            mods = 0
-        out[key] = {'path': str(path), 'modules': mods, 'files': files,
-                    'bytes': size}
-    out['kernels']['entries'] = _estimates()
-    return out
-
-
-def cache_clear():
-    """Empty the compiled-code cache (``kernels/`` and ``compiled/`` of the
-    nfblocks cache; built FMUs are left alone); the number of files
-    removed.  Code loaded in this process stays loaded."""
-    import shutil
-    from .._cache import cache_root
-    root = cache_root()
-    removed = 0
-    for key in ('kernels', 'compiled'):
-        path = root / key
-        removed += _folder_stats(path)[0]
-        shutil.rmtree(path, ignore_errors=True)
-    return removed
+            path = here                    # numba caches next to it
+        spec = importlib.util.spec_from_file_location(modname, path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[modname] = mod
+        spec.loader.exec_module(mod)
+        _DRIVER.append(mod)
+        return mod

@@ -48,20 +48,16 @@ sizes are read at run time (``benchmarks/first_result.py`` measures it).
 
 from __future__ import annotations
 
-import hashlib
-import importlib.util
 import math
-import os
-import sys
-import threading
 
 import numpy as np
 from control.statesp import StateSpace
 
 from . import graph as _graph
 from . import kernelcode as _kc
-from .compiled import (CyRKBackend as _CyRKBackend, NotCompilable, _cyrk,
-                       _leaf_params, _write, input_grid)
+from ._cyrk_backend import (CyRKBackend as _CyRKBackend, NotCompilable,
+                            _cyrk, _leaf_params, input_grid)
+from .kernelcode import driver
 from ..blocks._block import Block
 
 __all__ = ['PlanBackend', 'PlanLoop', 'build_plan', 'driver']
@@ -70,44 +66,6 @@ _HEADER = 8
 _NFEV, _TCAP, _NT, _ERR, _ERRT, _IADDR, _ILEN, _ALEN = range(8)
 _SUM, _CALL = 1, 2
 _A, _T = 0, 1                          # target spaces
-
-_DRIVER = []
-_LOCK = threading.RLock()
-
-
-def driver():
-    """The driver module (compiled once per install and version; loaded
-    from the cache folder, where numba keeps its machine code)."""
-    if _DRIVER:
-        return _DRIVER[0]
-    with _LOCK:
-        if _DRIVER:
-            return _DRIVER[0]
-        here = os.path.join(os.path.dirname(__file__), '_driver.py')
-        with open(here, 'rb') as fh:
-            src = fh.read()
-        import numba
-        from .._version import __version__
-        h = hashlib.sha256(src)
-        h.update(f"{numba.__version__}|{__version__}|{sys.version}".encode())
-        kc = os.path.join(os.path.dirname(__file__), 'kernelcode.py')
-        with open(kc, 'rb') as fh:
-            h.update(fh.read())
-        key = h.hexdigest()[:24]
-        modname = f"_nfblocks_driver_{key}"
-        path = os.path.join(_kc.kernels_dir(), f"{modname}.py")
-        try:
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            _write(path, src.decode())
-        except OSError:
-            path = here                    # numba caches next to it
-        spec = importlib.util.spec_from_file_location(modname, path)
-        mod = importlib.util.module_from_spec(spec)
-        sys.modules[modname] = mod
-        spec.loader.exec_module(mod)
-        _DRIVER.append(mod)
-        return mod
-
 
 class _Builder:
     """Lays out one loop's workspace, data and programs."""
@@ -269,6 +227,9 @@ class PlanLoop:
         self.graph = g
         blocks = []
         for leaf in g.leaves:
+            if isinstance(leaf.sys, Block) and not leaf.sys.compilable:
+                raise _kc.KernelError(f"block {leaf.name!r} cannot be "
+                                      f"compiled: {leaf.sys._jitted().reason}")
             if isinstance(leaf.sys, Block):
                 blocks.append(leaf.sys)
             elif not isinstance(leaf.sys, StateSpace):

@@ -23,8 +23,8 @@ from .._checks import floats, integer, real, window as checked_window
 from .._process import alive
 from .._progress import ProgressLine
 from ..io import plain as _plain, save as _save
-from ..engine.simulation import (BACKENDS, declared_params, simulate,
-                                 _check_param_names)
+from ..engine._declared import declared_params
+from ..engine.simulation import BACKENDS, simulate, _check_param_names
 from ._results import SweepResult, _open_out, tracking_metrics
 from ._settings import _check_name
 
