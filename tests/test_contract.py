@@ -7,6 +7,7 @@ import pickle
 import re
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -244,6 +245,43 @@ def test_auto_compiles_and_says_why_when_it_cannot():
 
 def _gain_output(t, x, u, p, y):
     y[0] = -p.k * u[0]
+
+
+class _Outside(Block):
+    """A user's block whose kernels call Python objects numba cannot
+    compile, declared as such (as the FMU block declares it)."""
+
+    compilable = False
+
+
+def test_a_block_declared_not_compilable_runs_its_python_kernels(monkeypatch):
+    from nfblocks.blocks import _block
+
+    def no_numba(*args, **kwargs):
+        raise AssertionError('numba was tried on a block declared not compilable')
+    monkeypatch.setattr(_block, 'jit_kernels', no_numba)
+    monkeypatch.setattr(_block, '_njit', no_numba)
+    calls, gains = [], {'k': 2.0}      # a list and a dict: Python only
+
+    def upd(t, x, u, p, dx):
+        dx[0] = -x[0] + u[0]
+
+    def out(t, x, u, p, y):
+        calls.append(t)
+        y[0] = gains['k'] * x[0]
+    blk = _Outside(upd, out, inputs=['u'], outputs=['y'], states=['x'],
+                   x0=[1.0], name='outside')
+    t = np.linspace(0, 1, 11)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', nfb.BackendNotice)
+        resp = nfb.simulate(blk, t, 0.0, rtol=1e-10, atol=1e-12)
+    assert resp.backend == 'scheduled' and len(calls) >= t.size
+    np.testing.assert_allclose(resp.outputs, 2.0 * np.exp(-t), rtol=1e-7)
+    for backend in ('compiled', 'compiled-inline'):
+        with pytest.raises(ValueError, match=r"block 'outside' cannot be "
+                           r"compiled: its class _Outside declares "
+                           r"compilable = False"):
+            nfb.simulate(blk, t, 0.0, backend=backend)
 
 
 def test_params_between_compiled_runs_compile_once_and_equal_rebuilding():

@@ -29,7 +29,9 @@ declaration        meaning
                    compiled backends, so they must stay in the part of
                    Python and numpy that numba compiles (loops over arrays,
                    ``math`` functions, array arithmetic); module-level
-                   functions are cached on disk by numba
+                   functions are cached on disk by numba.  A block class
+                   declaring ``compilable = False`` runs them as Python
+                   only (see :class:`Block`)
 ``jacobian``       optional ``jacobian(t, x, u, p) -> (A, B, C, D)``, the
                    analytic linearization with the same ``p``
 ``jacobian_kind``  how ``jacobian`` gets its numbers: ``'analytic'``
@@ -270,11 +272,14 @@ class Block(ct.NonlinearIOSystem):
     Attributes
     ----------
     compilable : bool
-        Class attribute: whether the compiled backends may try the block's
-        kernels (True).  A subclass whose kernels call code numba cannot
-        compile by design (an FMU through ctypes) sets it False: a loop with
-        it then runs on the scheduled backend under ``backend='auto'``,
-        without a :class:`~nfblocks.engine.simulation.BackendNotice`.
+        Class attribute: whether the block's kernels may be compiled by
+        numba (True).  A subclass whose kernels call code numba cannot
+        compile by design (an FMU through ctypes, any Python object) sets it
+        False: its kernels then always run as the Python functions given,
+        with no compile attempt (and no probe call at construction); a loop
+        with it runs on the scheduled backend under ``backend='auto'``,
+        without a :class:`~nfblocks.engine.simulation.BackendNotice`, and
+        the compiled backends refuse it, naming the block.
 
     Notes
     -----
@@ -514,9 +519,16 @@ class Block(ct.NonlinearIOSystem):
     # ------------------------------------------------------ python-control
     def _jitted(self):
         """numba-compiled (update, output), or the Python kernels when numba
-        is missing or cannot compile them."""
+        is missing or cannot compile them, or the class declares
+        ``compilable = False`` (then numba is not tried)."""
         if self._jit is None:
-            self._jit = jit_kernels(self)
+            if type(self).compilable:
+                self._jit = jit_kernels(self)
+            else:
+                self._jit = Jitted(self._kernel_update, self._kernel_output,
+                                   False, f"its class {type(self).__name__} "
+                                   f"declares compilable = False (its kernels "
+                                   f"run as Python)")
         return self._jit
 
     def _updfcn(self, t, x, u, params=None):
