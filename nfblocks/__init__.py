@@ -20,7 +20,7 @@ from .blocks.disturbances import (Constant, Sinusoid, Window, SignalSum,
                                   constant_disturbance)
 from .blocks.robust import robust_term
 from .blocks.ctpd import ctpd_controller
-from .blocks.loops import torque_sum, closed_loop
+from .blocks.loops import torque_sum, closed_loop, replace_subsystem
 from .blocks.saturation import torque_saturation
 from .blocks.design import nfn_centres
 from .blocks.regressors import sigmoid, SigmoidTerms

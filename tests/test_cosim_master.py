@@ -364,3 +364,40 @@ def test_blocks_with_events_in_the_rest_are_refused(stair_fmu):
                      events=nfb.Events(times=[0.5], update=tick))
     with pytest.raises(ValueError, match=r"\['gainer'\].*declare events.*nfblocks.simulate"):
         nfmu.cosimulate(stair_fmu, [gain], 1.0, 0.01)
+
+
+# ------------------------------------------------ the rest's integrator
+TF = 0.1          # time constant of the controller's derivative filter (s)
+
+
+def _filtered_pd():
+    """PD control of the msd position with a filtered derivative: the rest
+    of the loop has a state of its own (xf, xf' = (y - xf) / TF), so the
+    error of its integrator shows in the run."""
+    return ct.nlsys(lambda t, x, u, p: [(u[0] - x[0]) / TF],
+                    lambda t, x, u, p: [KP * (R - u[0]) - KD * (u[0] - x[0]) / TF],
+                    inputs=['y'], outputs=['u'], states=['xf'], name='ctrl')
+
+
+def test_rest_integrated_with_every_fixed_step_method(msd_fmu):
+    """Euler and Heun integrate the rest of the loop as RK4 does.  At one
+    communication step, a run differs from the RK4 run by the method's
+    global error, C dt**order (1 + O(dt / TF)) in its step dt = step /
+    substeps (RK4's own error is O(dt**4), negligible here), so halving dt
+    divides the difference by 2**order, within dt / TF."""
+    T, step = 2.0, 0.02
+    tp = np.linspace(0.0, T, 11)
+
+    def states(method, substeps):
+        return nfmu.cosimulate(msd_fmu, _filtered_pd(), T, step, mapping=MAPPING, timepts=tp,
+                               method=method, substeps=substeps).states
+
+    ref = states('RK4', 8)
+    for method, order in (('Euler', 1), ('Heun', 2)):
+        subs = (2, 4, 8)
+        errs = [float(np.abs(states(method, m) - ref).max()) for m in subs]
+        print(f"\n{method}: |x - x_RK4| at substeps {subs}: "
+              + ", ".join(f"{e:.3g}" for e in errs))
+        for m, coarse, fine in zip(subs, errs, errs[1:]):
+            dt = step / m
+            assert abs(coarse / fine / 2 ** order - 1) < dt / TF, (method, m, coarse / fine)

@@ -864,7 +864,7 @@ def test_two_copies_with_other_names_in_one_loop(arm_fmu):
     (dict(T=1.0, step=0.01, timepts=[0, np.nan]), ValueError, r'timepts must be finite'),
     (dict(T=1.0, step=0.01, substeps=0), ValueError, r'substeps must be a positive int'),
     (dict(T=1.0, step=0.01, substeps=True), ValueError, r'substeps must be a positive int'),
-    (dict(T=1.0, step=0.01, method='Euler'), ValueError, r"method must be 'RK4' or"),
+    (dict(T=1.0, step=0.01, method='ode45'), ValueError, r"method must be 'RK4' or"),
     (dict(T=1.0, step=0.01, solve_ivp_kwargs=3), TypeError, r'solve_ivp_kwargs must be a dict'),
     (dict(T=1.0, step=0.01, interpolate='yes'), TypeError, r'interpolate must be True or'),
     (dict(T=1.0, step=0.01, hold='zoh'), ValueError, r"hold must be 'sample' or"),

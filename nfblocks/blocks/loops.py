@@ -1,4 +1,5 @@
-"""Closed loops: the torque sum and :func:`closed_loop` (DESIGN.md)."""
+"""Closed loops: the torque sum, :func:`closed_loop` and
+:func:`replace_subsystem` (DESIGN.md)."""
 
 from __future__ import annotations
 
@@ -13,8 +14,9 @@ from .error import filtered_error
 from .reference import sinusoid_reference
 from .saturation import torque_saturation
 from .._checks import integer
+from ..engine.graph import check_wired_by_name
 
-__all__ = ['torque_sum', 'closed_loop']
+__all__ = ['torque_sum', 'closed_loop', 'replace_subsystem']
 
 
 def torque_sum(Kv=20.0, n=2, *, robust=True, name='torque', inputs=None,
@@ -309,6 +311,45 @@ optional
                         for i, j in sorted(unused_in)))
     loop.x0 = initial_state(loop)
     return loop
+
+
+def replace_subsystem(loop, block, name=None):
+    """The interconnected ``loop`` with its subsystem ``name`` replaced by ``block``.
+
+    The blocks are rewired by signal name (the nfblocks convention), keeping
+    the loop's external inputs, outputs and name, so that e.g. a scenario's
+    Python plant can be swapped for :func:`nfblocks.fmu_plant`::
+
+        loop = replace_subsystem(scenario.system, fmu_plant(bundled_arm_fmu()))
+
+    Parameters
+    ----------
+    loop : control.InterconnectedSystem
+    block : control.InputOutputSystem
+    name : str, optional
+        The subsystem to replace (default ``block.name``).
+
+    Returns
+    -------
+    control.InterconnectedSystem
+        With ``x0`` gathered from the blocks' declared ``x0`` (zero for
+        blocks that are not :class:`nfblocks.Block`), as
+        :func:`nfblocks.closed_loop` does.
+    """
+    if not isinstance(loop, ct.InterconnectedSystem):
+        raise TypeError(f"loop must be a control.InterconnectedSystem, got {type(loop).__name__}")
+    if not isinstance(block, ct.InputOutputSystem):
+        raise TypeError(f"block must be a control.InputOutputSystem, got {type(block).__name__}")
+    name = block.name if name is None else name
+    names = [s.name for s in loop.syslist]
+    if name not in names:
+        raise ValueError(f"loop has no subsystem named {name!r}; its subsystems are {names}")
+    check_wired_by_name(loop)
+    syslist = [block if s.name == name else s for s in loop.syslist]
+    new = ct.interconnect(syslist, inputs=list(loop.input_labels),
+                          outputs=list(loop.output_labels), name=loop.name, check_unused=False)
+    new.x0 = initial_state(new)
+    return new
 
 
 def _saturation(saturation, n):

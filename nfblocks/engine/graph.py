@@ -3,7 +3,7 @@ combine feedthrough, order the blocks and map the signals.
 
 Every consumer that needs the structure of a loop -- the scheduled and
 compiled backends, :func:`nfblocks.linearize_along`, :func:`nfblocks.cosimulate`
-and :func:`nfblocks.fmu.replace_subsystem` -- uses this module, so a loop is
+and :func:`nfblocks.replace_subsystem` -- uses this module, so a loop is
 read one way everywhere.
 
 Flattening
@@ -492,7 +492,7 @@ def check_wired_by_name(loop):
     """Raise ValueError unless ``loop``'s internal wiring is exactly the one
     that connecting its blocks by signal name gives.
 
-    :func:`nfblocks.cosimulate` and :func:`nfblocks.fmu.replace_subsystem`
+    :func:`nfblocks.cosimulate` and :func:`nfblocks.replace_subsystem`
     rebuild a loop from its top-level blocks by signal name; a loop with explicit connections that differ
     (a gain such as ``-1``, a signal connected under another name, an input
     left unconnected although an output of that name exists, or only some

@@ -23,8 +23,9 @@ from ._build import BuildError, build_arm_fmu, bundled_arm_fmu, cache_dir
 from ._fmi import FMUError, FMULoadError, FMUValueError, FMUCallError, FMUTerminated
 from ._names import BUNDLED_MAPPING
 from ._plant import fmu_plant
-from ._cosim import (cosimulate, Cosimulation, replace_subsystem, CouplingErrorWarning,
-                     CouplingLoopWarning, CouplingLoopError)
+from ._master import (cosimulate, Cosimulation, CouplingErrorWarning, CouplingLoopWarning,
+                      CouplingLoopError)
+from ..blocks.loops import replace_subsystem
 from ._cli import main
 
 __all__ = ['bundled_arm_fmu', 'build_arm_fmu', 'fmu_plant', 'cosimulate', 'Cosimulation',

@@ -16,6 +16,9 @@ rewritten in the FMI 2.0 vocabulary at load time and its ``fmi3*``
 functions are handed out under their FMI 2.0 names, with the FMI 2.0
 signatures and status codes (see :mod:`._fmi3`), so the users of this
 module see an FMI 2.0 FMU either way.
+
+The error classes, status codes and ``EventInfo`` are defined in
+:mod:`._fmi_common` (shared with :mod:`._fmi3`) and re-exported here.
 """
 
 from __future__ import annotations
@@ -37,111 +40,18 @@ from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 import numpy as np
 
 from .._process import alive
+from ._fmi3 import functions3, normalize
+from ._fmi_common import (CS, ME, STATUS, FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED,
+                          EventInfo, FMUCallError, FMUError, FMULoadError, FMUTerminated,
+                          FMUValueError, _logger, _logs)
 
 __all__ = ['FMUError', 'FMULoadError', 'FMUValueError', 'FMUCallError', 'FMUTerminated',
            'load', 'Instance', 'STATUS']
 
-STATUS = ('OK', 'Warning', 'Discard', 'Error', 'Fatal', 'Pending')
-ME, CS = 0, 1
 _OK = (0, 1)          # fmi2OK, fmi2Warning: the call did its work
 
 
-def _restore_error(cls, args, state):
-    err = Exception.__new__(cls)
-    err.args = args
-    err.__dict__.update(state)
-    return err
-
-
-class FMUError(RuntimeError):
-    """Something went wrong with an FMU: the base class of nfblocks.fmu's errors.
-
-    A :class:`RuntimeError`.  The subclasses say what:
-
-    * :class:`FMULoadError` -- the file cannot be used (missing, not an FMU,
-      broken model description, no binary for this platform, an interface
-      or feature that the caller needs is missing); also a
-      :class:`ValueError`, since the path given is a bad argument;
-    * :class:`FMUValueError` -- a parameter, start value or variable name
-      given for the FMU is refused before it reaches the FMU; also a
-      :class:`ValueError`;
-    * :class:`FMUCallError` -- an FMI function returned ``fmi2Discard``,
-      ``fmi2Error`` or ``fmi2Fatal``.
-
-    Attributes
-    ----------
-    path : str or None
-        The FMU file (absolute path) when known.
-    function : str or None
-        The FMI function that failed (:class:`FMUCallError` only).
-    status : str or None
-        ``'Discard'``, ``'Error'`` or ``'Fatal'`` (:class:`FMUCallError` only).
-    time : float or None
-        Simulation time of the failure, when there was one.
-    messages : list of str
-        The FMU's last log messages.
-    """
-
-    function = None
-    status = None
-    time = None
-
-    def __init__(self, message, *, path=None):
-        super().__init__(message)
-        self.path = path
-        self.messages = []
-
-    def __reduce__(self):
-        # the subclasses' constructors take other arguments than the message
-        return (_restore_error, (type(self), self.args, dict(self.__dict__)))
-
-
-class FMULoadError(FMUError, ValueError):
-    """The FMU file cannot be used: the message names the file and the
-    problem.  Also a :class:`ValueError`."""
-
-    def __init__(self, path, problem, who='nfblocks.fmu'):
-        where = f"the FMU {path!r}" if path is not None else "the FMU"
-        super().__init__(f"{who}: {where} {problem}", path=path)
-
-
-class FMUValueError(FMUError, ValueError):
-    """A value or a variable name given for an FMU is refused (non-finite,
-    of the wrong type, or a variable that cannot be used that way); the
-    message names the variable.  Also a :class:`ValueError`."""
-
-
-class FMUCallError(FMUError):
-    """An FMI call returned ``fmi2Discard``, ``fmi2Error`` or ``fmi2Fatal``
-    (or ``fmi2Instantiate`` returned NULL); the message names that function."""
-
-    def __init__(self, function, status, time=None, messages=(), instance='', path=None,
-                 detail=None):
-        self.function = function
-        self.status = STATUS[status] if isinstance(status, int) and 0 <= status < 6 \
-            else str(status)
-        where = f" at t = {time:.9g}" if time is not None else ""
-        who = f" (instance {instance!r}" if instance else ""
-        if path is not None:
-            who = (who + " of " if who else " (") + f"the FMU {path!r})"
-        elif who:
-            who += ")"
-        msgs = list(messages)
-        log = ("; FMU log: " + " | ".join(msgs[-5:])) if msgs else ""
-        text = detail or f"{function} returned fmi2{self.status}"
-        super().__init__(f"{text}{where}{who}{log}", path=path)
-        self.time = time
-        self.messages = msgs
-
-
-class FMUTerminated(UserWarning):
-    """An FMU asked to end the simulation (``fmi2Discard`` from
-    ``fmi2DoStep`` with the ``fmi2Terminated`` status set): the run ends
-    there with what it computed, and this warning says when."""
-
-
 # ---------------------------------------------------------------- callbacks
-_logs: dict = {}          # instance name -> deque of messages
 _counter = itertools.count(1)
 _lock = threading.RLock()   # re-entrant: a finalizer may release a library under it
 _callbacks = None
@@ -154,18 +64,6 @@ def require_fmpy():
         raise ImportError(
             "nfblocks.fmu needs fmpy (the FMU runtime): pip install 'nfblocks[fmu]' "
             "or pip install fmpy") from None
-
-
-def _logger(env, instance_name, status, category, message):
-    name = instance_name.decode('utf-8', 'replace') if instance_name else ''
-    log = _logs.get(name)
-    if log is None:      # not ours: behave like fmpy's default logger
-        from fmpy.fmi2 import printLogMessage
-        printLogMessage(env, instance_name, status, category, message)
-        return
-    text = message.decode('utf-8', 'replace') if message else ''
-    label = STATUS[status] if 0 <= status < 6 else str(status)
-    log.append(f"[{label}] {text}")
 
 
 def callbacks():
@@ -197,14 +95,6 @@ def callbacks():
                 pass
             _callbacks = cb
     return _callbacks
-
-
-class EventInfo(ctypes.Structure):
-    """fmi2EventInfo."""
-    _fields_ = [('newDiscreteStatesNeeded', c_int), ('terminateSimulation', c_int),
-                ('nominalsOfContinuousStatesChanged', c_int),
-                ('valuesOfContinuousStatesChanged', c_int),
-                ('nextEventTimeDefined', c_int), ('nextEventTime', c_double)]
 
 
 # ------------------------------------------------------------------ library
@@ -251,8 +141,6 @@ _OPTIONAL = {'fmi2GetFMUstate', 'fmi2SetFMUstate', 'fmi2FreeFMUstate', 'fmi2Rese
              'fmi2GetBooleanStatus', 'fmi2GetRealStatus', 'fmi2GetDirectionalDerivative'}
 #: the FMI versions read (an FMI 3.0 FMU is adapted, see _fmi3)
 VERSIONS = ('2.0', '3.0')
-#: fmi2StatusKind values
-FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 2, 3
 
 _DRIVE = re.compile(r'^[A-Za-z]:')
 
@@ -435,7 +323,6 @@ class Library:
                 raise FMULoadError(
                     path, "declares neither a ModelExchange nor a CoSimulation interface")
             if self.fmi3:
-                from ._fmi3 import normalize
                 normalize(md, path, self.unzipdir)
                 # the FMI 3.0 binaries folder is named differently: say so
                 # now, whatever the interface asked for later
@@ -528,7 +415,6 @@ class Library:
                 "Model Exchange" if kind == ME else "Co-Simulation") + " interface")
         dll = self._dll(desc.modelIdentifier)
         if self.fmi3:
-            from ._fmi3 import functions3
             out = functions3(dll, kind, md=self.md, path=self.path)
             self.funcs[kind] = out
             return out

@@ -22,6 +22,9 @@ Exchange block and the Co-Simulation master need no FMI 3.0 code:
   ``fmi2SetupExperiment`` remembered for ``fmi3EnterInitializationMode``,
   and the typed getters and setters dispatched by the value reference's
   FMI 3.0 type).
+
+:mod:`._fmi` (the loader) calls :func:`normalize` and :func:`functions3`;
+this module imports only :mod:`._fmi_common`, so the dependency is one-way.
 """
 
 from __future__ import annotations
@@ -35,8 +38,8 @@ from ctypes import addressof, c_bool, c_char_p, c_double, c_int, c_size_t, c_voi
 
 import numpy as np
 
-from . import _fmi
-from ._fmi import CS, ME, EventInfo, FMULoadError
+from ._fmi_common import (CS, ME, STATUS, FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED,
+                          EventInfo, FMULoadError, _logger)
 
 __all__ = ['normalize', 'functions3', 'FMI2_TYPE']
 
@@ -111,7 +114,6 @@ NAMES = {
     'fmi2GetEventIndicators': 'fmi3GetEventIndicators',
     'fmi2DoStep': 'fmi3DoStep',
 }
-_FMI2_TERMINATED, _FMI2_LAST_SUCCESSFUL_TIME = _fmi.FMI2_TERMINATED, _fmi.FMI2_LAST_SUCCESSFUL_TIME
 
 
 # ------------------------------------------------------------ model description
@@ -214,10 +216,10 @@ def _log_message(env, status, category, message):
     name = _envs.get(env)
     if name is None:             # not ours (or after fmi3FreeInstance): print it
         text = message.decode('utf-8', 'replace') if message else ''
-        label = _fmi.STATUS[status] if 0 <= status < 6 else str(status)
+        label = STATUS[status] if 0 <= status < 6 else str(status)
         print(f"[{label}] {text}")
         return
-    _fmi._logger(None, name, status, category, message)
+    _logger(None, name, status, category, message)
 
 
 _log_callback = _LOG(_log_message)   # kept alive for the life of the process
@@ -226,7 +228,7 @@ _log_callback = _LOG(_log_message)   # kept alive for the life of the process
 def _note(st, text, status=3):
     """A message of the adapter itself in the instance's log."""
     if st is not None:
-        _fmi._logger(None, st.name, status, b'nfblocks', text.encode())
+        _logger(None, st.name, status, b'nfblocks', text.encode())
 
 
 def _resource_path(uri):
@@ -288,7 +290,7 @@ class Functions3(dict):
 # ------------------------------------------------------------------ functions
 def functions3(dll, kind, *, md=None, path=None):
     """The functions of an FMI 3.0 binary ``dll`` for interface ``kind``
-    (``_fmi.ME`` or ``_fmi.CS``) keyed by their FMI 2.0 names, with the FMI
+    (``ME`` or ``CS``) keyed by their FMI 2.0 names, with the FMI
     2.0 signatures and status codes (see the module docstring).  ``md`` (the
     normalized model description) gives the FMI 3.0 type of each value
     reference; without it every Real is a Float64, every Integer an Int32.
@@ -576,14 +578,14 @@ def functions3(dll, kind, *, md=None, path=None):
 
         def get_boolean_status(comp, status_kind, value_p):
             st = states.get(comp)
-            if st is None or status_kind != _FMI2_TERMINATED:
+            if st is None or status_kind != FMI2_TERMINATED:
                 return 3
             c_int.from_address(_addr(value_p)).value = int(st.terminated)
             return 0
 
         def get_real_status(comp, status_kind, value_p):
             st = states.get(comp)
-            if st is None or status_kind != _FMI2_LAST_SUCCESSFUL_TIME or st.last_time is None:
+            if st is None or status_kind != FMI2_LAST_SUCCESSFUL_TIME or st.last_time is None:
                 return 3
             c_double.from_address(_addr(value_p)).value = st.last_time
             return 0
