@@ -1,4 +1,4 @@
-"""The layout of nfblocks' figures (those of ``plotting._figure``).
+"""The layout of nfblocks' figures (those of ``nfblocks._plots_base._figure``).
 
 Constrained layout measures every axes' tight bounding box, ticks
 included, before each draw (and savefig draws once more to let it), which

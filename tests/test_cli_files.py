@@ -19,7 +19,7 @@ import nfblocks as nfb
 from nfblocks import _files
 from nfblocks._files import atomic_write, savefig
 from nfblocks.cli import main as cli_main
-from nfblocks.paper import report
+from nfblocks.paper import _report_figures, report
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 #: The shortest horizon `nfblocks paper --T` takes (scenario 4's
@@ -350,7 +350,7 @@ def test_force_replaces_the_files_one_by_one(tmp_path, capsys, monkeypatch,
         if len(count) == 3:
             raise KeyboardInterrupt
         return real(fig, path, **kwargs)
-    monkeypatch.setattr(report, 'savefig', third_interrupted)
+    monkeypatch.setattr(_report_figures, 'savefig', third_interrupted)
     rc, err, _ = _paper(capsys, '--out', str(out), '--force', '--T', str(T))
     assert [(c['T'], c['backend'], c['progress']) for c in calls] == \
         [(T, 'auto', False)]
@@ -363,7 +363,7 @@ def test_force_replaces_the_files_one_by_one(tmp_path, capsys, monkeypatch,
     (out / 'notes.txt').unlink()
     new = {'results.json', 'report.md', 'fig3.png', 'fig4.png'}
     assert _state(out) == {n: 'new' if n in new else 'old' for n in NAMES}
-    monkeypatch.setattr(report, 'savefig', real)
+    monkeypatch.setattr(_report_figures, 'savefig', real)
     (out / 'notes.txt').write_text('mine')
     rc, err, _ = _paper(capsys, '--out', str(out), '--force', '--T', str(T))
     assert rc == 0, err

@@ -13,6 +13,11 @@ physics compiled.  The Coriolis matrix and the analytic forward-dynamics
 Jacobians come from Pinocchio (``computeCoriolisMatrix``,
 ``computeABADerivatives``).
 
+The checks of a URDF made before Pinocchio parses it are in
+``nfblocks.models._urdf``; the conversions between the link data and a
+``pinocchio.Model``, and the checks of a model's bodies, in
+``nfblocks.models._pinocchio_model``.
+
 Nothing here imports Pinocchio at module load: nfblocks imports without it,
 and an unpickled :class:`SerialArm` evaluates everything but
 :meth:`~SerialArm.coriolis`, :meth:`~SerialArm.jacobians` and
@@ -23,16 +28,17 @@ from __future__ import annotations
 
 import math
 import numbers
-import os
 import threading
-import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from .._checks import floats, real, vector
-from .arm import (_MAX_INERTIA_COND, Friction, _ArmModel, _check_friction,
-                  _friction_params, _frozen)
+from .._checks import floats, real
 from . import serial_kernels as _sk
+from ._pinocchio_model import (_build_model, _check_not_singular,
+                               _first_attr, _link_rows, _pinocchio, _reduced)
+from ._urdf import _read_urdf
+from .arm import (Friction, _ArmModel, _check_friction, _friction_params,
+                  _frozen)
 
 __all__ = ['SerialArm', 'KERNEL_PARAMS']
 
@@ -44,28 +50,6 @@ KERNEL_PARAMS = ('parents', 'joint_types', 'axes', 'rotations',
 
 _LINK_DATA = KERNEL_PARAMS[:9]
 _TYPE_NAMES = ('revolute', 'prismatic')
-_ALIGNED = {'JointModelRX': (0, 0), 'JointModelRY': (0, 1),
-            'JointModelRZ': (0, 2), 'JointModelPX': (1, 0),
-            'JointModelPY': (1, 1), 'JointModelPZ': (1, 2)}
-_UNALIGNED = {'JointModelRevoluteUnaligned': 0,
-              'JointModelPrismaticUnaligned': 1}
-
-
-def _pinocchio():
-    try:
-        import pinocchio
-    except ImportError:
-        raise ImportError(
-            "SerialArm needs Pinocchio for this (pip install pin, or the "
-            "'robots' extra of nfblocks)") from None
-    return pinocchio
-
-
-def _first_attr(obj, names):
-    for name in names:
-        if hasattr(obj, name):
-            return np.array(getattr(obj, name), dtype=float)
-    return None
 
 
 def _gravity_vector(g, default):
@@ -94,187 +78,6 @@ def _gravity_vector(g, default):
         raise ValueError(f"g must be a finite number or a finite 3-vector "
                          f"(m/s^2, base frame), got {g!r}")
     return v
-
-
-# -- checks of a URDF's joints and links -------------------------------------
-#: Joint types of URDF that Pinocchio's parser knows, with their degrees of
-#: freedom; SerialArm takes the 1-DoF ones but ``continuous`` (refused in
-#: :meth:`SerialArm.from_pinocchio`, where it is a 2-coordinate joint).
-_URDF_DOF = {'revolute': 1, 'continuous': 1, 'prismatic': 1, 'fixed': 0,
-             'floating': 6, 'planar': 3}
-_INERTIA_KEYS = ('ixx', 'ixy', 'ixz', 'iyy', 'iyz', 'izz')
-
-
-def _urdf_numbers(what, text, count):
-    """The numbers of a URDF attribute (``'0 0 1'``), checked as ``count``
-    finite numbers; ``what`` names it in the message."""
-    if text is None:
-        raise ValueError(f"{what} is missing")
-    try:
-        values = [float(s) for s in text.split()]
-    except ValueError:
-        values = None
-    if values is None or len(values) != count:
-        raise ValueError(f"{what} must be {count} number"
-                         f"{'s' if count > 1 else ''}, got {text!r}")
-    if count == 1:
-        return real(what, values[0])
-    return vector(what, values, count)
-
-
-def _psd_tensor(what, tensor, detail):
-    """Refuse a rotational inertia ``tensor`` that is not positive
-    semidefinite (round-off of 1e-9 relative, 1e-12 kg m^2 absolute
-    allowed); ``detail`` is the value for the message."""
-    eig = np.linalg.eigvalsh(tensor)
-    if eig[0] < -(1e-9 * np.abs(eig).max() + 1e-12):
-        raise ValueError(
-            f"{what} must be a positive semidefinite tensor (kg m^2), got "
-            f"{detail} (eigenvalues {[float(f'{e:.6g}') for e in eig]})")
-
-
-def _check_urdf(root, lock):
-    """Check the joints and links of a parsed URDF (``root``, its
-    ``<robot>`` element) that the arm's dynamics use; ``lock`` as for
-    :meth:`SerialArm.from_urdf` (locked joints count as fixed).
-
-    Raises ValueError, naming the joint or link and the value, for a joint
-    type other than 1-DoF revolute or prismatic (continuous ones are left
-    to :meth:`SerialArm.from_pinocchio`), a ``<mimic>`` joint, an axis that
-    is not 3 finite numbers or is zero, and, on a link that moves with a
-    joint, a mass that is not a finite number >= 0 or a rotational inertia
-    that is not finite and positive semidefinite.
-    """
-    if isinstance(lock, str):
-        locked = {lock}
-    elif isinstance(lock, dict):
-        locked = set(lock)
-    else:
-        try:
-            locked = {s for s in (lock or ()) if isinstance(s, str)}
-        except TypeError:
-            locked = set()
-    up = {}                                  # child link: (parent, moves)
-    for joint in root.findall('joint'):
-        name = joint.get('name')
-        kind = joint.get('type')
-        moves = kind != 'fixed' and name not in locked
-        parent, child = joint.find('parent'), joint.find('child')
-        if parent is not None and child is not None:
-            up[child.get('link')] = (parent.get('link'), moves)
-        if kind not in _URDF_DOF:
-            raise ValueError(
-                f"joint {name!r} has type {kind!r}, which URDF (and "
-                f"Pinocchio's parser) does not know; SerialArm takes only "
-                f"1-DoF revolute and prismatic joints (and fixed ones, "
-                f"merged into their parent link)")
-        if kind == 'fixed':
-            continue
-        axis = joint.find('axis')
-        if axis is not None and kind != 'floating':
-            what = f"joint {name!r}: axis xyz"
-            v = _urdf_numbers(what, axis.get('xyz'), 3)
-            if not np.linalg.norm(v) > 0:
-                raise ValueError(f"{what} must be a non-zero vector, got "
-                                 f"{axis.get('xyz')!r}")
-        if not moves:
-            continue
-        if _URDF_DOF[kind] != 1:
-            raise ValueError(
-                f"joint {name!r} is a {kind} joint ({_URDF_DOF[kind]} "
-                f"degrees of freedom); SerialArm takes only 1-DoF revolute "
-                f"and prismatic joints (lock it, or make it fixed)")
-        mimic = joint.find('mimic')
-        if mimic is not None:
-            attrs = ' '.join(f'{k}="{mimic.get(k)}"' for k in
-                             ('joint', 'multiplier', 'offset')
-                             if mimic.get(k) is not None)
-            raise ValueError(
-                f"joint {name!r} mimics joint {mimic.get('joint')!r} "
-                f"(<mimic {attrs}/>); SerialArm has no coupled joints: lock "
-                f"joint {name!r} (lock=[{name!r}, ...]) or remove its "
-                f"<mimic> element to make it an independent joint")
-
-    def moving(link):
-        seen = set()
-        while link in up and link not in seen:
-            seen.add(link)
-            link, moves = up[link]
-            if moves:
-                return True
-        return False
-
-    for link in root.findall('link'):
-        lname = link.get('name')
-        inertial = link.find('inertial')
-        if inertial is None or not moving(lname):
-            continue
-        what = f"link {lname!r}"
-        mass = inertial.find('mass')
-        if mass is None:
-            raise ValueError(f"{what}: <inertial> has no <mass>")
-        real(f"{what}: mass", _urdf_numbers(f"{what}: mass",
-                                            mass.get('value'), 1),
-             nonnegative=True)
-        inertia = inertial.find('inertia')
-        if inertia is None:
-            raise ValueError(f"{what}: <inertial> has no <inertia>")
-        text = ' '.join(f'{k}="{inertia.get(k)}"' for k in _INERTIA_KEYS)
-        values = []
-        for key in _INERTIA_KEYS:
-            values.append(_urdf_numbers(f"{what}: inertia {key}",
-                                        inertia.get(key), 1))
-        xx, xy, xz, yy, yz, zz = values
-        _psd_tensor(f"{what}: inertia",
-                    np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]]),
-                    text)
-
-
-def _body_links(pin, model, jid):
-    """Names of the links (body frames) that move with joint ``jid``."""
-    names = []
-    for frame in model.frames:
-        parent = frame.parentJoint if hasattr(frame, 'parentJoint') else \
-            frame.parent                 # Pinocchio < 3
-        if parent == jid and frame.type == pin.FrameType.BODY:
-            names.append(str(frame.name))
-    return names
-
-
-def _check_body(model, jid, jname):
-    """Refuse the body of joint ``jid`` of a Pinocchio ``model`` if its
-    mass is not a finite number >= 0 or its centre of mass and rotational
-    inertia are not finite, the inertia positive semidefinite."""
-    body = model.inertias[jid]
-    what = f"joint {jname!r} of model {model.name!r}: body"
-    real(f"{what} mass", float(body.mass), nonnegative=True)
-    vector(f"{what} centre of mass", np.array(body.lever), 3)
-    tensor = floats(f"{what} inertia", np.array(body.inertia), finite=True)
-    _psd_tensor(f"{what} inertia", tensor, tensor.tolist())
-
-
-def _check_not_singular(pin, model, arm):
-    """Refuse an arm whose inertia matrix ``M(q)`` is singular at ``q = 0``
-    (condition number not below ``PlanarArm``'s bound): a joint that moves
-    nothing with mass or inertia about its axis.  The message names the
-    joint (the largest entry of the null vector) and the links it moves."""
-    M = arm.inertia(np.zeros(arm.n))
-    cond = np.linalg.cond(M)
-    if cond < _MAX_INERTIA_COND:
-        return
-    eig, vec = np.linalg.eigh(M)
-    i = int(np.argmax(np.abs(vec[:, 0])))
-    links = _body_links(pin, model, i + 1)
-    mass = float(model.inertias[i + 1].mass)
-    hint = ' (a URDF link without <inertial> has no mass)' if mass == 0 \
-        else ''
-    raise ValueError(
-        f"joint {arm.joint_names[i]!r} of model {model.name!r} moves "
-        f"nothing with inertia about its axis: the inertia matrix M(q) is "
-        f"singular at q = 0 (smallest eigenvalue {eig[0]:.3g}, condition "
-        f"number {cond:.3g}); its body, links {links}, has mass {mass:g} "
-        f"kg{hint}; give the links it moves a mass > 0 and a rotational "
-        f"inertia about its axis")
 
 
 def _rebuild_serial(kwargs):
@@ -540,50 +343,11 @@ class SerialArm(_ArmModel):
             raise TypeError(f"model must be a pinocchio.Model, got "
                             f"{type(model).__name__}")
         if lock:
-            model = cls._reduced(pin, model, lock)
+            model = _reduced(pin, model, lock)
         n = model.njoints - 1
         if n < 1:
             raise ValueError(f"model {model.name!r} has no joints")
-        rows = {k: [] for k in _LINK_DATA}
-        names = []
-        for j in range(1, model.njoints):
-            jm = model.joints[j]
-            jname = model.names[j]
-            short = jm.shortname()
-            if short in _ALIGNED:
-                kind, k = _ALIGNED[short]
-                axis = np.zeros(3)
-                axis[k] = 1.0
-            elif short in _UNALIGNED:
-                kind = _UNALIGNED[short]
-                axis = np.array(jm.extract().axis, dtype=float)
-                axis /= np.linalg.norm(axis)
-            else:
-                extra = ''
-                if short.startswith('JointModelRUB') or \
-                        short == 'JointModelRevoluteUnboundedUnaligned':
-                    extra = (' (a URDF "continuous" joint, nq = 2; give it '
-                             'limits and type="revolute")')
-                raise ValueError(
-                    f"joint {jname!r} of model {model.name!r} is a {short} "
-                    f"with nq = {jm.nq}, nv = {jm.nv}{extra}; SerialArm "
-                    f"only takes 1-DoF revolute or prismatic joints")
-            if jm.idx_q != j - 1 or jm.idx_v != j - 1:
-                raise ValueError(
-                    f"joint {jname!r} of model {model.name!r} does not "
-                    f"have the configuration index of its joint index")
-            _check_body(model, j, jname)
-            X = model.jointPlacements[j]
-            inertia = model.inertias[j]
-            rows['parents'].append(model.parents[j] - 1)
-            rows['joint_types'].append(kind)
-            rows['axes'].append(axis)
-            rows['rotations'].append(np.array(X.rotation))
-            rows['translations'].append(np.array(X.translation))
-            rows['masses'].append(float(inertia.mass))
-            rows['coms'].append(np.array(inertia.lever))
-            rows['inertias'].append(np.array(inertia.inertia))
-            names.append(jname)
+        rows, names = _link_rows(model, _LINK_DATA)
         if model.nq != n or model.nv != n:
             raise ValueError(f"model {model.name!r} has nq = {model.nq}, "
                              f"nv = {model.nv} for {n} joints")
@@ -610,30 +374,6 @@ class SerialArm(_ArmModel):
                   name=str(model.name) or 'robot')
         _check_not_singular(pin, model, arm)
         return arm
-
-    @staticmethod
-    def _reduced(pin, model, lock):
-        if isinstance(lock, str):
-            lock = [lock]
-        q = pin.neutral(model)
-        ids = []
-        items = lock.items() if isinstance(lock, dict) else \
-            ((name, None) for name in lock)
-        for name, value in items:
-            if not model.existJointName(name):
-                raise ValueError(f"model {model.name!r} has no joint "
-                                 f"{name!r} to lock")
-            jid = model.getJointId(name)
-            ids.append(jid)
-            if value is not None:
-                jm = model.joints[jid]
-                v = np.atleast_1d(np.asarray(value, dtype=float))
-                if v.size != jm.nq:
-                    raise ValueError(f"lock position of joint {name!r} "
-                                     f"must have {jm.nq} entries")
-                q[jm.idx_q:jm.idx_q + jm.nq] = v
-        return pin.buildReducedModel(model, sorted(ids), q)
-
     @classmethod
     def from_urdf(cls, source, *, g=None, friction=None, smoothing=1e-2,
                   lock=None):
@@ -692,32 +432,11 @@ class SerialArm(_ArmModel):
 
         Examples
         --------
-        See ``tests/test_serial.py`` (this needs Pinocchio):
+        With Pinocchio and example-robot-data installed:
         ``SerialArm.from_urdf(example_robot_data.load('ur5').urdf)``.
         """
         pin = _pinocchio()
-        if isinstance(source, bytes):
-            source = source.decode()
-        if isinstance(source, str) and '<robot' in source:
-            path, text, where = None, source, 'the URDF text'
-        elif isinstance(source, (str, os.PathLike)):
-            path = os.fspath(source)
-            if not os.path.isfile(path):
-                raise FileNotFoundError(f"no URDF file {path!r}")
-            with open(path, 'rb') as f:
-                text, where = f.read(), f"URDF file {path!r}"
-        else:
-            raise TypeError(f"source must be a URDF path or URDF text, got "
-                            f"{type(source).__name__}")
-        try:
-            root = ET.fromstring(text)
-        except ET.ParseError as exc:
-            raise ValueError(f"{where} is not valid XML ({exc})") from None
-        if root.tag == 'robot':
-            try:
-                _check_urdf(root, lock)
-            except ValueError as exc:
-                raise ValueError(f"{where}: {exc}") from None
+        path, text = _read_urdf(source, lock)
         model = pin.buildModelFromXML(text) if path is None else \
             pin.buildModelFromUrdf(path)
         return cls.from_pinocchio(model, g=g, friction=friction,
@@ -734,48 +453,7 @@ class SerialArm(_ArmModel):
         model = self._pin
         if model is None:
             pin = pin or _pinocchio()
-            model = pin.Model()
-            model.name = self.name
-            kp = self._kp
-            for i in range(self.n):
-                kind = int(kp['joint_types'][i])
-                axis = kp['axes'][i]
-                jm = None
-                for short, (k, a) in _ALIGNED.items():
-                    if k == kind and axis[a] == 1.0 and \
-                            np.count_nonzero(axis) == 1:
-                        jm = getattr(pin, short)()
-                if jm is None:
-                    cls = (pin.JointModelRevoluteUnaligned if kind == 0 else
-                           pin.JointModelPrismaticUnaligned)
-                    jm = cls(np.array(axis))
-                X = pin.SE3(np.array(kp['rotations'][i]),
-                            np.array(kp['translations'][i]))
-                jid = model.addJoint(int(kp['parents'][i]) + 1, jm, X,
-                                     self.joint_names[i])
-                model.appendBodyToJoint(
-                    jid, pin.Inertia(float(kp['masses'][i]),
-                                     np.array(kp['coms'][i]),
-                                     np.array(kp['inertias'][i])),
-                    pin.SE3.Identity())
-            model.gravity = pin.Motion(np.array(kp['g']), np.zeros(3))
-            model.armature = np.array(kp['armature'])
-            for names, value in (
-                    (('lowerPositionLimit',), self.position_limits[:, 0]),
-                    (('upperPositionLimit',), self.position_limits[:, 1]),
-                    (('upperVelocityLimit', 'velocityLimit'),
-                     self.velocity_limits),
-                    (('upperEffortLimit', 'effortLimit'),
-                     self.effort_limits),
-                    (('damping',), kp['viscous']),
-                    (('upperDryFrictionLimit', 'friction'), kp['coulomb'])):
-                for attr in names:
-                    if hasattr(model, attr):
-                        try:
-                            setattr(model, attr, np.array(value))
-                        except (TypeError, ValueError):  # pragma: no cover
-                            pass
-                        break
+            model = _build_model(pin, self)
             object.__setattr__(self, '_pin', model)
         return model
 
