@@ -8,6 +8,8 @@ manipulators", Int. J. Robotics and Automation 26(1), 2011.
 
 from .blocks._block import Block, ParamSpec, param, initial_state
 from .blocks._events import Events, EventInfo, EventResult
+from .blocks.kinds import (ArmPlantBlock, EstimatorBlock,
+                           ModelBasedControllerBlock)
 from .models.arm import (Manipulator, Friction, TwoLinkArm, PlanarArm,
                          ThreeLinkArm, numerical_jacobians)
 from .models.serial import SerialArm

@@ -28,8 +28,9 @@ EXAMPLES = ROOT / 'examples'
 GENERATED = {'_build', 'generated', 'auto_examples', '_gallery_src',
              'sg_execution_times.rst'}
 #: The modules of the API reference, as docs/api.rst lists them.
-API_MODULES = ['nfblocks', 'nfblocks.plotting', 'nfblocks.analysis',
-               'nfblocks.models', 'nfblocks.fmu', 'nfblocks.sweeps',
+API_MODULES = ['nfblocks', 'nfblocks.blocks.kinds', 'nfblocks.plotting',
+               'nfblocks.analysis', 'nfblocks.models', 'nfblocks.fmu',
+               'nfblocks.sweeps',
                'nfblocks.paper.scenarios', 'nfblocks.paper.report',
                'nfblocks.paper.calibrate', 'nfblocks.engine.plan',
                'nfblocks.engine.compiled', 'nfblocks.engine.hybrid',

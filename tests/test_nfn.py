@@ -557,8 +557,10 @@ def test_model_rejects_wrong_weight_shape():
 
 
 def test_docstring_examples_run():
-    result = doctest.testmod(nfn_module)
-    assert result.attempted > 0 and result.failed == 0
+    from nfblocks.blocks import _nfn_kernels, _nfn_model
+    for module in (nfn_module, _nfn_kernels, _nfn_model):
+        result = doctest.testmod(module)
+        assert result.attempted > 0 and result.failed == 0, module.__name__
 
 
 def test_three_joints_and_scalar_gain():
@@ -674,7 +676,10 @@ def test_declared_params_constants_and_doc(mod):
         assert isinstance(value, (int, float, np.ndarray))
     assert '(19)' in est.doc['equations'] and '(24)' in est.doc['equations']
     assert est.doc['summary']
-    assert not hasattr(est, 'model')
+    # no model object rides on the block: its kind's model() makes one
+    # from the declarations
+    assert 'model' not in vars(est) and est.model().params.keys() == \
+        set(expected)
     assert not hasattr(est, 'output_and_update')
     assert not hasattr(NFN(XF, DF, modification=None), 'kernels')
     np.testing.assert_array_equal(

@@ -155,8 +155,10 @@ def test_declared_block_and_run_time_F():
     est = nn_estimator(F=[50.0, 20.0])
     assert isinstance(est, Block)
     assert list(est.param_specs) == ['F'] and est.param_specs['F'].doc
-    assert not hasattr(est, 'model') and not hasattr(est,
-                                                     'output_and_update')
+    # no model object rides on the block: its kind's model() makes one
+    # from the declarations
+    assert 'model' not in vars(est) and est.model().F.tolist() == [50, 20]
+    assert not hasattr(est, 'output_and_update')
     assert '(38)' in est.doc['equations'] and est.doc['summary']
     for value in est.constants.values():
         assert isinstance(value, (int, float, np.ndarray))

@@ -31,8 +31,9 @@ from docutils.parsers.rst import Directive
 #: The modules of the API reference, in the order their names are claimed:
 #: an object exported by several of them is documented once, under the
 #: first (the top level first), and the others link to that page.
-API_MODULES = ('nfblocks', 'nfblocks.plotting', 'nfblocks.analysis',
-               'nfblocks.models', 'nfblocks.fmu', 'nfblocks.sweeps',
+API_MODULES = ('nfblocks', 'nfblocks.blocks.kinds', 'nfblocks.plotting',
+               'nfblocks.analysis', 'nfblocks.models', 'nfblocks.fmu',
+               'nfblocks.sweeps',
                'nfblocks.paper.scenarios', 'nfblocks.paper.report',
                'nfblocks.paper.calibrate', 'nfblocks.engine.plan',
                'nfblocks.engine.compiled', 'nfblocks.engine.hybrid',

@@ -7,7 +7,7 @@ import control as ct
 
 from .._checks import floats, real, vector
 
-__all__ = ['signals', 'names', 'gain_matrix', 'make_block']
+__all__ = ['signals', 'names', 'gain_matrix', 'make_block', 'kernel_tuple']
 
 
 def signals(base, n):
@@ -96,6 +96,12 @@ def make_block(updfcn, outfcn, *, inputs, outputs, states, name,
     for key, value in attrs.items():
         setattr(sys, key, value)
     return sys
+
+
+def kernel_tuple(block, params=None):
+    """The named tuple ``p`` the kernels of ``block`` read for ``params``:
+    its current one, ``block.p``, when None."""
+    return block.p if params is None else block.param_tuple(params)
 
 
 def central_difference(fun, x, step=None, nrows=None):

@@ -10,12 +10,15 @@ from ..models import serial_kernels as _sk
 from ..models.kernels import inverse_dynamics
 from ..models._jit import jit
 from ..models.serial import SerialArm, KERNEL_PARAMS as SERIAL_PARAMS
-from ._block import Block, param
-from ._util import GainConvert, central_difference, names, signals
+from ._block import param
+from ._util import (GainConvert, central_difference, kernel_tuple, names,
+                    signals)
+from .kinds import ModelBasedControllerBlock
 from .plant import (Frozen, SERIAL_FLOATS, _model_from, planar_params,
                     serial_model, serial_params)
 
-__all__ = ['ctpd_controller', 'ctpd_model']
+__all__ = ['ctpd_controller', 'PlanarCTPD', 'SerialCTPD', 'ManipulatorCTPD',
+           'ctpd_model']
 
 
 @jit
@@ -128,6 +131,78 @@ def _model_jacobian(t, x, u, p):
     return (np.zeros((0, 0)), np.zeros((0, 5 * n)), np.zeros((n, 0)), D)
 
 
+class PlanarCTPD(ModelBasedControllerBlock):
+    """The CT-PD block :func:`ctpd_controller` makes of a
+    :class:`~nfblocks.PlanarArm`: the planar inverse-dynamics kernel, the
+    nominal model's numbers as the ``*_hat`` params.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> ctpd = nfb.ctpd_controller(nfb.TwoLinkArm())
+    >>> type(ctpd).__name__, ctpd.model({'masses_hat': [1.0, 0.8]}).m2
+    ('PlanarCTPD', 0.8)
+    """
+
+    def model(self, params=None):
+        """A new :class:`~nfblocks.PlanarArm` (a
+        :class:`~nfblocks.TwoLinkArm` for two links) from the ``*_hat``
+        params."""
+        p = kernel_tuple(self, params)
+        return _model_from(p._asdict(), p.masses_hat.size, '_hat')
+
+
+class SerialCTPD(ModelBasedControllerBlock):
+    """The CT-PD block :func:`ctpd_controller` makes of a
+    :class:`~nfblocks.SerialArm`: the serial-chain inverse dynamics, the
+    chain's structure as constants, its link data as the ``*_hat`` params.
+
+    Examples
+    --------
+    >>> import numpy as np, nfblocks as nfb
+    >>> arm = nfb.SerialArm(parents=[-1], joint_types=[0], axes=[[0, 0, 1]],
+    ...                     rotations=[np.eye(3)], translations=[[0, 0, 0]],
+    ...                     masses=[1.0], coms=[[0.5, 0, 0]],
+    ...                     inertias=[np.eye(3) * 0.01])
+    >>> ctpd = nfb.ctpd_controller(arm)
+    >>> ctpd.model() is arm
+    True
+    >>> ctpd.model({'masses_hat': 2.0}) == arm.replace(masses=[2.0])
+    True
+    """
+
+    def model(self, params=None):
+        """The arm with the link data of the ``*_hat`` params
+        (:func:`~nfblocks.blocks.plant.serial_model`)."""
+        return serial_model(self._kernel_jacobian.model,
+                            kernel_tuple(self, params), '_hat')
+
+
+class ManipulatorCTPD(ModelBasedControllerBlock):
+    """The CT-PD block :func:`ctpd_controller` makes of any other
+    :class:`~nfblocks.Manipulator`: a Python kernel calling the model's
+    ``inverse_dynamics``; the gains are its only params.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> class Wrapped:                  # a user's model, not a PlanarArm
+    ...     n = 2
+    ...     def __init__(self, arm):
+    ...         self.arm = arm
+    ...     def __getattr__(self, name):
+    ...         return getattr(self.arm, name)
+    >>> user = Wrapped(nfb.TwoLinkArm())
+    >>> ctpd = nfb.ctpd_controller(user)
+    >>> type(ctpd).__name__, ctpd.model() is user
+    ('ManipulatorCTPD', True)
+    """
+
+    def model(self, params=None):
+        """The model object the block was made with."""
+        return kernel_tuple(self, params).model
+
+
 def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
                     outputs=None):
     """Computed-torque PD: ``tau = M^(q) (ddqd + Kv de + Kp e) + N^(q, dq)``.
@@ -156,8 +231,10 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
 
     Returns
     -------
-    sys : Block
-        A static block with its analytic Jacobian (the D matrix).
+    sys : PlanarCTPD, SerialCTPD or ManipulatorCTPD
+        A static :class:`~nfblocks.ModelBasedControllerBlock`
+        (``sys.model(params)`` is its nominal model) with its analytic
+        Jacobian (the D matrix).
 
     Notes
     -----
@@ -195,18 +272,21 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
     if isinstance(model, PlanarArm):
         params.update(planar_params(model, '_hat', 'the nominal model'))
         output, jacobian, constants = _planar_output, _planar_jacobian, {}
+        kind = PlanarCTPD
     elif isinstance(model, SerialArm):
         kp = model.kernel_params()
         output, jacobian = _serial_output, _SerialJacobian(model)
         params.update(serial_params(model, '_hat', 'the nominal model'))
         constants = {key: kp[key] for key in SERIAL_PARAMS
                      if key not in SERIAL_FLOATS}
+        kind = SerialCTPD
     else:
         output, jacobian = _model_output, _model_jacobian
         constants = {'model': model}
+        kind = ManipulatorCTPD
     default_in = (signals('q', n) + signals('dq', n) + signals('qd', n)
                   + signals('dqd', n) + signals('ddqd', n))
-    return Block(
+    return kind(
         None, output, inputs=names(inputs, default_in, 'input', 'inputs'),
         outputs=names(outputs, signals('tau', n), 'output', 'outputs'),
         params=params, constants=constants, feedthrough=True,
@@ -216,10 +296,17 @@ def ctpd_controller(model, Kp=100.0, Kv=20.0, *, name='ctpd', inputs=None,
 
 
 def ctpd_model(sys, params=None):
-    """The nominal model of a CT-PD block with ``params`` (its current
-    params when None): a new :class:`~nfblocks.PlanarArm` (a
-    :class:`~nfblocks.TwoLinkArm` for two links) from the ``*_hat``
-    params, or the user's model object.
+    """The nominal model of a CT-PD block (or of any
+    :class:`~nfblocks.ModelBasedControllerBlock`) with ``params`` (its
+    current params when None): its :meth:`model
+    <nfblocks.ModelBasedControllerBlock.model>`, for a planar model a new
+    :class:`~nfblocks.PlanarArm` (a :class:`~nfblocks.TwoLinkArm` for two
+    links) from the ``*_hat`` params, else the model object.
+
+    Raises
+    ------
+    TypeError
+        If ``sys`` is not a :class:`~nfblocks.ModelBasedControllerBlock`.
 
     Examples
     --------
@@ -227,9 +314,8 @@ def ctpd_model(sys, params=None):
     >>> ctpd_model(nfb.ctpd_controller(nfb.TwoLinkArm())) == nfb.TwoLinkArm()
     True
     """
-    p = sys.p if params is None else sys.param_tuple(params)
-    if isinstance(sys._kernel_jacobian, _SerialJacobian):
-        return serial_model(sys._kernel_jacobian.model, p, '_hat')
-    if hasattr(p, 'model'):
-        return p.model
-    return _model_from(p._asdict(), p.masses_hat.size, '_hat')
+    if not isinstance(sys, ModelBasedControllerBlock):
+        raise TypeError(f"ctpd_model needs a model-based controller block "
+                        f"(a ModelBasedControllerBlock, such as "
+                        f"ctpd_controller's), got {sys!r}")
+    return sys.model(params)

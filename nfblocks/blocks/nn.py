@@ -4,26 +4,28 @@
 Jagannathan & Yesildirek 1999, the paper's [13]), ``phi`` first-order
 sigmoids of the ``5 n`` inputs ``x`` of eq. (17).
 
-* :func:`nn_estimator` -- the :class:`nfblocks.Block`, with the same ports
-  as the NFN estimator and the run-time param ``F``; its kernels
-  (:func:`nn_output`, :func:`nn_update`) are the law, written once;
+* :func:`nn_estimator` -- the block, an :class:`NNEstimator`, with the
+  same ports as the NFN estimator and the run-time param ``F``; its
+  kernels (:func:`nn_output`, :func:`nn_update`) are the law, written
+  once;
 * :class:`OneLayerNN` -- the immutable model (output and update calling
-  the kernels, their analytic Jacobians); :func:`nn_model` gives a
-  block's model for a params dict.
+  the kernels, their analytic Jacobians); ``NNEstimator.model`` (and
+  :func:`nn_model`) gives a block's model for a params dict.
 """
 
 import numbers
 
 import numpy as np
 
-from ._block import Block, param, _tuple_type
+from ._block import param, _tuple_type
 from ._util import VectorConvert
+from .kinds import EstimatorBlock
 from .regressors import (_default_terms, _estimator_ports, _gains,
                          _terms_values, sigmoid_terms,
                          terms_constants, terms_from_constants)
 
-__all__ = ['OneLayerNN', 'nn_estimator', 'nn_model', 'nn_output',
-           'nn_update']
+__all__ = ['OneLayerNN', 'NNEstimator', 'nn_estimator', 'nn_model',
+           'nn_output', 'nn_update']
 
 
 def _check_n(n):
@@ -249,6 +251,28 @@ def _freeze(value):
     return value
 
 
+class NNEstimator(EstimatorBlock):
+    """The block of Lewis's one-layer NN estimator, made by
+    :func:`nn_estimator`; its :meth:`model` is the :class:`OneLayerNN` for
+    some params.
+
+    Examples
+    --------
+    >>> from nfblocks.blocks.nn import nn_estimator
+    >>> est = nn_estimator(F=[5.0, 7.0])
+    >>> type(est).__name__, est.model().F.tolist()
+    ('NNEstimator', [5.0, 7.0])
+    """
+
+    def model(self, params=None):
+        """The :class:`OneLayerNN` of this block with the block's terms and
+        the ``F`` of ``params`` (default: the block's; unknown names
+        ignored)."""
+        c = self.constants
+        return OneLayerNN(int(c['n']), self.param_values(params)['F'],
+                          terms_from_constants(c))
+
+
 def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
                  name='nn', inputs=None, outputs=None):
     r"""Lewis's one-layer NN estimator block (eqs. 2, 38), a :class:`Block`.
@@ -270,10 +294,11 @@ def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
 
     Returns
     -------
-    sys : nfblocks.Block
-        With ``sys.x0`` and the analytic
-        ``sys.jacobian(t, x, u, params=None) -> (A, B, C, D)``;
-        :func:`nn_model` gives its :class:`OneLayerNN`.
+    sys : NNEstimator
+        An :class:`~nfblocks.EstimatorBlock` with ``sys.x0`` and the
+        analytic ``sys.jacobian(t, x, u, params=None) -> (A, B, C, D)``;
+        ``sys.model(params)`` (and :func:`nn_model`) gives its
+        :class:`OneLayerNN`.
 
     Notes
     -----
@@ -322,17 +347,23 @@ def nn_estimator(n=2, F=50.0, terms=None, *, sigmoid=None, W0=None,
                       "function: fhat = W^T phi(x), dW/dt = F phi r^T",
            'equations': 'output (2); update (38); regressor (17); '
                         'sigmoid (6), (7)'}
-    return Block(nn_update, nn_output, inputs=in_names, outputs=out_names,
-                 states=model.state_names, params=model._specs,
-                 constants=model._constants, x0=x0,
-                 feedthrough=np.hstack([np.ones((n, nx), bool),
-                                        np.zeros((n, n), bool)]),
-                 jacobian=_nn_jacobian, name=name, doc=doc)
+    return NNEstimator(nn_update, nn_output, inputs=in_names,
+                       outputs=out_names, states=model.state_names,
+                       params=model._specs, constants=model._constants,
+                       x0=x0, feedthrough=np.hstack([np.ones((n, nx), bool),
+                                                     np.zeros((n, n), bool)]),
+                       jacobian=_nn_jacobian, name=name, doc=doc)
 
 
 def nn_model(block, params=None):
     """The :class:`OneLayerNN` of an :func:`nn_estimator` block for some
-    params (default: the block's; unknown names ignored).
+    params (default: the block's; unknown names ignored): its
+    :meth:`NNEstimator.model`.
+
+    Raises
+    ------
+    TypeError
+        If ``block`` is not an :class:`NNEstimator`.
 
     Examples
     --------
@@ -341,9 +372,7 @@ def nn_model(block, params=None):
     >>> model.F.tolist(), model.terms.sigmoid
     ([5.0, 7.0], (0.6, 0.5, 0.4))
     """
-    if not isinstance(block, Block) or block.kernels[1] is not nn_output:
+    if not isinstance(block, NNEstimator):
         raise TypeError(f"nn_model needs a block made by nn_estimator, got "
                         f"{block!r}")
-    c = block.constants
-    return OneLayerNN(int(c['n']), block.param_values(params)['F'],
-                      terms_from_constants(c))
+    return block.model(params)

@@ -10,11 +10,13 @@ from ..models.arm import PlanarArm, TwoLinkArm, Friction, check_model, \
 from ..models.kernels import forward_dynamics, forward_jacobians
 from ..models import serial_kernels as _sk
 from ..models.serial import SerialArm, KERNEL_PARAMS as SERIAL_PARAMS
-from ._block import Block, DefaultConvert, param
-from ._util import ScalarConvert, VectorConvert, names, signals
+from ._block import DefaultConvert, param
+from ._util import ScalarConvert, VectorConvert, kernel_tuple, names, signals
+from .kinds import ArmPlantBlock
 
-__all__ = ['arm_plant', 'planar_params', 'plant_model', 'serial_params',
-           'serial_model']
+__all__ = ['arm_plant', 'PlanarArmPlant', 'SerialArmPlant',
+           'ManipulatorPlant', 'planar_params', 'plant_model',
+           'serial_params', 'serial_model']
 
 #: The kernel parameters of a planar arm, in the kernels' argument order.
 KERNEL_PARAMS = ('masses', 'lengths', 'g', 'viscous', 'coulomb', 'smoothing')
@@ -355,8 +357,108 @@ def _model_jacobian(t, x, u, p):
 
 
 # ---------------------------------------------------------------------------
-# the factory
+# the blocks and the factory
 # ---------------------------------------------------------------------------
+
+def _segment_model(p, n, k):
+    """The arm of segment ``k`` of a planar plant's kernel tuple ``p``: from
+    its params before the first switch (``k = 0``), else from the
+    constants of that segment."""
+    if k == 0:
+        return _model_from(p._asdict(), n)
+    return _model_from({key: getattr(p, 'seg_' + key)[k - 1]
+                        for key in KERNEL_PARAMS}, n)
+
+
+class PlanarArmPlant(ArmPlantBlock):
+    """The plant :func:`arm_plant` makes of a :class:`~nfblocks.PlanarArm`
+    (any bundled model): the planar kernels, the arm's numbers as
+    run-time params, its schedule's segments as constants.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> arm = nfb.TwoLinkArm()
+    >>> plant = nfb.arm_plant(arm, schedule=[(5.0, arm.replace(m2=0.8))])
+    >>> type(plant).__name__, plant.model_at(6.0).m2
+    ('PlanarArmPlant', 0.8)
+    """
+
+    def model_at(self, t, params=None):
+        """A new :class:`~nfblocks.PlanarArm` (a
+        :class:`~nfblocks.TwoLinkArm` for two links) with the numbers of
+        the segment that holds at ``t``: the params before the first
+        switch, the segment's after."""
+        p = kernel_tuple(self, params)
+        return _segment_model(p, self.nstates // 2,
+                              _segment(float(t), p.switch_times))
+
+    def model_function(self, params=None):
+        """:meth:`model_at` as a function of time, each segment's arm built
+        once (with the params of this call)."""
+        p = kernel_tuple(self, params)
+        models = [_segment_model(p, self.nstates // 2, k)
+                  for k in range(p.switch_times.size + 1)]
+        return lambda t: models[_segment(float(t), p.switch_times)]
+
+
+class SerialArmPlant(ArmPlantBlock):
+    """The plant :func:`arm_plant` makes of a :class:`~nfblocks.SerialArm`:
+    the serial-chain kernels, the chain's structure as constants, its link
+    data as run-time params.
+
+    Examples
+    --------
+    >>> import numpy as np, nfblocks as nfb
+    >>> arm = nfb.SerialArm(parents=[-1], joint_types=[0], axes=[[0, 0, 1]],
+    ...                     rotations=[np.eye(3)], translations=[[0, 0, 0]],
+    ...                     masses=[1.0], coms=[[0.5, 0, 0]],
+    ...                     inertias=[np.eye(3) * 0.01])
+    >>> plant = nfb.arm_plant(arm)
+    >>> plant.model_at(0.0) is arm
+    True
+    >>> plant.model_at(0.0, {'masses': 2.0}) == arm.replace(masses=[2.0])
+    True
+    """
+
+    def model_at(self, t, params=None):
+        """The arm with the link data of the params
+        (:func:`serial_model`), the same at every ``t``."""
+        return serial_model(self._kernel_jacobian.model,
+                            kernel_tuple(self, params))
+
+    def model_function(self, params=None):
+        """:meth:`model_at` as a function of time (one arm, built once)."""
+        model = self.model_at(0.0, params)
+        return lambda t: model
+
+
+class ManipulatorPlant(ArmPlantBlock):
+    """The plant :func:`arm_plant` makes of any other
+    :class:`~nfblocks.Manipulator` (or of a schedule of models that are not
+    all planar): Python kernels calling the models' ``forward_dynamics``,
+    no params.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> class Wrapped:                  # a user's model, not a PlanarArm
+    ...     n = 2
+    ...     def __init__(self, arm):
+    ...         self.arm = arm
+    ...     def __getattr__(self, name):
+    ...         return getattr(self.arm, name)
+    >>> user = Wrapped(nfb.TwoLinkArm())
+    >>> plant = nfb.arm_plant(user)
+    >>> type(plant).__name__, plant.model_at(0.0) is user
+    ('ManipulatorPlant', True)
+    """
+
+    def model_at(self, t, params=None):
+        """The model object of the segment that holds at ``t``."""
+        p = kernel_tuple(self, params)
+        return p.models[_segment(float(t), p.switch_times)]
+
 
 def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
               inputs=None, outputs=None, states=None):
@@ -398,9 +500,10 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
 
     Returns
     -------
-    sys : Block
-        With the analytic linearization ``sys.jacobian(t, x, u,
-        params=None)``; no feedthrough.
+    sys : PlanarArmPlant, SerialArmPlant or ManipulatorPlant
+        An :class:`~nfblocks.ArmPlantBlock` (``sys.model_at(t, params)``
+        is the arm it follows), with the analytic linearization
+        ``sys.jacobian(t, x, u, params=None)``; no feedthrough.
 
     Notes
     -----
@@ -465,6 +568,7 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
         update, jacobian = _serial_update, _SerialJacobian(model)
         params = serial_params(model, what='the true arm')
         times = ()
+        kind = SerialArmPlant
     elif all(isinstance(m, PlanarArm) for m in (model,) + models):
         segs = [m.kernel_params() for m in models]
         constants = {'switch_times': switch_times}
@@ -477,12 +581,14 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
             constants['seg_' + key] = table
         update, jacobian = _planar_update, _planar_jacobian
         params = planar_params(model, what='the true arm')
+        kind = PlanarArmPlant
     else:
         constants = {'switch_times': switch_times,
                      'models': (model,) + models}
         update, jacobian = _model_update, _model_jacobian
         params = {}
-    return Block(
+        kind = ManipulatorPlant
+    return kind(
         update, _states_output,
         inputs=names(inputs, signals('tau', n) + signals('tau_d', n),
                      'input', 'inputs'),
@@ -498,13 +604,12 @@ def arm_plant(model, *, schedule=None, q0=None, dq0=None, name='plant',
 
 
 def plant_model(sys, params=None):
-    """The arm a plant block from :func:`arm_plant` follows, as a function
-    of time.
+    """The arm a plant block follows, as a function of time.
 
     Parameters
     ----------
-    sys : Block
-        A plant from :func:`arm_plant`.
+    sys : ArmPlantBlock
+        A plant from :func:`arm_plant`, or a user's block of the kind.
     params : dict, optional
         Run-time params (as given to a simulation; unknown names ignored);
         the block's current params when None.
@@ -512,11 +617,17 @@ def plant_model(sys, params=None):
     Returns
     -------
     model_at : callable
-        ``model_at(t) -> Manipulator``: for a planar plant a new
-        :class:`~nfblocks.PlanarArm` (a :class:`~nfblocks.TwoLinkArm` for
-        two links) with the numbers of the segment that holds at ``t``;
-        for a plant around a :class:`~nfblocks.SerialArm` or a user's
-        model, that model object.
+        ``model_at(t) -> Manipulator``, the block's
+        :meth:`~nfblocks.ArmPlantBlock.model_at` for ``params``: for a
+        planar plant a new :class:`~nfblocks.PlanarArm` (a
+        :class:`~nfblocks.TwoLinkArm` for two links) with the numbers of
+        the segment that holds at ``t``; for a plant around a
+        :class:`~nfblocks.SerialArm` or a user's model, that model object.
+
+    Raises
+    ------
+    TypeError
+        If ``sys`` is not an :class:`~nfblocks.ArmPlantBlock`.
 
     Examples
     --------
@@ -529,15 +640,7 @@ def plant_model(sys, params=None):
     >>> plant_model(plant, {'masses': [1.0, 0.5]})(0.0).m2
     0.5
     """
-    p = sys.p if params is None else sys.param_tuple(params)
-    if isinstance(sys._kernel_jacobian, _SerialJacobian):
-        model = serial_model(sys._kernel_jacobian.model, p)
-        return lambda t: model
-    if hasattr(p, 'models'):
-        return lambda t: p.models[_segment(float(t), p.switch_times)]
-    n = sys.nstates // 2
-    models = [_model_from(p._asdict(), n)] + [
-        _model_from({key: getattr(p, 'seg_' + key)[j]
-                     for key in KERNEL_PARAMS}, n)
-        for j in range(p.switch_times.size)]
-    return lambda t: models[_segment(float(t), p.switch_times)]
+    if not isinstance(sys, ArmPlantBlock):
+        raise TypeError(f"plant_model needs a plant block (an ArmPlantBlock, "
+                        f"such as arm_plant's), got {sys!r}")
+    return sys.model_function(params)

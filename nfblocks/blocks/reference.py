@@ -1,7 +1,8 @@
 """Reference trajectory sources: outputs ``qd[i]``, ``dqd[i]``, ``ddqd[i]``.
 
 All three factories return a static block (no states, no inputs) whose
-outputs depend on time only.
+outputs depend on time only; :func:`sinusoid_reference`'s is a
+:class:`SinusoidReference`, which answers its sinusoid.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from ._block import Block, param
 from .._checks import floats, integer, vector
 from ._util import VectorConvert, names, signals
 
-__all__ = ['sinusoid_reference', 'quintic_reference', 'function_reference',
-           'check_reference_limits']
+__all__ = ['sinusoid_reference', 'SinusoidReference', 'quintic_reference',
+           'function_reference', 'check_reference_limits']
 
 
 def _outputs(outputs, n):
@@ -26,11 +27,34 @@ def _outputs(outputs, n):
 
 
 def _source(output, n, name, outputs, *, params=None, constants=None,
-            breakpoints=(), doc=None):
-    return Block(None, output, inputs=0, outputs=_outputs(outputs, n),
-                 params=params, constants=constants, feedthrough=False,
-                 breakpoints=breakpoints, name=name,
-                 doc=doc)
+            breakpoints=(), doc=None, kind=Block):
+    return kind(None, output, inputs=0, outputs=_outputs(outputs, n),
+                params=params, constants=constants, feedthrough=False,
+                breakpoints=breakpoints, name=name,
+                doc=doc)
+
+
+class SinusoidReference(Block):
+    """The block of a :func:`sinusoid_reference`: ``qd_i = A_i sin(omega_i
+    t + phase_i) + c_i`` with the four arrays as the params
+    ``qd_amplitude``, ``qd_omega``, ``qd_phase``, ``qd_offset``.
+
+    Examples
+    --------
+    >>> import nfblocks as nfb
+    >>> ref = nfb.sinusoid_reference(2.0, 0.5)
+    >>> type(ref).__name__
+    'SinusoidReference'
+    >>> [a.tolist() for a in ref.sinusoid({'qd_omega': 3.0})]
+    [[2.0, 2.0], [3.0, 3.0], [0.0, 1.5707963267948966], [0.0, 0.0]]
+    """
+
+    def sinusoid(self, params=None):
+        """``(amplitude, omega, phase, offset)``, arrays of shape (n,), for
+        ``params`` (default: the block's; unknown names ignored)."""
+        v = self.param_values(params)
+        return (v['qd_amplitude'], v['qd_omega'], v['qd_phase'],
+                v['qd_offset'])
 
 
 def _sinusoid_output(t, x, u, p, y):
@@ -86,7 +110,7 @@ def sinusoid_reference(amplitude=1.0, omega=1.0, phase=None,
 
     Returns
     -------
-    sys : nfblocks.Block
+    sys : SinusoidReference
         Outputs ``qd[i]``, ``dqd[i]``, ``ddqd[i]`` (rad, rad/s, rad/s^2).
 
     Examples
@@ -123,7 +147,8 @@ def sinusoid_reference(amplitude=1.0, omega=1.0, phase=None,
     return _source(_sinusoid_output, n, name, outputs, params=params,
                    doc={'summary': 'sinusoidal reference '
                         'qd_i = A_i sin(omega_i t + phase_i) + c_i',
-                        'equations': 'section 6: q_d = [sin t, cos t]'})
+                        'equations': 'section 6: q_d = [sin t, cos t]'},
+                   kind=SinusoidReference)
 
 
 def quintic_reference(q0, qf, t0=0.0, tf=1.0, *, name='reference',
@@ -268,8 +293,8 @@ def check_reference_limits(reference, lower, upper=None, *, T, t0=0.0,
 
     Notes
     -----
-    For a :func:`sinusoid_reference` (recognised by its kernel, read
-    through its params) the check is exact: the extremes and the first
+    For a :func:`sinusoid_reference` (a :class:`SinusoidReference`, read
+    through :meth:`SinusoidReference.sinusoid`) the check is exact: the extremes and the first
     time outside are computed in closed form.  Any other reference is
     evaluated by its output kernel on a grid of step ``dt`` over
     ``[t0, T]``, plus ``t0``, ``T`` and the breakpoints the block declares
@@ -341,12 +366,9 @@ def check_reference_limits(reference, lower, upper=None, *, T, t0=0.0,
             raise ValueError(
                 f"params {unknown} are not params of the reference "
                 f"{reference.name!r}; it declares {sorted(known)}")
-    if isinstance(reference, Block) and _is_kernel(reference.kernels[1],
-                                                   _sinusoid_output):
-        v = reference.param_values(params)
-        extremes, found = _sinusoid_check(
-            v['qd_amplitude'], v['qd_omega'], v['qd_phase'], v['qd_offset'],
-            lo, hi, t0, T)
+    if isinstance(reference, SinusoidReference):
+        extremes, found = _sinusoid_check(*reference.sinusoid(params), lo,
+                                          hi, t0, T)
     else:
         extremes, found = _sampled_check(reference, n, lo, hi, t0, T, dt,
                                          params)
@@ -364,14 +386,6 @@ def check_reference_limits(reference, lower, upper=None, *, T, t0=0.0,
         raise ValueError(f"reference qd leaves the joint limits over "
                          f"[{t0:g}, {T:g}] s:\n" + '\n'.join(lines))
     return extremes
-
-
-def _is_kernel(fn, kernel):
-    """Whether ``fn`` is ``kernel`` (by module and name, so also when this
-    module was imported twice, as pytest's importlib mode does)."""
-    return fn is kernel or (
-        getattr(fn, '__module__', None) == kernel.__module__
-        and getattr(fn, '__qualname__', None) == kernel.__qualname__)
 
 
 def _sin_exit(A, w, ph, c, U, t0, T):
