@@ -96,9 +96,10 @@ EXAMPLES = nfbdocs.sync_examples(HERE.parent / 'examples', GALLERY_SRC)
 _skip = []
 FMU_SKIP_REASON = nfbdocs.fmu_example_skip_reason()
 if FMU_SKIP_REASON:                   # fmpy or a C compiler is missing
-    _skip.append('fmu_scenario1.py')
-    print(f'nfblocks docs: the gallery shows fmu_scenario1.py without running '
-          f'it: {FMU_SKIP_REASON}')
+    for _name in ('fmu_scenario1.py', 'export_controller.py'):
+        _skip.append(_name)
+        print(f'nfblocks docs: the gallery shows {_name} without running '
+              f'it: {FMU_SKIP_REASON}')
 ROBOTS_SKIP_REASON = nfbdocs.robots_example_skip_reason()
 if ROBOTS_SKIP_REASON:                # the robots extra is not installed
     _skip.append('robots_nfn.py')

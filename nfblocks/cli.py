@@ -16,6 +16,8 @@
     (rerun: resumes from DIR/runs/).
 ``nfblocks fmu build [--out PATH]``
     Build the bundled two-link-arm FMU (needs fmpy and a C compiler).
+``nfblocks fmu export MODULE:OBJECT --out X.fmu [--kind both|me|cs] [--fmi-version 2|3]``
+    Export a Block or a loop of Blocks as a standalone FMI 2.0 or 3.0 FMU.
 ``nfblocks cache info|clear``
     Show or empty the compiled-code cache.
 ``nfblocks sweep FILE.toml --out PATH [--workers N] [--scheduler ADDRESS]``
@@ -307,8 +309,8 @@ def main(argv=None):
                     "'info' prints where it is and what it holds; 'clear' "
                     "empties it (the next run compiles again).")
     c.add_argument('action', choices=('info', 'clear'))
-    sub.add_parser('fmu', help='build the bundled FMU: writes one .fmu file '
-                               '(nfblocks fmu build --help)',
+    sub.add_parser('fmu', help='build the bundled FMU, or export a Block or '
+                               'loop as one (nfblocks fmu --help)',
                    add_help=False)
     if argv[:1] == ['fmu']:
         try:

@@ -144,7 +144,8 @@ def _example_skipped(site, script):
 @pytest.mark.parametrize('script', sorted(p.stem for p in
                                           EXAMPLES.glob('*.py')))
 def test_gallery_shows_a_figure_of_every_example(site, script):
-    if script == 'fmu_scenario1' and _example_skipped(site, script):
+    if script in ('fmu_scenario1', 'export_controller') and \
+            _example_skipped(site, script):
         pytest.skip('fmpy or a C compiler is missing: the FMU example did '
                     'not run')
     if script == 'robots_nfn' and _example_skipped(site, script):

@@ -140,6 +140,7 @@ def sync_examples(src, dst):
 #: machine whose cache holds no compiled loop compiles none (each loop shape
 #: takes 10-30 s to compile; the scheduled backend runs the same kernels).
 EXAMPLE_ARGS = {
+    'export_controller.py': ['--T', '2'],
     'fmu_scenario1.py': ['--T', '2', '--backend', 'scheduled'],
     'linearize_scenario1.py': ['--horizon', '6', '--points', '40',
                                '--backend', 'scheduled'],

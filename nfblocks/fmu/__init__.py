@@ -10,6 +10,9 @@
 * :func:`cosimulate` -- a co-simulation master for Co-Simulation FMUs in a
   loop of python-control blocks: a fixed step or ``step='auto'`` with an
   error estimate, feedthrough loops solved at each communication point.
+* :func:`export` -- the other direction: a Block, or a loop of Blocks (the
+  NFN controller, a whole closed loop), as a standalone FMI 2.0 or 3.0 FMU for
+  other tools, its binary compiled from the loop's code.
 
 Errors: every problem with an FMU is an :class:`FMUError` (a RuntimeError):
 :class:`FMULoadError` for a file that cannot be used and
@@ -26,10 +29,12 @@ from ._plant import fmu_plant
 from ._master import (cosimulate, Cosimulation, CouplingErrorWarning, CouplingLoopWarning,
                       CouplingLoopError)
 from ..blocks.loops import replace_subsystem
+from ._export import EXPORT_KINDS, ExportError, export
 from ._cli import main
 
 __all__ = ['bundled_arm_fmu', 'build_arm_fmu', 'fmu_plant', 'cosimulate', 'Cosimulation',
            'replace_subsystem',
            'FMUError', 'FMULoadError', 'FMUValueError', 'FMUCallError', 'FMUTerminated',
            'CouplingErrorWarning', 'CouplingLoopWarning', 'CouplingLoopError',
-           'BuildError', 'BUNDLED_MAPPING', 'cache_dir', 'main']
+           'BuildError', 'BUNDLED_MAPPING', 'cache_dir', 'main',
+           'export', 'ExportError', 'EXPORT_KINDS']
