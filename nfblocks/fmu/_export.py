@@ -357,7 +357,7 @@ def _object_code(loop, na):
     import llvmlite.binding as llvm
 
     entry = _entry(loop, na)
-    mod = llvm.parse_assembly(str(entry._library._final_module))
+    mod = llvm.parse_assembly(entry.inspect_llvm())
     mod.get_function(entry.native_name).name = 'nfb_eval'
     for value in list(mod.functions) + list(mod.global_variables):
         if not value.is_declaration and value.linkage.name not in (
