@@ -80,9 +80,10 @@ def real(name, value, *, positive=False, nonnegative=False, finite=True):
     return v
 
 
-def integer(name, value, *, minimum=None):
+def integer(name, value, *, minimum=None, meaning=None):
     """``value`` as an int: an integer (bools, floats and strings refused),
-    ``>= minimum`` when given.
+    ``>= minimum`` when given; ``meaning`` (what the number counts) goes
+    into the message.
 
     Examples
     --------
@@ -92,8 +93,14 @@ def integer(name, value, *, minimum=None):
     Traceback (most recent call last):
     ...
     ValueError: m must be an integer >= 1, got 0
+    >>> integer('n', 2.0, minimum=1, meaning='the number of joints')
+    Traceback (most recent call last):
+    ...
+    TypeError: n must be an integer >= 1 (the number of joints), got 2.0
     """
     at_least = '' if minimum is None else f' >= {minimum}'
+    if meaning:
+        at_least += f' ({meaning})'
     if isinstance(value, (bool, np.bool_)) or not isinstance(
             value, (numbers.Integral, np.integer)):
         raise TypeError(f"{name} must be an integer{at_least}, got "

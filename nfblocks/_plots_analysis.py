@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._checks import integer
 from ._plots_base import (STYLE, _TAGS, _figure, _finish, _run_style, _shade,
                           _window, _xlimits)
 
@@ -258,10 +259,9 @@ def plot_weights(resp, prefix='nfn_W', title='Estimator weights',
     Raises
     ------
     TypeError
-        `resp` is not a TimeResponseData.
+        `resp` is not a TimeResponseData, or `max_lines` is not an integer.
     ValueError
-        No state starts with `prefix`, or `max_lines` is not a positive
-        integer.
+        No state starts with `prefix`, or `max_lines` is below 1.
 
     Examples
     --------
@@ -276,10 +276,7 @@ def plot_weights(resp, prefix='nfn_W', title='Estimator weights',
     if not isinstance(resp, ct.TimeResponseData):
         raise TypeError(f"resp must be a TimeResponseData, got "
                         f"{type(resp).__name__}")
-    if isinstance(max_lines, bool) or not isinstance(
-            max_lines, (int, np.integer)) or max_lines < 1:
-        raise ValueError(f"max_lines must be a positive integer, got "
-                         f"{max_lines!r}")
+    max_lines = integer('max_lines', max_lines, minimum=1)
     idx = [k for k, s in enumerate(resp.state_labels or [])
            if s.startswith(prefix)]
     if not idx:

@@ -124,7 +124,6 @@ def test_block_jacobian_central_differences(terms):
 
 @pytest.mark.parametrize('kwargs, argname', [
     (dict(n=0), 'n'),
-    (dict(n=2.0), 'n'),
     (dict(F=0.0), 'F'),
     (dict(F=[1.0, 2.0, 3.0]), 'F'),
     (dict(terms=SigmoidTerms.first_order(5)), 'terms'),
@@ -138,6 +137,12 @@ def test_block_jacobian_central_differences(terms):
 def test_bad_arguments(kwargs, argname):
     with pytest.raises(ValueError, match=rf'\b{argname}\b'):
         nn_estimator(**kwargs)
+
+
+def test_a_joint_count_that_is_not_an_integer_is_a_type_error():
+    with pytest.raises(TypeError, match=r'n must be an integer >= 1 \(the '
+                                        r'number of joints\), got 2.0'):
+        nn_estimator(n=2.0)
 
 
 def test_docstring_examples_run():

@@ -149,8 +149,8 @@ def test_centres_bad_inputs(arm, ref):
         with pytest.raises(ValueError, match=r'm must be an integer >= 2 '
                                              r'\(one centre cannot span'):
             nfn_centres(arm, ref, 1.0, m)
-    for m in (2.5, True, '5'):
-        with pytest.raises(ValueError, match='m must be an integer'):
+    for m in (2.5, True, '5'):            # not an integer: a TypeError
+        with pytest.raises(TypeError, match='m must be an integer'):
             nfn_centres(arm, ref, 1.0, m)
     for T in (0.0, -1.0):
         with pytest.raises(ValueError, match=f'T must be > 0, got {T}'):

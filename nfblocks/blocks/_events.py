@@ -71,6 +71,8 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 
+from .._checks import integer
+
 __all__ = ['Events', 'EventInfo', 'EventResult']
 
 
@@ -158,10 +160,7 @@ class Events:
                                 f"got {fn!r}")
         if n is None:
             n = 1 if indicators is not None else 0
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) \
-                or n < 0:
-            raise ValueError(f"Events: n must be an int >= 0, got {n!r}")
-        n = int(n)
+        n = integer('Events: n', n, minimum=0)
         if n and indicators is None:
             raise ValueError(f"Events: n = {n} indicators need an "
                              f"indicators function")

@@ -8,11 +8,10 @@ hand tuning.
 
 from __future__ import annotations
 
-import numbers
 
 import numpy as np
 
-from .._checks import real, vector
+from .._checks import integer, real, vector
 from ..models.arm import check_model
 from .reference import _reference_function, _reference_source, _reference_times
 
@@ -105,11 +104,8 @@ def nfn_centres(model, reference, T, m=5, *, margin=0.1, min_margin=1.0,
     ValueError: m must be an integer >= 2 (one centre cannot span a torque range), got 1
     """
     n = check_model(model)
-    if isinstance(m, (bool, np.bool_)) or not isinstance(
-            m, (numbers.Integral, np.integer)) or m < 2:
-        raise ValueError(f"m must be an integer >= 2 (one centre cannot "
-                         f"span a torque range), got {m!r}")
-    m = int(m)
+    m = integer('m', m, minimum=2,
+                meaning='one centre cannot span a torque range')
     T = real('T', T, positive=True)
     dt = real('dt', dt, positive=True)
     margin, min_margin = (

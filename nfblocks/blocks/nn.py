@@ -13,10 +13,9 @@ sigmoids of the ``5 n`` inputs ``x`` of eq. (17).
   :func:`nn_model`) gives a block's model for a params dict.
 """
 
-import numbers
-
 import numpy as np
 
+from .._checks import integer
 from ._block import param, _tuple_type
 from ._util import VectorConvert
 from .kinds import EstimatorBlock
@@ -29,10 +28,7 @@ __all__ = ['OneLayerNN', 'NNEstimator', 'nn_estimator', 'nn_model',
 
 
 def _check_n(n):
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise ValueError(f"n must be a positive integer (number of joints), "
-                         f"got {n!r}")
-    return int(n)
+    return integer('n', n, minimum=1, meaning='the number of joints')
 
 
 def nn_output(t, x, u, p, y):

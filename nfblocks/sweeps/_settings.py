@@ -238,13 +238,8 @@ class Samples(Sequence):
     """
 
     def __init__(self, n, distributions, seed=0):
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) \
-                or n < 1:
-            raise ValueError(f"n must be a positive integer (the number of "
-                             f"settings), got {n!r}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) \
-                or seed < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        integer('n', n, minimum=1, meaning='the number of settings')
+        integer('seed', seed, minimum=0)
         for name in distributions:
             _check_name(name)
         self.n, self.seed = int(n), int(seed)
