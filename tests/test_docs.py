@@ -27,14 +27,27 @@ EXAMPLES = ROOT / 'examples'
 #: What a build writes into docs/ (ignored by git; not copied).
 GENERATED = {'_build', 'generated', 'auto_examples', '_gallery_src',
              'sg_execution_times.rst'}
-#: The modules of the API reference, as docs/api.rst lists them.
-API_MODULES = ['nfblocks', 'nfblocks.blocks.kinds', 'nfblocks.plotting',
-               'nfblocks.analysis', 'nfblocks.models', 'nfblocks.fmu',
-               'nfblocks.sweeps',
-               'nfblocks.paper.scenarios', 'nfblocks.paper.report',
-               'nfblocks.paper.calibrate', 'nfblocks.engine.plan',
-               'nfblocks.engine.compiled', 'nfblocks.engine.hybrid',
-               'nfblocks.engine.fixed_step']
+#: The modules of the API reference, as docs/api.rst lists them (read by
+#: the docs extension, whose list the build uses).
+sys.path.insert(0, str(DOCS / '_ext'))
+try:
+    from nfbdocs import API_MODULES
+except ImportError:                    # no docutils: the docs tests skip
+    API_MODULES = ()
+finally:
+    sys.path.pop(0)
+EXPECTED_API_MODULES = {'nfblocks', 'nfblocks.plotting', 'nfblocks.fmu',
+                        'nfblocks.analysis', 'nfblocks.models'}
+
+
+def test_the_api_list_is_read_from_api_rst():
+    if not API_MODULES:
+        pytest.importorskip('docutils')
+    assert API_MODULES[0] == 'nfblocks'
+    assert EXPECTED_API_MODULES <= set(API_MODULES)
+    assert len(set(API_MODULES)) == len(API_MODULES)
+    for name in API_MODULES:
+        importlib.import_module(name)
 
 
 def _public(module):

@@ -28,16 +28,24 @@ from docutils.parsers.rst import Directive
 # API reference
 # ---------------------------------------------------------------------------
 
+def _api_modules(path=Path(__file__).resolve().parents[1] / 'api.rst'):
+    """The modules docs/api.rst lists under its autosummary, in its order:
+    the one list of the API reference's modules."""
+    out, inside = [], False
+    for line in path.read_text(encoding='utf-8').splitlines():
+        if line.startswith('.. autosummary::'):
+            inside = True
+        elif inside and line.strip() and not line.strip().startswith(':'):
+            if not line.startswith('   '):
+                break
+            out.append(line.strip())
+    return tuple(out)
+
+
 #: The modules of the API reference, in the order their names are claimed:
 #: an object exported by several of them is documented once, under the
 #: first (the top level first), and the others link to that page.
-API_MODULES = ('nfblocks', 'nfblocks.blocks.kinds', 'nfblocks.plotting',
-               'nfblocks.analysis', 'nfblocks.models', 'nfblocks.fmu',
-               'nfblocks.sweeps',
-               'nfblocks.paper.scenarios', 'nfblocks.paper.report',
-               'nfblocks.paper.calibrate', 'nfblocks.engine.plan',
-               'nfblocks.engine.compiled', 'nfblocks.engine.hybrid',
-               'nfblocks.engine.fixed_step')
+API_MODULES = _api_modules()
 
 #: The sections of a module page: (key, title).
 SECTIONS = (('functions', 'Functions'), ('classes', 'Classes'),
