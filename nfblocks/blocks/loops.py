@@ -1,5 +1,5 @@
-"""Closed loops: the torque sum, :func:`closed_loop` and
-:func:`replace_subsystem` (DESIGN.md)."""
+"""Closed loops: the torque sum, :func:`closed_loop`, and the wiring
+helpers :func:`replace_subsystem` and :func:`check_wired_by_name`."""
 
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ from .error import filtered_error
 from .reference import sinusoid_reference
 from .saturation import torque_saturation
 from .._checks import integer
-from ..engine.graph import check_wired_by_name
 
 __all__ = ['torque_sum', 'closed_loop', 'replace_subsystem']
 
@@ -386,3 +385,32 @@ def _commanding(controller, n):
     new = copy.copy(controller)
     new.set_outputs([('tau_c' + s[3:]) if s in tau else s for s in outs])
     return new
+
+
+def check_wired_by_name(loop):
+    """Raise ValueError unless ``loop``'s internal wiring is exactly the one
+    that connecting its blocks by signal name gives.
+
+    :func:`nfblocks.cosimulate` and :func:`nfblocks.replace_subsystem`
+    rebuild a loop from its top-level blocks by signal name; a loop with explicit connections that differ
+    (a gain such as ``-1``, a signal connected under another name, an input
+    left unconnected although an output of that name exists, or only some
+    of several same-named outputs summed) would silently become another
+    system, so it is refused.
+    """
+    in_names = [(s.name, sig) for s in loop.syslist for sig in s.input_labels]
+    out_names = [(s.name, sig) for s in loop.syslist for sig in s.output_labels]
+    C = np.asarray(loop.connect_map)
+    bad = []
+    for i, (blk, sig) in enumerate(in_names):
+        by_name = {j for j, (_, o) in enumerate(out_names) if o == sig}
+        wired = set(np.flatnonzero(C[i]).tolist())
+        if wired != by_name or any(C[i, j] != 1 for j in wired):
+            srcs = ', '.join(f'{C[i, j]:g} * {out_names[j][0]}.{out_names[j][1]}'
+                             for j in sorted(wired)) or 'nothing'
+            bad.append(f'{blk}.{sig} <- {srcs}')
+    if bad:
+        raise ValueError(
+            "the loop is not wired by signal name (the blocks can only be "
+            "rewired by name, which would change it): " + '; '.join(bad[:5])
+            + (' ...' if len(bad) > 5 else ''))

@@ -2,9 +2,9 @@
 combine feedthrough, order the blocks and map the signals.
 
 Every consumer that needs the structure of a loop -- the scheduled and
-compiled backends, :func:`nfblocks.linearize_along`, :func:`nfblocks.cosimulate`
-and :func:`nfblocks.replace_subsystem` -- uses this module, so a loop is
-read one way everywhere.
+compiled backends, :func:`nfblocks.linearize_along` and
+:func:`nfblocks.cosimulate` -- uses this module, so a loop is read one way
+everywhere.
 
 Flattening
 ----------
@@ -49,7 +49,7 @@ from control.statesp import StateSpace
 from ..blocks._block import Block, _check_feedthrough
 
 __all__ = ['AlgebraicLoopWarning', 'Flat', 'Graph', 'build',
-           'check_wired_by_name', 'declare_feedthrough',
+           'declare_feedthrough',
            'feedthrough_matrix', 'flatten', 'unwrap', 'register_wrapper']
 
 _WRAPPERS = []
@@ -486,32 +486,3 @@ def build(sys):
     """:class:`Graph` of ``sys`` (leaves with their offsets and
     feedthrough, and the direct dependencies between leaf outputs)."""
     return _Graph(flatten(sys))
-
-
-def check_wired_by_name(loop):
-    """Raise ValueError unless ``loop``'s internal wiring is exactly the one
-    that connecting its blocks by signal name gives.
-
-    :func:`nfblocks.cosimulate` and :func:`nfblocks.replace_subsystem`
-    rebuild a loop from its top-level blocks by signal name; a loop with explicit connections that differ
-    (a gain such as ``-1``, a signal connected under another name, an input
-    left unconnected although an output of that name exists, or only some
-    of several same-named outputs summed) would silently become another
-    system, so it is refused.
-    """
-    in_names = [(s.name, sig) for s in loop.syslist for sig in s.input_labels]
-    out_names = [(s.name, sig) for s in loop.syslist for sig in s.output_labels]
-    C = np.asarray(loop.connect_map)
-    bad = []
-    for i, (blk, sig) in enumerate(in_names):
-        by_name = {j for j, (_, o) in enumerate(out_names) if o == sig}
-        wired = set(np.flatnonzero(C[i]).tolist())
-        if wired != by_name or any(C[i, j] != 1 for j in wired):
-            srcs = ', '.join(f'{C[i, j]:g} * {out_names[j][0]}.{out_names[j][1]}'
-                             for j in sorted(wired)) or 'nothing'
-            bad.append(f'{blk}.{sig} <- {srcs}')
-    if bad:
-        raise ValueError(
-            "the loop is not wired by signal name (the blocks can only be "
-            "rewired by name, which would change it): " + '; '.join(bad[:5])
-            + (' ...' if len(bad) > 5 else ''))

@@ -15,7 +15,7 @@ from __future__ import annotations
 import control as ct
 
 from ..engine import fixed_step as _fixed_step
-from ..engine.graph import check_wired_by_name
+from ..blocks.loops import check_wired_by_name
 
 __all__ = ['rest_of_loop', 'evaluators', 'rest_method', 'integrate', 'ADAPTIVE']
 
