@@ -231,7 +231,7 @@ class UserNN(nfb.EstimatorBlock):
                           sigmoid=(A, BETA, GAMMA))
 
 
-def _estimator(cls=UserNN):
+def _estimator(cls=UserNN, name='nn'):
     L = 10
     return cls(_user_nn_update, _user_nn_output,
                inputs=[f'x[{k}]' for k in range(L)] + ['r[0]', 'r[1]'],
@@ -240,7 +240,7 @@ def _estimator(cls=UserNN):
                params={'gain': np.full(2, 50.0)},
                constants={'n': 2, 'L': L},
                feedthrough=np.hstack([np.ones((2, L), bool),
-                                      np.zeros((2, 2), bool)]), name='nn')
+                                      np.zeros((2, 2), bool)]), name=name)
 
 
 def test_a_users_blocks_of_a_kind_answer_the_model_functions():
@@ -299,3 +299,16 @@ def test_the_analysis_refuses_blocks_of_no_kind_clearly(runs):
     plain_nn = nfb.closed_loop(_plant(), _estimator(Block), name='plain')
     with pytest.raises(TypeError, match="'nn' is not an estimator block"):
         an.lyapunov_monitor(plain_nn, ru)
+
+
+def test_the_estimator_is_found_by_its_kind_whatever_its_name(runs):
+    """A user's estimator named neither 'nfn' nor 'nn' is the loop's
+    estimator because of its kind: the same V as under the name 'nn'."""
+    (user, ru), _ = runs
+    renamed = nfb.closed_loop(_plant(), _estimator(name='learned'),
+                              name='renamed')
+    rr = nfb.simulate(renamed, ru.time, backend='scheduled', rtol=1e-10,
+                      atol=1e-12)
+    mu, mr = an.lyapunov_monitor(user, ru), an.lyapunov_monitor(renamed, rr)
+    assert mr.V_w.max() > 0
+    np.testing.assert_allclose(mr.V, mu.V, rtol=1e-9, atol=1e-12)

@@ -8,8 +8,10 @@ lambda_min(Kv)``; :func:`fit_reference_weights` gives reference weights
 (:func:`robot_function`) on the estimator's regressor.
 
 The blocks it needs are found by name (defaults: the plant ``'plant'``,
-the filtered error ``'error'``, the torque sum ``'torque'``, the estimator
-``'nfn'`` or ``'nn'``) and read through their declarations: the plant's
+the filtered error ``'error'``, the torque sum ``'torque'``) or, for the
+estimator, by kind (the loop's one :class:`~nfblocks.EstimatorBlock`, a
+user's included; else the block named ``'nfn'`` or ``'nn'``) and read
+through their declarations: the plant's
 params give the true arm (pass ``model=`` for a plant that is not
 :func:`nfblocks.arm_plant`), the torque sum's ``Kv`` param the gain, the
 estimator's params its model.
@@ -23,6 +25,7 @@ import numpy as np
 
 from ..blocks._block import Block
 from ..blocks.estimators import estimator_model
+from ..blocks.kinds import EstimatorBlock
 from ..blocks.nfn import NFN
 from ..blocks.plant import plant_model
 from .linearize import (_Assembly, _check_params, _find_leaf,
@@ -76,16 +79,19 @@ def robot_function(model, x):
 
 def _estimator_leaf(asm, estimator, params):
     """(leaf, model) of the estimator block named ``estimator`` (default:
-    the leaf named 'nfn' or 'nn', when there is exactly one)."""
+    the loop's one block of the estimator kind; without one, the leaf named
+    'nfn' or 'nn', whose model is then refused if it is of no kind)."""
     if estimator is None:
-        names = [lf for lf in asm.leaves
-                 if lf.name.split('.')[-1] in ('nfn', 'nn')]
-        if len(names) > 1:
+        found = [lf for lf in asm.leaves if isinstance(lf.sys, EstimatorBlock)]
+        if not found:
+            found = [lf for lf in asm.leaves
+                     if lf.name.split('.')[-1] in ('nfn', 'nn')]
+        if len(found) > 1:
             raise ValueError(f"several estimator blocks "
-                             f"{[lf.name for lf in names]}; pass estimator=")
-        if not names:
+                             f"{[lf.name for lf in found]}; pass estimator=")
+        if not found:
             return None, None
-        lf = names[0]
+        lf = found[0]
     else:
         lf = _find_leaf(asm, estimator)
     return lf, estimator_model(lf.sys, params)
@@ -162,7 +168,8 @@ def fit_reference_weights(sys, response, times=None, *, estimator=None,
     sys, response, times, params, trace
         As in :func:`block_trajectory`.
     estimator : str or block, optional
-        The estimator block, by name (default the leaf named ``'nfn'`` or
+        The estimator block, by name (default: the loop's one
+        :class:`~nfblocks.EstimatorBlock`, else the leaf named ``'nfn'`` or
         ``'nn'``).
     plant : str or block, optional
         The plant block, by name (default ``'plant'``).
@@ -178,8 +185,9 @@ def fit_reference_weights(sys, response, times=None, *, estimator=None,
     asm = _Assembly(sys, 'auto')
     est, em = _estimator_leaf(asm, estimator, params)
     if est is None:
-        raise ValueError("the system has no estimator block named 'nfn' or "
-                         "'nn'; pass estimator=")
+        raise ValueError("the system has no estimator block (of the "
+                         "EstimatorBlock kind, or named 'nfn' or 'nn'); pass "
+                         "estimator=")
     model_at = _model_fn(asm, plant, model, params)
     bt = block_trajectory(sys, response, est.name, times, params=params,
                           trace=trace)
@@ -281,7 +289,8 @@ def lyapunov_monitor(sys, response, W_star=None, *, times=None,
     times : array_like, optional
         Default all the response's time points.
     estimator : str or block, optional
-        The estimator block, by name (default the leaf named ``'nfn'`` or
+        The estimator block, by name (default: the loop's one
+        :class:`~nfblocks.EstimatorBlock`, else the leaf named ``'nfn'`` or
         ``'nn'``; none: no weight term).
     plant, error, torque : str or block, optional
         The plant, filtered-error and torque-sum blocks, by name (defaults
