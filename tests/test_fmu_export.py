@@ -198,6 +198,18 @@ def test_bad_arguments(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+def test_a_failed_build_writes_nothing_and_keeps_an_old_fmu(
+        tmp_path, monkeypatch, lag_fmu):
+    target = tmp_path / 'lag.fmu'
+    shutil.copy(lag_fmu, target)
+    before = target.read_bytes()
+    monkeypatch.setenv('CC', str(tmp_path / 'no-such-cc'))
+    with pytest.raises(ExportError, match='could not run the C compiler'):
+        export(lag_block(), target, progress=False)
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['lag.fmu']
+
+
 def test_a_block_with_events_is_refused(tmp_path):
     ev = nfb.Events(times=[1.0])
     blk = nfb.Block(lag_update, lag_output, inputs=['u'],

@@ -81,7 +81,7 @@ def export(system, path, *, kind='both', fmi_version=2, params=None,
         open inputs become FMU inputs; its outputs FMU outputs.
     path : str or os.PathLike
         The ``.fmu`` file to write (its folder must exist; an existing
-        file is replaced).
+        file is replaced, only by a complete FMU).
     kind : {'both', 'me', 'cs'}, optional
         Model Exchange and Co-Simulation in one FMU (default), or one.
     fmi_version : {2, 3}, optional
@@ -111,8 +111,9 @@ def export(system, path, *, kind='both', fmi_version=2, params=None,
     TypeError, ValueError
         For a bad argument.
     ExportError
-        The system cannot be compiled or declares events, or compiling or
-        linking the binary failed.
+        The system cannot be compiled or declares events, fmpy (for the FMI
+        headers) or a C compiler is missing, or compiling or linking the
+        binary failed.
 
     Notes
     -----
@@ -174,6 +175,10 @@ def export(system, path, *, kind='both', fmi_version=2, params=None,
         raise ExportError(f"export: the blocks {with_events} declare events, "
                           f"which an exported FMU does not carry yet")
     _known_params(system, params)
+    plat, ext, cc, headers = _toolchain()      # before compiling anything
+    if version == 3:
+        import fmpy
+        plat = fmpy.platform_tuple
     key = _shape_key(system)
     if progress:
         _announce(system, model, key)
@@ -195,21 +200,21 @@ def export(system, path, *, kind='both', fmi_version=2, params=None,
     text = description or f'{system.name}, exported by nfblocks'
     xml = (_model_description2 if version == 2 else _model_description3)(
         model, guid, kind, text, scalars, step)
-    plat, ext = _platform()
-    if version == 3:
-        import fmpy
-        plat = fmpy.platform_tuple
     with tempfile.TemporaryDirectory(prefix='nfb-export-') as tmp:
         tmp = Path(tmp)
         (tmp / 'nfb_model.o').write_bytes(obj)
         (tmp / 'nfb_model.h').write_text(header)
         lib = tmp / (model + ext)
-        _link(tmp, lib, version)
-        tmp_fmu = path.with_name(path.name + '.part')
-        with zipfile.ZipFile(tmp_fmu, 'w', zipfile.ZIP_DEFLATED) as zf:
-            zf.writestr('modelDescription.xml', xml)
-            zf.write(lib, f'binaries/{plat}/{lib.name}')
-        os.replace(tmp_fmu, path)
+        _link(tmp, lib, version, cc, headers)
+        part = path.with_name(path.name + '.part')
+        try:                  # an existing FMU is replaced only when complete
+            with zipfile.ZipFile(part, 'w', zipfile.ZIP_DEFLATED) as zf:
+                zf.writestr('modelDescription.xml', xml)
+                zf.write(lib, f'binaries/{plat}/{lib.name}')
+            os.replace(part, path)
+        except BaseException:
+            part.unlink(missing_ok=True)
+            raise
     return path
 
 
@@ -369,19 +374,23 @@ def _object_code(loop, na):
     return machine.emit_object(mod)
 
 
-def _link(folder, lib, version):
-    """Compile the C layer with the loop's header and link it with the
-    loop's object into ``lib``; undefined symbols are an error."""
-    plat, _ = _platform()
-    if plat.startswith('win'):
-        raise ExportError("export: building the binary with the system C "
-                          "compiler is supported on Linux and macOS")
+def _toolchain():
+    """``(platform folder, library suffix, compiler command, FMI header
+    folder)``, checked before anything is compiled."""
     try:
-        cmd = _compiler()
-        headers = _fmi_headers_dir()
+        plat, ext = _platform()
+        if plat.startswith('win'):
+            raise ExportError("export: building the binary with the system "
+                              "C compiler is supported on Linux and macOS")
+        return plat, ext, _compiler(), _fmi_headers_dir()
     except BuildError as exc:
         raise ExportError(f"export: {exc}") from None
-    cmd = cmd + ['-std=gnu99', '-O2', '-fPIC', '-fvisibility=hidden',
+
+
+def _link(folder, lib, version, cc, headers):
+    """Compile the C layer with the loop's header and link it with the
+    loop's object into ``lib``; undefined symbols are an error."""
+    cmd = cc + ['-std=gnu99', '-O2', '-fPIC', '-fvisibility=hidden',
                  '-I', str(headers), '-I', str(folder), '-I', str(_C_DIR)]
     if sys.platform == 'darwin':
         cmd += ['-dynamiclib', '-Wl,-undefined,error']
