@@ -11,7 +11,6 @@ error reporting.  The layers below import nothing from here.
 
 from __future__ import annotations
 
-import math
 import numbers
 import warnings
 from collections.abc import Mapping
@@ -38,6 +37,24 @@ def _real(name, value, *, positive=False):
 
 def _optional_real(name, value):
     return None if value is None else _real(name, value, positive=True)
+
+
+def _read_plan(st_src):
+    """Where :meth:`_Run.row` reads the recorded states from, grouped:
+    ``(positions, rest-state indices, [(slave, value references,
+    positions)])``, one ``get_real`` call per FMU."""
+    at = [i for i, (kind, _) in enumerate(st_src) if kind == 'r']
+    fmus = {}
+    for i, (kind, src) in enumerate(st_src):
+        if kind == 'f':
+            slave, vr = src
+            fmus.setdefault(id(slave), (slave, [], []))
+            fmus[id(slave)][1].append(vr)
+            fmus[id(slave)][2].append(i)
+    return (np.array(at, dtype=int),
+            np.array([st_src[i][1] for i in at], dtype=int),
+            [(slave, vrs, np.array(idx, dtype=int))
+             for slave, vrs, idx in fmus.values()])
 
 
 class Cosimulation:
@@ -257,6 +274,7 @@ class _Run(Stepping):
 
         # initial states, and where the recorded ones come from
         self.labels, self.xr, self.extra, self.st_src = state_map(rest, loop, slaves, X0)
+        self.st_plan = _read_plan(self.st_src)
         out_labels = list(loop.output_labels) if loop is not None else \
             list(dict.fromkeys([o for s in slaves for o in s.outputs] + m.rest_outputs))
         known = set(m.rest_outputs).union(*[s.outputs for s in slaves])
@@ -291,22 +309,27 @@ class _Run(Stepping):
 
     # ------------------------------------------------------------ records
     def row(self, k, t, trial=False):
-        """The output and state values at the current point ``t``."""
+        """The output and state values at the current point ``t`` (each
+        FMU's states read in one call)."""
         sig = self.sig
         Y = np.array([sig[lab] for lab in self.out_labels], dtype=float)
         X = np.full(len(self.labels), np.nan)
-        for i, (kind, src) in enumerate(self.st_src):
-            if kind == 'r':
-                X[i] = self.xr[src]
-            elif kind == 'f':
-                val = src[0].inst.get_real([src[1]])[0]
-                if not math.isfinite(val):
-                    if trial:
-                        raise StepFailed()
-                    self.diverged(k - 1, float(t),
-                                  f"the FMU {src[0].name!r} ({src[0].lib.path!r}) "
-                                  "returned a non-finite state", [self.labels[i]])
-                X[i] = val
+        at, src, fmus = self.st_plan
+        X[at] = np.asarray(self.xr, dtype=float)[src]
+        bad = []
+        for slave, vrs, idx in fmus:
+            vals = slave.inst.get_real(vrs)
+            X[idx] = vals
+            nonfinite = idx[~np.isfinite(vals)]
+            if nonfinite.size:
+                bad.append((int(nonfinite.min()), slave))
+        if bad:
+            i, slave = min(bad, key=lambda b: b[0])   # the first, in label order
+            if trial:
+                raise StepFailed()
+            self.diverged(k - 1, float(t),
+                          f"the FMU {slave.name!r} ({slave.lib.path!r}) "
+                          "returned a non-finite state", [self.labels[i]])
         return Y, X
 
     def record_fixed(self, k):
