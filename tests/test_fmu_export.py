@@ -148,6 +148,34 @@ def test_a_shared_param_name_is_one_parameter(tmp_path):
     assert np.allclose(r['w'], 16.0) and np.allclose(ref.outputs, 16.0)
 
 
+def test_a_param_set_for_one_block_is_that_blocks_own(tmp_path):
+    """params={'g2.k': 5.0} sets g2's copy of k apart (nfblocks' qualified
+    names): the FMU then has g1.k and g2.k, with the values a simulation
+    with those params uses, and setting g2.k changes g2's alone."""
+    g1 = nfb.Block(None, gain_output, inputs=['u'], outputs=['v'],
+                   params={'k': 2.0}, name='g1')
+    g2 = nfb.Block(None, gain_output, inputs=['v'], outputs=['w'],
+                   params={'k': 2.0}, name='g2')
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')
+        loop = ct.interconnect([g1, g2], inplist=['u'], inputs=['u'],
+                               outlist=['w'], outputs=['w'], name='gains')
+        path = export(loop, tmp_path / 'gains.fmu', params={'g2.k': 5.0},
+                      progress=False)
+        ref = nfb.simulate(loop, np.array([0.0, 1.0]), U=np.ones((1, 2)),
+                           params={'g2.k': 5.0}, backend='scheduled')
+    by = {v.name: v for v in fmpy.read_model_description(
+        str(path)).modelVariables if v.causality == 'parameter'}
+    assert {'g1.k', 'g2.k'} <= set(by) and 'k' not in by
+    assert (float(by['g1.k'].start), float(by['g2.k'].start)) == (2.0, 5.0)
+    run = lambda **start: fmpy.simulate_fmu(               # noqa: E731
+        str(path), fmi_type='CoSimulation', stop_time=1.0,
+        output_interval=0.5, input=_unit_input(1.0), start_values=start)
+    assert np.allclose(ref.outputs, 10.0)        # y = 2 * 5
+    assert np.allclose(run()['w'], ref.outputs[-1])
+    assert np.allclose(run(**{'g2.k': 7.0})['w'], 14.0)
+
+
 def test_params_set_the_start_values(tmp_path):
     path = export(lag_block(), tmp_path / 'lag5.fmu', params={'k': 5.0},
                   progress=False)

@@ -118,8 +118,10 @@ def export(system, path, *, kind='both', fmi_version=2, params=None,
     Notes
     -----
     A param name shared by several blocks is one FMU parameter: setting it
-    sets every block's copy, as ``params=`` does in a simulation.
-    Co-Simulation holds the inputs over a communication
+    sets every block's copy, as ``params=`` does in a simulation.  Where
+    ``params`` set one block's copy apart (``{'g2.k': 5.0}``), each copy is
+    a parameter of its own, named as ``params`` names it (``g1.k``,
+    ``g2.k``).  Co-Simulation holds the inputs over a communication
     step and integrates with ``solver.method`` 0, a classical RK4 at
     ``solver.step`` (default), or 1, an error-controlled Dormand-Prince
     5(4) at ``solver.rtol`` / ``solver.atol``.  Systems with events are
@@ -144,6 +146,7 @@ def export(system, path, *, kind='both', fmi_version=2, params=None,
     from ..blocks._block import Block, initial_state
     from ..engine import compiled as _compiled
     from ..engine._codecache import _record_time
+    from ..engine._declared import _check_param_names
     from ..engine.hybrid import _subsystems, events_of
 
     if not isinstance(system, (Block, ct.InterconnectedSystem)):
@@ -174,7 +177,8 @@ def export(system, path, *, kind='both', fmi_version=2, params=None,
     if with_events:
         raise ExportError(f"export: the blocks {with_events} declare events, "
                           f"which an exported FMU does not carry yet")
-    _known_params(system, params)
+    if params:
+        _check_param_names(system, params)
     plat, ext, cc, headers = _toolchain()      # before compiling anything
     if version == 3:
         import fmpy
@@ -269,27 +273,6 @@ def _identifier(name, derived):
     return name
 
 
-def _known_params(system, params):
-    """Refuse param names no block of ``system`` declares."""
-    if not params:
-        return
-    from ..engine.graph import unwrap
-
-    known = set()
-
-    def walk(sys_):
-        sys_ = unwrap(sys_)
-        known.update(getattr(sys_, 'params', {}) or {})
-        for sub in getattr(sys_, 'syslist', ()) or ():
-            walk(sub)
-    walk(system)
-    unknown = sorted(set(params) - known)
-    if unknown:
-        raise ValueError(f"export: params {unknown} are not params of any "
-                         f"block of {system.name!r} (they are "
-                         f"{sorted(known)})")
-
-
 class _Param:
     """One FMU Real parameter: its name, description, the ``args`` slots it
     writes and its start value."""
@@ -304,19 +287,28 @@ class _Param:
 def _parameters(loop, args0):
     """The FMU parameters of a compiled loop, one per element of each
     param.  A name several blocks share is one parameter that writes every
-    block's copy: python-control merges a loop's params into one value per
-    name, so the copies always hold the same value (and the same shape, or
-    the loop could not be packed)."""
+    block's copy while the copies hold the same value (python-control
+    merges a loop's params so); where ``params`` set one block's copy
+    apart (a name qualified by the block's, ``'g2.k'``), each copy is a
+    parameter of its own under that qualified name."""
     by_name = {}
-    for _, pname, off, shape, doc in _param_slots(loop):
-        by_name.setdefault(pname, []).append((off, shape, doc))
+    for leaf, pname, off, shape, doc in _param_slots(loop):
+        by_name.setdefault(pname, []).append((leaf, off, shape, doc))
     out = []
     for pname, entries in by_name.items():
-        shape, doc = entries[0][1], entries[0][2] or ''
-        for k, index in enumerate(np.ndindex(*shape) if shape else [()]):
-            label = pname + (f"[{','.join(map(str, index))}]" if shape else '')
-            slots = [off + k for off, _, _ in entries]
-            out.append(_Param(label, doc, slots, float(args0[slots[0]])))
+        size = int(np.prod(entries[0][2])) if entries[0][2] else 1
+        first = args0[entries[0][1]:entries[0][1] + size]
+        same = all(np.array_equal(args0[off:off + size], first)
+                   for _, off, _, _ in entries)
+        groups = ([(pname, entries)] if same else
+                  [(f'{e[0]}.{pname}', [e]) for e in entries])
+        for gname, members in groups:
+            shape, doc = members[0][2], members[0][3] or ''
+            for k, index in enumerate(np.ndindex(*shape) if shape else [()]):
+                label = gname + (f"[{','.join(map(str, index))}]"
+                                 if shape else '')
+                slots = [off + k for _, off, _, _ in members]
+                out.append(_Param(label, doc, slots, float(args0[slots[0]])))
     return out
 
 
